@@ -1,0 +1,19 @@
+//! The vocabulary every other dynagoal crate speaks.
+//!
+//! Invariants this crate states and every environment must keep:
+//! - The step reward equals [`GoalReward::reward`] of (achieved_goal, desired_goal) after the step,
+//!   and `is_success` equals [`GoalReward::is_success`] of the same pair. Learning code relabels
+//!   goals with that same pure function and never calls back into an environment.
+//! - The same seed and the same actions give the same trajectory, bit for bit.
+//! - A rejected action (wrong length, NaN, inf) leaves the environment untouched.
+//!
+//! Nothing here knows about MuJoCo or about learning.
+
+pub mod env;
+pub mod point;
+pub mod reward;
+pub mod seed;
+
+pub use env::{EnvError, EnvSpec, GoalEnv, GoalObservation, ResetOptions, SimWarning, StepOutcome};
+pub use reward::{GoalReward, RewardShape, SuccessBoundary};
+pub use seed::SeedTree;
