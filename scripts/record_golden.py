@@ -1,0 +1,424 @@
+#!/usr/bin/env python3
+"""Records golden trajectories of the real Gymnasium-Robotics Fetch envs for the Rust port's tests.
+
+Run with the reference venv's python (see scripts/reference_venv.sh):
+
+    "$(scripts/reference_venv.sh)" scripts/record_golden.py
+
+Writes one JSON file per (env, scenario) into crates/envs/tests/golden/<EnvId>__<scenario>.json
+(see crates/envs/tests/golden/README.md for the format). Every fixture goes through the same path,
+which the Rust side reproduces as "reset with an explicit object xy and goal":
+
+    env = gym.make(env_id); env.reset(seed=SEED); u = env.unwrapped
+    write object xy into the object0:joint qpos[0:2] (object tasks only); mj_forward
+    u.goal = goal; reset observation = u._get_obs()
+    then 50 env.step(action) calls through the wrapped env (TimeLimit truncates at step 50).
+
+For "random" the override writes back exactly what the env sampled. Floats are written with
+repr(float(x)), so every value round-trips exactly (actions are float32 values widened to f64).
+"""
+
+import json
+import math
+import os
+import sys
+import types
+
+import mujoco
+import numpy as np
+
+import gymnasium as gym
+import gymnasium_robotics
+from gymnasium_robotics.utils import mujoco_utils
+
+# --- Enum workaround --------------------------------------------------------------------------
+# With gymnasium-robotics 1.4.2 + mujoco 3.17.0 + numpy 2.x, mujoco_utils.set_joint_qpos (and
+# get_joint_qpos / set_joint_qvel / get_joint_qvel) asserts
+#     joint_type in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)
+# where joint_type is an np.int32 from model.jnt_type. The tuple membership test calls the pybind
+# enum's __eq__ with the np.int32, which is False, so gym.make("FetchPush-v4") dies in _env_setup.
+# We do NOT run with -O. Instead mujoco_utils' global `mujoco` is replaced by a shim module whose
+# mjtJoint holds plain ints (the values of the real enum, checked below); every other attribute is
+# forwarded to the real mujoco module. Only that membership test changes outcome: the ndim chosen
+# for each joint type is the same as with the real enum, so the simulation is unaffected.
+_JOINT_TYPES = dict(mjJNT_FREE=0, mjJNT_BALL=1, mjJNT_SLIDE=2, mjJNT_HINGE=3)
+for _name, _value in _JOINT_TYPES.items():
+    assert int(getattr(mujoco.mjtJoint, _name)) == _value, _name
+
+
+class _MujocoShim(types.ModuleType):
+    def __getattr__(self, name):
+        return getattr(mujoco, name)
+
+
+_shim = _MujocoShim("mujoco_enum_shim")
+_shim.mjtJoint = types.SimpleNamespace(**_JOINT_TYPES)
+mujoco_utils.mujoco = _shim
+gym.register_envs(gymnasium_robotics)
+# -----------------------------------------------------------------------------------------------
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+OUT_DIR = os.path.join(ROOT, "crates", "envs", "tests", "golden")
+N_STEPS = 50
+
+# One reset seed per env id (also seeds the random-action generator of the "random" scenario).
+SEEDS = {
+    "FetchReach-v4": 11,
+    "FetchPush-v4": 12,
+    "FetchPickAndPlace-v4": 13,
+    "FetchSlide-v4": 14,
+    "FetchPushDense-v4": 15,
+}
+
+
+def f32_action(a):
+    a = np.asarray(np.clip(a, -1.0, 1.0), dtype=np.float32)
+    assert a.shape == (4,)
+    return a
+
+
+def toward(target, pos, gain=10.0, limit=1.0):
+    """Proportional position action (before the env's x0.05 scaling), clipped to [-limit, limit]."""
+    return np.clip(gain * (np.asarray(target) - np.asarray(pos)), -limit, limit)
+
+
+def unit_xy(v):
+    v = np.array([v[0], v[1], 0.0])
+    n = np.linalg.norm(v)
+    return v / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])
+
+
+# Observation layout (object tasks): grip_pos 0:3, object_pos 3:6, object_rel_pos 6:9,
+# gripper_state 9:11, object_rot 11:14, object_velp 14:17, object_velr 17:20, grip_velp 20:23,
+# gripper_vel 23:25. FetchReach: grip_pos 0:3, gripper_state 3:5, grip_velp 5:8, gripper_vel 8:10.
+def grip_of(obs):
+    return obs["observation"][0:3]
+
+
+def obj_of(obs):
+    return obs["observation"][3:6]
+
+
+# --- policies: each is a callable (obs, t) -> action, with its own state ------------------------
+
+
+class RandomPolicy:
+    def __init__(self, seed):
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, obs, t):
+        return self.rng.uniform(-1.0, 1.0, size=4).astype(np.float32)
+
+
+class ReachPolicy:
+    """a = clip(10 * (goal - grip_pos)), gripper 0."""
+
+    def __call__(self, obs, t):
+        a = np.zeros(4)
+        a[:3] = toward(obs["desired_goal"], grip_of(obs))
+        return a
+
+
+class PushPolicy:
+    """Rise, go above a point behind the object (as seen from the goal), descend, push through it.
+
+    Once the object is within `stop` of the goal, lift off and hold. Blocked gripper (Push): a3 is
+    ignored by the env, we send 0.
+    """
+
+    def __init__(self, behind=0.055, push_gain=6.0, push_limit=0.6, through=0.06, stop=0.02):
+        self.phase = 0
+        self.stop = stop
+        self.behind = behind
+        self.push_gain = push_gain
+        self.push_limit = push_limit
+        self.through = through
+
+    def __call__(self, obs, t):
+        grip, obj, goal = grip_of(obs), obj_of(obs), obs["desired_goal"]
+        d = unit_xy(goal - obj)
+        behind = obj - d * self.behind
+        a = np.zeros(4)
+        if self.phase == 0:  # straight up, clear of the object
+            target = np.array([grip[0], grip[1], obj[2] + 0.06])
+            if abs(target[2] - grip[2]) < 0.01:
+                self.phase = 1
+        if self.phase == 1:  # above the point behind the object
+            target = behind + np.array([0.0, 0.0, 0.06])
+            if np.linalg.norm((target - grip)[:2]) < 0.01:
+                self.phase = 2
+        if self.phase == 2:  # descend to the object's height
+            target = np.array([behind[0], behind[1], obj[2]])
+            if abs(target[2] - grip[2]) < 0.01:
+                self.phase = 3
+        if self.phase == 3 and np.linalg.norm(obs["achieved_goal"] - goal) < self.stop:
+            self.phase = 4
+        if self.phase == 4:  # at the goal: lift off the object and stay there
+            a[2] = 0.5 if grip[2] < obj[2] + 0.08 else 0.0
+            return a
+        if self.phase == 3:  # push: aim through the object along the goal direction
+            target = behind + d * (self.behind + self.through)
+            target[2] = obj[2]
+            a[:3] = toward(target, grip, self.push_gain, self.push_limit)
+            return a
+        a[:3] = toward(target, grip)
+        return a
+
+
+class GraspPolicy:
+    """Open, go above the object, descend, close (a3 = -1), lift to the goal."""
+
+    def __init__(self):
+        self.phase = 0
+        self.closing = 0
+
+    def __call__(self, obs, t):
+        grip, obj, goal = grip_of(obs), obj_of(obs), obs["desired_goal"]
+        a = np.zeros(4)
+        if self.phase == 0:  # open, go above the object
+            target = obj + np.array([0.0, 0.0, 0.08])
+            a[:3] = toward(target, grip)
+            a[3] = 1.0
+            if np.linalg.norm(target - grip) < 0.01:
+                self.phase = 1
+            return a
+        if self.phase == 1:  # descend, still open
+            target = obj.copy()
+            a[:3] = toward(target, grip)
+            a[3] = 1.0
+            if np.linalg.norm(target - grip) < 0.006:
+                self.phase = 2
+            return a
+        if self.phase == 2:  # close in place
+            a[:3] = toward(obj, grip)
+            a[3] = -1.0
+            self.closing += 1
+            if self.closing >= 4:
+                self.phase = 3
+            return a
+        a[:3] = toward(goal, grip)  # lift to the goal, keep closing
+        a[3] = -1.0
+        return a
+
+
+class SlidePolicy:
+    """Line up behind the puck, strike it toward the goal for a few steps, then back off."""
+
+    def __init__(self, strike_steps, strike_speed):
+        self.phase = 0
+        self.strike_steps = strike_steps
+        self.strike_speed = strike_speed
+        self.struck = 0
+        self.d = None
+
+    def __call__(self, obs, t):
+        grip, obj, goal = grip_of(obs), obj_of(obs), obs["desired_goal"]
+        a = np.zeros(4)
+        if self.phase == 0:  # get to a point behind the puck at puck height
+            d = unit_xy(goal - obj)
+            target = obj - d * 0.07
+            target[2] = obj[2]
+            a[:3] = toward(target, grip)
+            if np.linalg.norm(target - grip) < 0.005:
+                self.phase = 1
+                self.d = d
+            return a
+        if self.phase == 1:  # strike
+            a[:3] = self.d * self.strike_speed
+            a[2] = toward(obj, grip)[2]
+            self.struck += 1
+            if self.struck >= self.strike_steps:
+                self.phase = 2
+            return a
+        a[:3] = -self.d * 0.5  # back off
+        a[2] = 0.5
+        return a
+
+
+# --- scenarios ----------------------------------------------------------------------------------
+# Each: (env_id, scenario, choose(u, sampled_xy, sampled_goal) -> (object_xy | None, goal), policy)
+
+
+def keep(u, xy, goal):
+    return xy, goal
+
+
+def reach_scripted(u, xy, goal):
+    return None, u.initial_gripper_xpos + np.array([0.12, -0.1, 0.1])
+
+
+def push_choose(u, xy, goal):
+    g0 = u.initial_gripper_xpos
+    obj = g0[:2] + np.array([0.05, -0.05])  # table0 spans x 1.05..1.55, y 0.40..1.10
+    return obj, np.array([obj[0] + 0.02, obj[1] + 0.15, u.height_offset])
+
+
+def push_off_table_choose(u, xy, goal):
+    g0 = u.initial_gripper_xpos
+    obj = g0[:2] + np.array([0.12, 0.02])  # table0 spans x 1.05..1.55, y 0.40..1.10
+    return obj, np.array([obj[0] + 0.25, obj[1], u.height_offset])
+
+
+def grasp_choose(u, xy, goal):
+    g0 = u.initial_gripper_xpos
+    obj = g0[:2] + np.array([0.06, -0.05])
+    return obj, np.array([obj[0] - 0.04, obj[1] + 0.06, u.height_offset + 0.15])
+
+
+def slide_choose(u, xy, goal):
+    g0 = u.initial_gripper_xpos
+    obj = g0[:2] + np.array([0.1, 0.0])
+    return obj, np.array([obj[0] + 0.4, obj[1] + 0.05, u.height_offset])
+
+
+SCENARIOS = [
+    ("FetchReach-v4", "random", keep, lambda s: RandomPolicy(s)),
+    ("FetchReach-v4", "scripted", reach_scripted, lambda s: ReachPolicy()),
+    ("FetchPush-v4", "random", keep, lambda s: RandomPolicy(s)),
+    ("FetchPush-v4", "push", push_choose, lambda s: PushPolicy()),
+    ("FetchPush-v4", "push_off_table", push_off_table_choose, lambda s: PushPolicy(push_limit=1.0, stop=0.0)),
+    ("FetchPushDense-v4", "random", keep, lambda s: RandomPolicy(s)),
+    ("FetchPickAndPlace-v4", "random", keep, lambda s: RandomPolicy(s)),
+    ("FetchPickAndPlace-v4", "grasp", grasp_choose, lambda s: GraspPolicy()),
+    ("FetchSlide-v4", "random", keep, lambda s: RandomPolicy(s)),
+    ("FetchSlide-v4", "slide", slide_choose, lambda s: SlidePolicy(strike_steps=3, strike_speed=1.0)),
+]
+
+
+# --- recording ----------------------------------------------------------------------------------
+
+
+def floats(x):
+    out = [float(v) for v in np.asarray(x, dtype=np.float64).ravel()]
+    assert all(math.isfinite(v) for v in out), out
+    return out
+
+
+def step_record(u, obs, reward, info, terminated, truncated):
+    return {
+        "observation": floats(obs["observation"]),
+        "achieved_goal": floats(obs["achieved_goal"]),
+        "desired_goal": floats(obs["desired_goal"]),
+        "reward": None if reward is None else float(reward),
+        "is_success": None if info is None else bool(info["is_success"]),
+        "terminated": None if terminated is None else bool(terminated),
+        "truncated": None if truncated is None else bool(truncated),
+        "qpos": floats(u.data.qpos),
+        "qvel": floats(u.data.qvel),
+    }
+
+
+def object_qpos_adr(u):
+    jid = mujoco.mj_name2id(u.model, mujoco.mjtObj.mjOBJ_JOINT, "object0:joint")
+    assert jid != -1
+    assert int(u.model.jnt_type[jid]) == int(mujoco.mjtJoint.mjJNT_FREE)
+    return int(u.model.jnt_qposadr[jid])
+
+
+def record(env_id, scenario, choose, make_policy):
+    seed = SEEDS[env_id]
+    env = gym.make(env_id)
+    reset_obs, _ = env.reset(seed=seed)
+    u = env.unwrapped
+
+    sampled_xy = None
+    adr = None
+    if u.has_object:
+        adr = object_qpos_adr(u)
+        sampled_xy = u.data.qpos[adr : adr + 2].copy()
+    object_xy, goal = choose(u, sampled_xy, u.goal.copy())
+    goal = np.array(goal, dtype=np.float64)
+    assert goal.shape == (3,)
+
+    # The override, identical for every scenario.
+    if u.has_object:
+        object_xy = np.array(object_xy, dtype=np.float64)
+        assert object_xy.shape == (2,)
+        u.data.qpos[adr : adr + 2] = object_xy
+    else:
+        assert object_xy is None
+    mujoco.mj_forward(u.model, u.data)
+    u.goal = np.array(goal)
+    obs = u._get_obs()
+
+    if choose is keep:  # sanity: re-applying the sampled values must not change anything
+        for k in obs:
+            assert np.array_equal(obs[k], reset_obs[k]), (env_id, k)
+
+    policy = make_policy(seed)
+    steps = [step_record(u, obs, None, None, None, None)]
+    actions = []
+    for t in range(N_STEPS):
+        a = f32_action(policy(obs, t))
+        actions.append([float(v) for v in a])
+        obs, reward, terminated, truncated, info = env.step(a)
+        steps.append(step_record(u, obs, reward, info, terminated, truncated))
+    env.close()
+
+    assert steps[-1]["truncated"] is True and not any(s["truncated"] for s in steps[1:-1])
+    fixture = {
+        "env_id": env_id,
+        "scenario": scenario,
+        "reset_seed": seed,
+        "object_xy": None if object_xy is None else floats(object_xy),
+        "goal": floats(goal),
+        "actions": actions,
+        "steps": steps,
+    }
+    return fixture
+
+
+def dump(fixture, path):
+    """Compact JSON, one action / one step per line (json writes floats with float.__repr__)."""
+    c = dict(separators=(",", ":"))
+    head = {k: v for k, v in fixture.items() if k not in ("actions", "steps")}
+    lines = ["{"]
+    for k, v in head.items():
+        lines.append(f"{json.dumps(k)}:{json.dumps(v, **c)},")
+    lines.append('"actions":[')
+    lines.append(",\n".join(json.dumps(a, **c) for a in fixture["actions"]))
+    lines.append("],")
+    lines.append('"steps":[')
+    lines.append(",\n".join(json.dumps(s, **c) for s in fixture["steps"]))
+    lines.append("]")
+    lines.append("}")
+    text = "\n".join(lines) + "\n"
+    assert json.loads(text) == fixture
+    with open(path, "w") as f:
+        f.write(text)
+    return len(text)
+
+
+def summary(fx):
+    steps = fx["steps"]
+    n_success = sum(1 for s in steps[1:] if s["is_success"])
+    first = next((i for i, s in enumerate(steps) if s["is_success"]), None)
+    extra = ""
+    if fx["object_xy"] is not None:
+        zs = [s["achieved_goal"][2] for s in steps]
+        extra = f" object z min {min(zs):.3f}"
+        fingers = [s["observation"][9] + s["observation"][10] for s in steps]
+        extra += f" finger width {min(fingers):.4f}..{max(fingers):.4f}"
+    d_end = np.linalg.norm(np.array(steps[-1]["achieved_goal"]) - np.array(fx["goal"]))
+    return f"success steps {n_success:2d}/50 (first at step {first}), final distance {d_end:.3f}{extra}"
+
+
+def main(argv):
+    only = set(argv[1:])
+    os.makedirs(OUT_DIR, exist_ok=True)
+    total = 0
+    print(f"mujoco {mujoco.__version__}, gymnasium {gym.__version__}, numpy {np.__version__}")
+    for env_id, scenario, choose, make_policy in SCENARIOS:
+        name = f"{env_id}__{scenario}"
+        if only and name not in only:
+            continue
+        fx = record(env_id, scenario, choose, make_policy)
+        path = os.path.join(OUT_DIR, name + ".json")
+        size = dump(fx, path)
+        total += size
+        print(f"{name}.json  {size / 1024:6.1f} KiB  {summary(fx)}")
+    print(f"total {total / 1024:.1f} KiB")
+
+
+if __name__ == "__main__":
+    main(sys.argv)
