@@ -151,6 +151,7 @@ class PushPolicy:
             target = np.array([behind[0], behind[1], obj[2]])
             if abs(target[2] - grip[2]) < 0.01:
                 self.phase = 3
+                self.push_z = obj[2]  # push at this height even if the object falls
         if self.phase == 3 and np.linalg.norm(obs["achieved_goal"] - goal) < self.stop:
             self.phase = 4
         if self.phase == 4:  # at the goal: lift off the object and stay there
@@ -158,7 +159,7 @@ class PushPolicy:
             return a
         if self.phase == 3:  # push: aim through the object along the goal direction
             target = behind + d * (self.behind + self.through)
-            target[2] = obj[2]
+            target[2] = self.push_z
             a[:3] = toward(target, grip, self.push_gain, self.push_limit)
             return a
         a[:3] = toward(target, grip)
@@ -202,21 +203,29 @@ class GraspPolicy:
 
 
 class SlidePolicy:
-    """Line up behind the puck, strike it toward the goal for a few steps, then back off."""
+    """Line up behind the puck, strike it toward the goal for a few steps, then back off.
 
-    def __init__(self, strike_steps, strike_speed):
+    The strike is `side` off the puck's centre line (perpendicular to the goal direction), so a
+    single finger hits it: hit dead centre, the puck wedges into the gap between the two closed
+    fingers and is dragged back with the gripper.
+    """
+
+    def __init__(self, strike_steps, strike_speed, side):
         self.phase = 0
+        self.side = side
         self.strike_steps = strike_steps
         self.strike_speed = strike_speed
         self.struck = 0
         self.d = None
+        self.retreat = None
 
     def __call__(self, obs, t):
         grip, obj, goal = grip_of(obs), obj_of(obs), obs["desired_goal"]
         a = np.zeros(4)
         if self.phase == 0:  # get to a point behind the puck at puck height
             d = unit_xy(goal - obj)
-            target = obj - d * 0.07
+            side = np.array([-d[1], d[0], 0.0]) * self.side
+            target = obj - d * 0.07 + side
             target[2] = obj[2]
             a[:3] = toward(target, grip)
             if np.linalg.norm(target - grip) < 0.005:
@@ -230,8 +239,9 @@ class SlidePolicy:
             if self.struck >= self.strike_steps:
                 self.phase = 2
             return a
-        a[:3] = -self.d * 0.5  # back off
-        a[2] = 0.5
+        if self.retreat is None:
+            self.retreat = grip - self.d * 0.15
+        a[:3] = toward(self.retreat, grip, 5.0, 0.5)  # back off and hold
         return a
 
 
@@ -268,7 +278,7 @@ def grasp_choose(u, xy, goal):
 def slide_choose(u, xy, goal):
     g0 = u.initial_gripper_xpos
     obj = g0[:2] + np.array([0.1, 0.0])
-    return obj, np.array([obj[0] + 0.4, obj[1] + 0.05, u.height_offset])
+    return obj, np.array([obj[0] + 0.4, obj[1], u.height_offset])
 
 
 SCENARIOS = [
@@ -281,7 +291,7 @@ SCENARIOS = [
     ("FetchPickAndPlace-v4", "random", keep, lambda s: RandomPolicy(s)),
     ("FetchPickAndPlace-v4", "grasp", grasp_choose, lambda s: GraspPolicy()),
     ("FetchSlide-v4", "random", keep, lambda s: RandomPolicy(s)),
-    ("FetchSlide-v4", "slide", slide_choose, lambda s: SlidePolicy(strike_steps=3, strike_speed=1.0)),
+    ("FetchSlide-v4", "slide", slide_choose, lambda s: SlidePolicy(strike_steps=3, strike_speed=0.8, side=0.015)),
 ]
 
 

@@ -1,1 +1,46 @@
-fn main() {}
+//! `dynagoal`: the command-line edge. Parses arguments, turns errors into messages, and calls
+//! the library crates; no learning or simulation logic lives here.
+
+mod commands;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "dynagoal", version, about = "Goal-conditioned RL with a dynamical-distance goal curriculum")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Inspect and cross-check environments.
+    Env {
+        #[command(subcommand)]
+        command: commands::env::EnvCommand,
+    },
+    /// Benchmarks (speed targets are shown here, never in tests).
+    Bench {
+        #[command(subcommand)]
+        command: commands::bench::BenchCommand,
+    },
+}
+
+fn main() -> ExitCode {
+    match try_main() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn try_main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Env { command } => commands::env::run(command),
+        Command::Bench { command } => commands::bench::run(command),
+    }
+}

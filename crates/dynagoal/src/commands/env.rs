@@ -1,0 +1,139 @@
+//! `dynagoal env rollout`: replay an action file through an env and print JSON lines.
+//!
+//! Output format (stable; documented in README.md): one JSON object per line. Line 1 is the
+//! state after reset, then one line per step, each with `observation`, `achieved_goal`,
+//! `desired_goal`, `reward`, `is_success`, `terminated`, `truncated` (the last four null on the
+//! reset line). Floats are printed with the shortest representation that round-trips.
+
+use anyhow::{Context, bail};
+use clap::{Args, Subcommand};
+use dynagoal_core::{GoalObservation, ResetOptions};
+use dynagoal_envs::AssetDir;
+use serde::Serialize;
+use std::io::{BufRead, BufWriter, Write};
+
+#[derive(Subcommand)]
+pub enum EnvCommand {
+    /// Reset an env and apply actions from a file, printing one JSON line per state.
+    Rollout(RolloutArgs),
+    /// List the environment ids.
+    List,
+}
+
+#[derive(Args)]
+pub struct RolloutArgs {
+    /// Gymnasium id, e.g. FetchPush-v4.
+    #[arg(long)]
+    env: String,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Object start position X,Y (tasks with an object), replacing the sampled one.
+    #[arg(long, value_name = "X,Y")]
+    object_xy: Option<String>,
+    /// Goal X,Y,Z, replacing the sampled one.
+    #[arg(long, value_name = "X,Y,Z")]
+    goal: Option<String>,
+    /// File with one action a line (space- or comma-separated); `-` reads stdin.
+    #[arg(long, value_name = "FILE|-")]
+    actions: String,
+}
+
+#[derive(Serialize)]
+struct Line<'a> {
+    observation: &'a [f64],
+    achieved_goal: &'a [f64],
+    desired_goal: &'a [f64],
+    reward: Option<f64>,
+    is_success: Option<bool>,
+    terminated: Option<bool>,
+    truncated: Option<bool>,
+}
+
+pub fn run(command: EnvCommand) -> anyhow::Result<()> {
+    match command {
+        EnvCommand::Rollout(args) => rollout(args),
+        EnvCommand::List => {
+            for id in dynagoal_envs::valid_ids() {
+                println!("{id}");
+            }
+            Ok(())
+        }
+    }
+}
+
+/// Parses "1.0,2.0" or "1.0 2.0" into exactly `expected` numbers.
+pub fn parse_numbers<T: std::str::FromStr>(text: &str, expected: Option<usize>, what: &str) -> anyhow::Result<Vec<T>> {
+    let values = text
+        .split(|c: char| c == ',' || c.is_whitespace())
+        .filter(|part| !part.is_empty())
+        .map(|part| part.parse::<T>().map_err(|_| anyhow::anyhow!("{what}: {part:?} is not a number")))
+        .collect::<anyhow::Result<Vec<T>>>()?;
+    if let Some(expected) = expected
+        && values.len() != expected
+    {
+        bail!("{what}: expected {expected} numbers, got {} in {text:?}", values.len());
+    }
+    Ok(values)
+}
+
+fn read_actions(source: &str, action_dim: usize) -> anyhow::Result<Vec<Vec<f32>>> {
+    let reader: Box<dyn BufRead> = if source == "-" {
+        Box::new(std::io::stdin().lock())
+    } else {
+        let file = std::fs::File::open(source).with_context(|| format!("cannot open action file {source}"))?;
+        Box::new(std::io::BufReader::new(file))
+    };
+    let mut actions = Vec::new();
+    for (number, line) in reader.lines().enumerate() {
+        let line = line.with_context(|| format!("cannot read {source}"))?;
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        actions.push(parse_numbers(line, Some(action_dim), &format!("{source} line {}", number + 1))?);
+    }
+    Ok(actions)
+}
+
+fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
+    let mut env = dynagoal_envs::make(&args.env, &AssetDir::locate())?;
+    let spec = env.spec().clone();
+    let options = ResetOptions {
+        seed: Some(args.seed),
+        goal: args.goal.as_deref().map(|g| parse_numbers(g, Some(spec.goal_dim), "--goal")).transpose()?,
+        initial_xy: args
+            .object_xy
+            .as_deref()
+            .map(|xy| parse_numbers::<f64>(xy, Some(2), "--object-xy").map(|v| [v[0], v[1]]))
+            .transpose()?,
+    };
+    let actions = read_actions(&args.actions, spec.action_dim)?;
+    let mut observation = GoalObservation::for_spec(&spec);
+    env.reset(&options, &mut observation)?;
+    let stdout = std::io::stdout();
+    let mut out = BufWriter::new(stdout.lock());
+    let write_line = |out: &mut BufWriter<_>, observation: &GoalObservation, outcome: Option<dynagoal_core::StepOutcome>| -> anyhow::Result<()> {
+        let line = Line {
+            observation: &observation.observation,
+            achieved_goal: &observation.achieved_goal,
+            desired_goal: &observation.desired_goal,
+            reward: outcome.map(|o| o.reward),
+            is_success: outcome.map(|o| o.is_success),
+            terminated: outcome.map(|o| o.terminated),
+            truncated: outcome.map(|o| o.truncated),
+        };
+        serde_json::to_writer(&mut *out, &line)?;
+        writeln!(out)?;
+        Ok(())
+    };
+    write_line(&mut out, &observation, None)?;
+    for (index, action) in actions.iter().enumerate() {
+        let outcome = env.step(action, &mut observation).with_context(|| format!("action {}", index + 1))?;
+        if let Some(warning) = outcome.warning {
+            eprintln!("warning: step {}: MuJoCo reported {warning:?}", index + 1);
+        }
+        write_line(&mut out, &observation, Some(outcome))?;
+    }
+    out.flush()?;
+    Ok(())
+}
