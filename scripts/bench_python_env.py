@@ -1,0 +1,82 @@
+#!/usr/bin/env python3
+"""Steps/s of the real Python Gymnasium-Robotics env, as the baseline for the Rust port.
+
+    "$(scripts/reference_venv.sh)" scripts/bench_python_env.py [ENV_ID=FetchPush-v4] [N=2000]
+
+gym.make(ENV_ID); reset(seed=0); 100 warm-up steps; then 3 timed runs of N env.step calls each
+(through the usual TimeLimit/OrderEnforcing/PassiveEnvChecker wrappers), with random float32
+actions in [-1, 1] from np.random.default_rng(0), resetting whenever an episode is truncated or
+terminated (resets are inside the timed region). Prints one line of JSON to stdout:
+    {"env_id": ..., "steps_per_s_median": ..., "runs": [...]}
+"""
+
+import json
+import statistics
+import sys
+import time
+import types
+
+import mujoco
+import numpy as np
+
+import gymnasium as gym
+import gymnasium_robotics
+from gymnasium_robotics.utils import mujoco_utils
+
+# Enum workaround (same as scripts/record_golden.py): with mujoco 3.17.0 + numpy 2.x the
+# `joint_type in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)` assert in
+# mujoco_utils fails for np.int32 joint types, so gym.make dies. mujoco_utils' `mujoco` is replaced
+# by a shim whose mjtJoint has plain ints; everything else is forwarded to the real module.
+_JOINT_TYPES = dict(mjJNT_FREE=0, mjJNT_BALL=1, mjJNT_SLIDE=2, mjJNT_HINGE=3)
+for _name, _value in _JOINT_TYPES.items():
+    assert int(getattr(mujoco.mjtJoint, _name)) == _value, _name
+
+
+class _MujocoShim(types.ModuleType):
+    def __getattr__(self, name):
+        return getattr(mujoco, name)
+
+
+_shim = _MujocoShim("mujoco_enum_shim")
+_shim.mjtJoint = types.SimpleNamespace(**_JOINT_TYPES)
+mujoco_utils.mujoco = _shim
+gym.register_envs(gymnasium_robotics)
+
+WARMUP = 100
+REPEATS = 3
+
+
+def run_steps(env, rng, n):
+    for _ in range(n):
+        action = rng.uniform(-1.0, 1.0, size=4).astype(np.float32)
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+
+
+def main(argv):
+    env_id = argv[1] if len(argv) > 1 else "FetchPush-v4"
+    n = int(argv[2]) if len(argv) > 2 else 2000
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    run_steps(env, rng, WARMUP)
+    runs = []
+    for _ in range(REPEATS):
+        t0 = time.perf_counter()
+        run_steps(env, rng, n)
+        runs.append(n / (time.perf_counter() - t0))
+    env.close()
+    print(
+        json.dumps(
+            {
+                "env_id": env_id,
+                "steps_per_s_median": statistics.median(runs),
+                "runs": runs,
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    main(sys.argv)
