@@ -53,6 +53,6 @@ if [ ! -x "$venv/bin/python" ]; then
 fi
 echo "reference_venv: installing ${pins[*]}" >&2
 "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "${pins[@]}" >&2
-"$venv/bin/python" -c "import mujoco, gymnasium_robotics; assert mujoco.__version__ == '3.17.0', mujoco.__version__" >&2
+"$venv/bin/python" -W ignore -c "import mujoco, gymnasium_robotics; assert mujoco.__version__ == '3.17.0', mujoco.__version__" >&2
 printf '%s\n' "$want" >"$stamp"
 echo "$venv/bin/python"

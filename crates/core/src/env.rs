@@ -112,6 +112,10 @@ pub trait GoalEnv: Send {
         observation: &mut GoalObservation,
     ) -> Result<(), EnvError>;
 
+    /// Replaces the current episode's desired goal (a curriculum choosing a goal from the
+    /// episode's first state) and rewrites `observation` to show it. State is otherwise untouched.
+    fn set_goal(&mut self, goal: &[f64], observation: &mut GoalObservation) -> Result<(), EnvError>;
+
     /// Applies `action`, advances one step and writes the next observation into `observation`.
     fn step(
         &mut self,

@@ -473,6 +473,16 @@ impl GoalEnv for FetchEnv {
         Ok(())
     }
 
+    fn set_goal(&mut self, goal: &[f64], out: &mut GoalObservation) -> Result<(), EnvError> {
+        validate_goal(&self.spec, goal)?;
+        if !self.is_reset {
+            return Err(EnvError::NotReset(self.spec.id.clone()));
+        }
+        self.goal = [goal[0], goal[1], goal[2]];
+        out.desired_goal.copy_from_slice(&self.goal);
+        Ok(())
+    }
+
     fn step(&mut self, action: &[f32], out: &mut GoalObservation) -> Result<StepOutcome, EnvError> {
         validate_action(&self.spec, action)?;
         if !self.is_reset {

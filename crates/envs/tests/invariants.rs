@@ -137,6 +137,14 @@ fn explicit_goal_and_object_replace_the_sampled_ones() {
     env.reset(&options, &mut observation).unwrap();
     assert_eq!(observation.desired_goal, vec![1.3, 0.8, 0.5]);
     assert_eq!(&observation.observation[3..5], &[1.2, 0.7]);
+    let qpos = env.qpos().to_vec();
+    env.set_goal(&[1.35, 0.75, 0.43], &mut observation).unwrap();
+    assert_eq!(observation.desired_goal, vec![1.35, 0.75, 0.43]);
+    assert_eq!(env.qpos(), &qpos[..], "set_goal must not touch the state");
+    let outcome = env.step(&[0.0; 4], &mut observation).unwrap();
+    assert_eq!(observation.desired_goal, vec![1.35, 0.75, 0.43]);
+    assert_eq!(outcome.reward, env.spec().reward.reward(&observation.achieved_goal, &[1.35, 0.75, 0.43]));
+    assert!(env.set_goal(&[1.0, 2.0], &mut observation).is_err());
     assert!(matches!(
         make_fetch("FetchReach-v4", &AssetDir::locate()).unwrap().reset(&options, &mut observation),
         Err(EnvError::NoInitialPosition { .. })
