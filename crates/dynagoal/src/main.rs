@@ -2,6 +2,7 @@
 //! the library crates; no learning or simulation logic lives here.
 
 mod commands;
+mod config_file;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -15,6 +16,10 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Train DDPG + HER; writes a run directory (config.toml, metrics.csv, policy.safetensors).
+    Train(commands::train::TrainArgs),
+    /// Success rate of a run directory's saved policy on the env's own goals.
+    Eval(commands::train::EvalArgs),
     /// Inspect and cross-check environments.
     Env {
         #[command(subcommand)]
@@ -40,6 +45,8 @@ fn main() -> ExitCode {
 fn try_main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
+        Command::Train(args) => commands::train::run_train(args),
+        Command::Eval(args) => commands::train::run_eval(args),
         Command::Env { command } => commands::env::run(command),
         Command::Bench { command } => commands::bench::run(command),
     }

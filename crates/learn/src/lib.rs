@@ -1,9 +1,15 @@
-//! Learning: the neural-network core, DDPG, observation normalisers and the HER replay buffer.
+//! Learning: the neural-network core, DDPG, observation normalisers, the HER replay buffer, the
+//! goal-proposer seam and the training loop ([`train::train`]).
 //!
 //! Boundary: this crate sees environments only through `dynagoal_core` (specs, the pure goal
 //! reward, the `GoalEnv` trait). It never links MuJoCo.
 
+pub mod config;
+pub mod curriculum;
 pub mod ddpg;
+pub mod metrics;
 pub mod nn;
 pub mod normalizer;
+pub mod policy;
 pub mod replay;
+pub mod train;

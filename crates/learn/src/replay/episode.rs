@@ -86,7 +86,11 @@ impl Episode {
 
     /// [`begin`](Self::begin) from an environment's goal-dict observation.
     pub fn begin_from(&mut self, first: &GoalObservation) -> Result<(), ReplayError> {
-        self.begin(&first.observation, &first.achieved_goal, &first.desired_goal)
+        self.begin(
+            &first.observation,
+            &first.achieved_goal,
+            &first.desired_goal,
+        )
     }
 
     /// Records one step: `action` was taken from the newest observation, and the environment
@@ -111,10 +115,19 @@ impl Episode {
         }
         let dims = self.dims;
         check_row(EpisodeField::Action, action, dims.action_dim)?;
-        check_row(EpisodeField::Observation, next_observation, dims.observation_dim)?;
-        check_row(EpisodeField::AchievedGoal, next_achieved_goal, dims.goal_dim)?;
+        check_row(
+            EpisodeField::Observation,
+            next_observation,
+            dims.observation_dim,
+        )?;
+        check_row(
+            EpisodeField::AchievedGoal,
+            next_achieved_goal,
+            dims.goal_dim,
+        )?;
         check_row(EpisodeField::DesiredGoal, next_desired_goal, dims.goal_dim)?;
-        self.desired_goals.extend_from_slice(&self.next_desired_goal);
+        self.desired_goals
+            .extend_from_slice(&self.next_desired_goal);
         self.actions.extend_from_slice(action);
         extend_f32(&mut self.observations, next_observation);
         extend_f32(&mut self.achieved_goals, next_achieved_goal);
@@ -132,7 +145,13 @@ impl Episode {
         next: &GoalObservation,
         terminated: bool,
     ) -> Result<(), ReplayError> {
-        self.push_step(action, &next.observation, &next.achieved_goal, &next.desired_goal, terminated)
+        self.push_step(
+            action,
+            &next.observation,
+            &next.achieved_goal,
+            &next.desired_goal,
+            terminated,
+        )
     }
 
     pub fn dims(&self) -> EpisodeDims {
@@ -172,7 +191,7 @@ impl Episode {
 
 /// A borrowed, read-only episode: `len` steps, `len + 1` observations and achieved goals.
 ///
-/// Only this module builds views, so the slice lengths always match `len` and `dims`. A view of
+/// Only the replay module builds views, so the slice lengths always match `len` and `dims`. A view of
 /// an [`Episode`] that was never begun has no observations; the sources reject those before
 /// sampling.
 #[derive(Clone, Copy, Debug)]
@@ -189,6 +208,7 @@ pub struct EpisodeView<'a> {
 impl<'a> EpisodeView<'a> {
     /// Slices a storage slot; the caller guarantees `len` rows (`len + 1` for the per-state
     /// arrays) exist from the given offsets.
+    #[inline]
     pub(super) fn from_storage(
         dims: EpisodeDims,
         len: usize,
@@ -209,11 +229,13 @@ impl<'a> EpisodeView<'a> {
         }
     }
 
+    #[inline]
     pub fn dims(&self) -> EpisodeDims {
         self.dims
     }
 
     /// Number of steps (transitions).
+    #[inline]
     pub fn len(&self) -> usize {
         self.len
     }
@@ -223,6 +245,7 @@ impl<'a> EpisodeView<'a> {
     }
 
     /// Whether the last step was a true terminal (not a time limit).
+    #[inline]
     pub fn terminated(&self) -> bool {
         self.terminated
     }
@@ -283,13 +306,21 @@ fn check_row<T: Copy + Into<f64>>(
     expected: usize,
 ) -> Result<(), ReplayError> {
     if values.len() != expected {
-        return Err(ReplayError::Length { field, expected, got: values.len() });
+        return Err(ReplayError::Length {
+            field,
+            expected,
+            got: values.len(),
+        });
     }
     // Checked after the narrowing to f32: an f64 above f32::MAX would be stored as infinity.
     for (index, &value) in values.iter().enumerate() {
         let value: f64 = value.into();
         if !(value as f32).is_finite() {
-            return Err(ReplayError::NonFinite { field, index, value });
+            return Err(ReplayError::NonFinite {
+                field,
+                index,
+                value,
+            });
         }
     }
     Ok(())

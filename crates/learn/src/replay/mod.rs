@@ -39,6 +39,8 @@
 mod buffer;
 mod episode;
 mod sample;
+#[cfg(test)]
+mod tests;
 
 pub use buffer::{DEFAULT_CAPACITY_TRANSITIONS, EpisodeWindow, ReplayBuffer, ReplayBufferState};
 pub use episode::{Episode, EpisodeView};
@@ -118,9 +120,17 @@ impl std::fmt::Display for EpisodeField {
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ReplayError {
     #[error("{field} has {got} values, but this episode layout expects {expected}")]
-    Length { field: EpisodeField, expected: usize, got: usize },
+    Length {
+        field: EpisodeField,
+        expected: usize,
+        got: usize,
+    },
     #[error("{field} value {index} is {value}, which is not a finite f32")]
-    NonFinite { field: EpisodeField, index: usize, value: f64 },
+    NonFinite {
+        field: EpisodeField,
+        index: usize,
+        value: f64,
+    },
     #[error("the episode has no first observation; call `begin` before `push_step`")]
     NotBegun,
     #[error("the episode already terminated; call `begin` to start the next one")]
@@ -128,9 +138,15 @@ pub enum ReplayError {
     #[error("the episode has no steps; only episodes with at least one transition are stored")]
     EmptyEpisode,
     #[error("the episode has {len} steps, more than max_episode_steps = {max_episode_steps}")]
-    EpisodeTooLong { len: usize, max_episode_steps: usize },
+    EpisodeTooLong {
+        len: usize,
+        max_episode_steps: usize,
+    },
     #[error("episode dims {got:?} differ from {expected:?}")]
-    DimsMismatch { expected: EpisodeDims, got: EpisodeDims },
+    DimsMismatch {
+        expected: EpisodeDims,
+        got: EpisodeDims,
+    },
     #[error("observation_dim, goal_dim and action_dim must be at least 1, got {0:?}")]
     ZeroDim(EpisodeDims),
     #[error("max_episode_steps must be at least 1")]
@@ -139,7 +155,10 @@ pub enum ReplayError {
         "a capacity of {capacity_transitions} transitions holds no episode of \
          {max_episode_steps} steps"
     )]
-    CapacityTooSmall { capacity_transitions: usize, max_episode_steps: usize },
+    CapacityTooSmall {
+        capacity_transitions: usize,
+        max_episode_steps: usize,
+    },
     #[error("there are no episodes to sample from")]
     NoEpisodes,
     #[error("replay buffer state is inconsistent: {0}")]

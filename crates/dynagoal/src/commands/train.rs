@@ -1,0 +1,185 @@
+//! `dynagoal train` and `dynagoal eval`: config resolution, run directory, progress display.
+
+use crate::config_file;
+use anyhow::{Context, bail};
+use clap::Args;
+use dynagoal_envs::AssetDir;
+use dynagoal_learn::config::{GoalSource, ResolvedConfig};
+use dynagoal_learn::curriculum::{EnvGoals, GoalProposer};
+use dynagoal_learn::metrics::{CsvSink, EpochMetrics, MetricSink};
+use dynagoal_learn::policy::{Policy, write_atomically};
+use dynagoal_learn::train::{POLICY_FILE, evaluate, train};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+
+pub const CONFIG_FILE: &str = "config.toml";
+pub const METRICS_FILE: &str = "metrics.csv";
+
+#[derive(Args)]
+pub struct TrainArgs {
+    /// Gymnasium id, e.g. FetchPush-v4.
+    #[arg(long)]
+    env: String,
+    /// Where training goals come from.
+    #[arg(long, value_enum, default_value = "env")]
+    goals: GoalsArg,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// TOML config; default: the task's preset from configs/.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Shorthand for --set schedule.epochs=N.
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// Override any config value by dotted path, e.g. --set agent.batch_size=512.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
+    /// Default: runs/<env>__<goals>__seed<S>__<UTC time>/.
+    #[arg(long)]
+    run_dir: Option<PathBuf>,
+    /// Print only errors.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum GoalsArg {
+    Env,
+}
+
+impl From<GoalsArg> for GoalSource {
+    fn from(value: GoalsArg) -> Self {
+        match value {
+            GoalsArg::Env => GoalSource::Env,
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct EvalArgs {
+    /// A run directory written by `dynagoal train`.
+    run_dir: PathBuf,
+    #[arg(long, default_value_t = 100)]
+    episodes: usize,
+    /// Seed of the evaluation episodes' goals.
+    #[arg(long, default_value_t = 12345)]
+    seed: u64,
+}
+
+/// `YYYYMMDD-HHMMSS` in UTC, for default run-directory names.
+fn utc_timestamp() -> String {
+    let seconds = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let (days, rest) = (seconds / 86_400, seconds % 86_400);
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let day_of_era = z - era * 146_097;
+    let year_of_era = (day_of_era - day_of_era / 1460 + day_of_era / 36_524 - day_of_era / 146_096) / 365;
+    let day_of_year = day_of_era - (365 * year_of_era + year_of_era / 4 - year_of_era / 100);
+    let month_index = (5 * day_of_year + 2) / 153;
+    let day = day_of_year - (153 * month_index + 2) / 5 + 1;
+    let month = if month_index < 10 { month_index + 3 } else { month_index - 9 };
+    let year = year_of_era + era * 400 + i64::from(month <= 2);
+    format!("{year:04}{month:02}{day:02}-{:02}{:02}{:02}", rest / 3600, rest % 3600 / 60, rest % 60)
+}
+
+/// Creates the run directory, refusing to overwrite an earlier run's results.
+fn prepare_run_dir(path: &Path) -> anyhow::Result<()> {
+    if path.join(METRICS_FILE).exists() || path.join(CONFIG_FILE).exists() {
+        bail!("{} already holds a run; pass another --run-dir", path.display());
+    }
+    std::fs::create_dir_all(path).with_context(|| format!("cannot create run directory {}", path.display()))?;
+    Ok(())
+}
+
+/// The progress bar: one tick per cycle, the last epoch's test success in the message.
+struct ProgressSink {
+    bar: ProgressBar,
+    cycles_per_epoch: usize,
+}
+
+impl MetricSink for ProgressSink {
+    fn epoch(&mut self, metrics: &EpochMetrics) -> std::io::Result<()> {
+        self.bar.set_message(format!(
+            "test {:.3} train {:.3} | {:.0} steps/s",
+            metrics.test_success, metrics.train_success, metrics.env_steps_per_s
+        ));
+        self.bar.println(format!(
+            "epoch {:>3}  env_steps {:>8}  test_success {:.3}  train_success {:.3}  critic_loss {:.4}  mean_q {:.2}",
+            metrics.epoch, metrics.env_steps, metrics.test_success, metrics.train_success, metrics.critic_loss, metrics.mean_q
+        ));
+        Ok(())
+    }
+
+    fn cycle(&mut self, epoch: usize, cycle: usize) {
+        self.bar.set_position((epoch * self.cycles_per_epoch + cycle + 1) as u64);
+        self.bar.set_prefix(format!("epoch {}", epoch));
+    }
+}
+
+pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
+    let assets = AssetDir::locate();
+    let goals = GoalSource::from(args.goals);
+    let mut overrides = args.overrides.clone();
+    if let Some(epochs) = args.epochs {
+        overrides.push(format!("schedule.epochs={epochs}"));
+    }
+    let config = config_file::load(&args.env, args.config.as_deref(), &overrides)?;
+    let probe = dynagoal_envs::make(&args.env, &assets)?;
+    let resolved = config.resolve(probe.spec(), goals, args.seed).context("invalid config")?;
+    let threads = resolved.config.schedule.rollout_threads.min(resolved.config.schedule.episodes_per_cycle);
+    let mut envs = vec![probe];
+    for _ in 1..threads {
+        envs.push(dynagoal_envs::make(&args.env, &assets)?);
+    }
+
+    let run_dir = args.run_dir.unwrap_or_else(|| {
+        PathBuf::from("runs").join(format!("{}__{}__seed{}__{}", args.env, goals.name(), args.seed, utc_timestamp()))
+    });
+    prepare_run_dir(&run_dir)?;
+    let resolved_text = toml::to_string_pretty(&resolved).context("cannot serialise the resolved config")?;
+    write_atomically(&run_dir.join(CONFIG_FILE), resolved_text.as_bytes())
+        .with_context(|| format!("run directory {} is not writable", run_dir.display()))?;
+
+    let mut proposer: Box<dyn GoalProposer> = match goals {
+        GoalSource::Env => Box::new(EnvGoals),
+    };
+    let schedule = &resolved.config.schedule;
+    let mut sinks: Vec<Box<dyn MetricSink>> = vec![Box::new(CsvSink::create(&run_dir.join(METRICS_FILE))?)];
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        let bar = ProgressBar::new((schedule.epochs * schedule.cycles_per_epoch) as u64);
+        bar.set_style(
+            ProgressStyle::with_template("{prefix} [{bar:30}] {percent:>3}% {msg} | ETA {eta}")
+                .expect("static template")
+                .progress_chars("=> "),
+        );
+        bar.println(format!("training {} ({} goals, seed {}) -> {}", resolved.env_id, goals.name(), args.seed, run_dir.display()));
+        bar
+    };
+    sinks.push(Box::new(ProgressSink { bar: bar.clone(), cycles_per_epoch: schedule.cycles_per_epoch }));
+    let summary = train(&resolved, envs, proposer.as_mut(), &mut sinks, &run_dir)?;
+    bar.finish_and_clear();
+    if !args.quiet {
+        println!(
+            "done: {} epochs, {} env steps in {:.0} s, final test success {:.3}; run directory {}",
+            summary.epochs, summary.env_steps, summary.wall_time_s, summary.final_test_success, run_dir.display()
+        );
+    }
+    Ok(())
+}
+
+pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
+    let config_path = args.run_dir.join(CONFIG_FILE);
+    let text = std::fs::read_to_string(&config_path)
+        .with_context(|| format!("{} is not a run directory (no {CONFIG_FILE})", args.run_dir.display()))?;
+    let resolved: ResolvedConfig = toml::from_str(&text).with_context(|| format!("{} is not a valid resolved config", config_path.display()))?;
+    let policy = Policy::load(&args.run_dir.join(POLICY_FILE), &resolved.env_id)?;
+    let mut env = dynagoal_envs::make(&resolved.env_id, &AssetDir::locate())?;
+    let success = evaluate(&policy, env.as_mut(), args.episodes, args.seed)?;
+    println!("{}: success rate {success:.3} over {} episodes (env goals, deterministic policy)", resolved.env_id, args.episodes);
+    Ok(())
+}

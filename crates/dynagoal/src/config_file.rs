@@ -1,0 +1,122 @@
+//! Config files and `--set` overrides, turned into a `TrainConfig` before it is validated.
+//!
+//! Order: the task's preset (`configs/<task>.toml`, compiled in) or `--config FILE`, then each
+//! `--set dotted.key=value` in order. Unknown keys are rejected by serde's
+//! `deny_unknown_fields`, whose message names the key and the valid ones.
+
+use anyhow::{Context, bail};
+use dynagoal_learn::config::TrainConfig;
+use std::path::Path;
+
+/// Per-task presets, one file per task in `configs/`.
+const PRESETS: &[(&str, &str)] = &[
+    ("fetch_reach", include_str!("../../../configs/fetch_reach.toml")),
+    ("fetch_push", include_str!("../../../configs/fetch_push.toml")),
+    ("fetch_pick_and_place", include_str!("../../../configs/fetch_pick_and_place.toml")),
+    ("fetch_slide", include_str!("../../../configs/fetch_slide.toml")),
+    ("point_reach", include_str!("../../../configs/point_reach.toml")),
+];
+
+/// `FetchPickAndPlaceDense-v4` -> `fetch_pick_and_place`.
+pub fn preset_name(env_id: &str) -> String {
+    let stem = env_id.split('-').next().unwrap_or(env_id);
+    let stem = stem.strip_suffix("Dense").unwrap_or(stem);
+    let mut name = String::new();
+    for (i, c) in stem.chars().enumerate() {
+        if c.is_ascii_uppercase() {
+            if i > 0 {
+                name.push('_');
+            }
+            name.push(c.to_ascii_lowercase());
+        } else {
+            name.push(c);
+        }
+    }
+    name
+}
+
+fn preset_text(env_id: &str) -> Option<&'static str> {
+    let name = preset_name(env_id);
+    PRESETS.iter().find(|(preset, _)| *preset == name).map(|(_, text)| *text)
+}
+
+/// Reads the config for `env_id`, applies overrides and deserialises it (not yet validated).
+pub fn load(env_id: &str, file: Option<&Path>, overrides: &[String]) -> anyhow::Result<TrainConfig> {
+    let (text, origin) = match file {
+        Some(path) => (
+            std::fs::read_to_string(path).with_context(|| format!("cannot read config {}", path.display()))?,
+            path.display().to_string(),
+        ),
+        None => match preset_text(env_id) {
+            Some(text) => (text.to_string(), format!("configs/{}.toml", preset_name(env_id))),
+            None => (String::new(), "the built-in defaults".to_string()),
+        },
+    };
+    let mut table: toml::Table = toml::from_str(&text).with_context(|| format!("{origin} is not valid TOML"))?;
+    for assignment in overrides {
+        apply_override(&mut table, assignment)?;
+    }
+    let config: TrainConfig = toml::Value::Table(table)
+        .try_into()
+        .with_context(|| format!("invalid config (from {origin} and --set)"))?;
+    Ok(config)
+}
+
+/// Applies `a.b.c=value` to a TOML table. The value is parsed as TOML (numbers, booleans,
+/// arrays, inline tables) and taken as a string when it does not parse.
+pub fn apply_override(table: &mut toml::Table, assignment: &str) -> anyhow::Result<()> {
+    let Some((key, raw)) = assignment.split_once('=') else {
+        bail!("--set {assignment:?}: expected key=value, e.g. --set agent.batch_size=512");
+    };
+    let path: Vec<&str> = key.trim().split('.').collect();
+    if path.iter().any(|part| part.is_empty()) {
+        bail!("--set {assignment:?}: empty key segment");
+    }
+    let value = toml::from_str::<toml::Table>(&format!("value = {raw}"))
+        .ok()
+        .and_then(|mut parsed| parsed.remove("value"))
+        .unwrap_or_else(|| toml::Value::String(raw.trim().to_string()));
+    let (last, parents) = path.split_last().expect("non-empty path");
+    let mut current = table;
+    for (depth, part) in parents.iter().enumerate() {
+        let entry = current.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        current = match entry {
+            toml::Value::Table(inner) => inner,
+            _ => bail!("--set {assignment:?}: {} is a value, not a section", path[..=depth].join(".")),
+        };
+    }
+    current.insert(last.to_string(), value);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn preset_names_follow_the_env_id() {
+        assert_eq!(preset_name("FetchPickAndPlaceDense-v4"), "fetch_pick_and_place");
+        assert_eq!(preset_name("FetchReach-v4"), "fetch_reach");
+        assert_eq!(preset_name("PointReach-v0"), "point_reach");
+    }
+
+    #[test]
+    fn every_preset_parses() {
+        for (name, text) in PRESETS {
+            let table: toml::Table = toml::from_str(text).unwrap();
+            let _: TrainConfig = toml::Value::Table(table).try_into().unwrap_or_else(|e| panic!("{name}: {e}"));
+        }
+    }
+
+    #[test]
+    fn overrides_set_nested_values_and_unknown_keys_are_named() {
+        let config = load("FetchPush-v4", None, &["agent.batch_size=512".into(), "ddpg.hidden=[64, 64]".into()]).unwrap();
+        assert_eq!(config.agent.batch_size, 512);
+        assert_eq!(config.ddpg.hidden, vec![64, 64]);
+        let error = format!("{:#}", load("FetchPush-v4", None, &["agent.batch_sise=512".into()]).unwrap_err());
+        assert!(error.contains("batch_sise") && error.contains("batch_size"), "{error}");
+        let error = format!("{:#}", load("FetchPush-v4", None, &["agent.batch_size=many".into()]).unwrap_err());
+        assert!(error.contains("batch_size"), "{error}");
+        assert!(load("FetchPush-v4", None, &["agent".into()]).is_err());
+    }
+}

@@ -1,0 +1,212 @@
+//! The training configuration: one typed tree, one `Default` (the OpenAI-baselines HER recipe
+//! with one worker), `deny_unknown_fields` everywhere, validated once into a [`ResolvedConfig`]
+//! that is saved in every run directory.
+
+use crate::ddpg::DdpgConfig;
+use crate::replay::Relabel;
+use dynagoal_core::EnvSpec;
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Networks and optimisers.
+    pub ddpg: DdpgConfig,
+    pub agent: AgentConfig,
+    pub replay: ReplayConfig,
+    pub schedule: ScheduleConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            ddpg: DdpgConfig::default(),
+            agent: AgentConfig::default(),
+            replay: ReplayConfig::default(),
+            schedule: ScheduleConfig::default(),
+        }
+    }
+}
+
+/// How the TD discount is chosen.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Discount {
+    /// `1 - 1/T` for episodes of T steps (baselines' `gamma = 1 - 1/T`: 0.98 for Fetch).
+    FromHorizon,
+    Fixed(f64),
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AgentConfig {
+    /// Transitions per gradient step.
+    pub batch_size: usize,
+    /// Gradient steps per cycle (baselines' `n_batches`).
+    pub updates_per_cycle: usize,
+    pub discount: Discount,
+    /// Clip TD targets to the returns the env's reward range allows (baselines' `clip_return`).
+    pub clip_target: bool,
+    /// Std of the Gaussian exploration noise, in units of the action bound (`noise_eps`).
+    pub gaussian_noise: f32,
+    /// Probability of replacing an action by a uniform random one (`random_eps`).
+    pub random_action_probability: f64,
+}
+
+impl Default for AgentConfig {
+    fn default() -> Self {
+        Self {
+            batch_size: 256,
+            updates_per_cycle: 40,
+            discount: Discount::FromHorizon,
+            clip_target: true,
+            gaussian_noise: 0.2,
+            random_action_probability: 0.3,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReplayConfig {
+    pub capacity_transitions: usize,
+    pub relabel: Relabel,
+}
+
+impl Default for ReplayConfig {
+    fn default() -> Self {
+        Self { capacity_transitions: 1_000_000, relabel: Relabel::Future { k: 4 } }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScheduleConfig {
+    pub epochs: usize,
+    /// Cycles per epoch (baselines' `n_cycles`: 50, or 10 for FetchReach).
+    pub cycles_per_epoch: usize,
+    /// Training episodes collected per cycle (baselines: 2 per MPI worker).
+    pub episodes_per_cycle: usize,
+    /// Deterministic-policy episodes on the env's own goals after each epoch.
+    pub eval_episodes: usize,
+    /// Threads that step environments; results do not depend on it.
+    pub rollout_threads: usize,
+}
+
+impl Default for ScheduleConfig {
+    fn default() -> Self {
+        Self { epochs: 50, cycles_per_epoch: 50, episodes_per_cycle: 2, eval_episodes: 10, rollout_threads: 2 }
+    }
+}
+
+/// Where training goals come from (`--goals`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GoalSource {
+    /// The environment's own random goals (the HER baseline).
+    Env,
+}
+
+impl GoalSource {
+    pub const ALL: [GoalSource; 1] = [GoalSource::Env];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            GoalSource::Env => "env",
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ConfigError {
+    #[error("{field} = {value}: {reason}")]
+    Invalid { field: &'static str, value: String, reason: &'static str },
+    #[error("ddpg: {0}")]
+    Ddpg(String),
+}
+
+fn check(ok: bool, field: &'static str, value: impl ToString, reason: &'static str) -> Result<(), ConfigError> {
+    if ok { Ok(()) } else { Err(ConfigError::Invalid { field, value: value.to_string(), reason }) }
+}
+
+/// A validated config plus everything derived from it and the env, saved as `config.toml`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResolvedConfig {
+    pub env_id: String,
+    pub goals: GoalSource,
+    pub seed: u64,
+    pub config: TrainConfig,
+    pub derived: Derived,
+}
+
+/// Values computed once from the config and the env spec.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Derived {
+    pub discount: f64,
+    /// TD targets are clipped to `[low, high]`; `None` when unclipped or unbounded.
+    pub target_clip_low: Option<f64>,
+    pub target_clip_high: Option<f64>,
+    pub observation_dim: usize,
+    pub goal_dim: usize,
+    pub action_dim: usize,
+    pub max_episode_steps: usize,
+    pub env_steps_per_epoch: usize,
+}
+
+impl TrainConfig {
+    /// Validates every value once and derives what depends on the env.
+    pub fn resolve(self, spec: &EnvSpec, goals: GoalSource, seed: u64) -> Result<ResolvedConfig, ConfigError> {
+        self.ddpg.validate().map_err(|e| ConfigError::Ddpg(e.to_string()))?;
+        let agent = &self.agent;
+        check(agent.batch_size > 0, "agent.batch_size", agent.batch_size, "must be at least 1")?;
+        check(agent.updates_per_cycle > 0, "agent.updates_per_cycle", agent.updates_per_cycle, "must be at least 1")?;
+        check(
+            agent.gaussian_noise.is_finite() && agent.gaussian_noise >= 0.0,
+            "agent.gaussian_noise",
+            agent.gaussian_noise,
+            "must be a finite number >= 0",
+        )?;
+        check(
+            (0.0..=1.0).contains(&agent.random_action_probability),
+            "agent.random_action_probability",
+            agent.random_action_probability,
+            "must be in [0, 1]",
+        )?;
+        let discount = match agent.discount {
+            Discount::FromHorizon => 1.0 - 1.0 / spec.max_episode_steps as f64,
+            Discount::Fixed(value) => {
+                check(value > 0.0 && value < 1.0, "agent.discount.fixed", value, "must be in (0, 1)")?;
+                value
+            }
+        };
+        let replay = &self.replay;
+        check(
+            replay.capacity_transitions >= spec.max_episode_steps,
+            "replay.capacity_transitions",
+            replay.capacity_transitions,
+            "must hold at least one episode",
+        )?;
+        let schedule = &self.schedule;
+        check(schedule.epochs > 0, "schedule.epochs", schedule.epochs, "must be at least 1")?;
+        check(schedule.cycles_per_epoch > 0, "schedule.cycles_per_epoch", schedule.cycles_per_epoch, "must be at least 1")?;
+        check(schedule.episodes_per_cycle > 0, "schedule.episodes_per_cycle", schedule.episodes_per_cycle, "must be at least 1")?;
+        check(schedule.rollout_threads > 0, "schedule.rollout_threads", schedule.rollout_threads, "must be at least 1")?;
+        // Returns of a never-ending episode lie in [r_min, r_max] / (1 - discount).
+        let (reward_low, reward_high) = spec.reward.reward_range();
+        let horizon = 1.0 / (1.0 - discount);
+        let bound = |r: f64| (agent.clip_target && r.is_finite()).then_some(r * horizon);
+        let derived = Derived {
+            discount,
+            target_clip_low: bound(reward_low),
+            target_clip_high: bound(reward_high),
+            observation_dim: spec.observation_dim,
+            goal_dim: spec.goal_dim,
+            action_dim: spec.action_dim,
+            max_episode_steps: spec.max_episode_steps,
+            env_steps_per_epoch: schedule.cycles_per_epoch * schedule.episodes_per_cycle * spec.max_episode_steps,
+        };
+        Ok(ResolvedConfig { env_id: spec.id.clone(), goals, seed, config: self, derived })
+    }
+}

@@ -1,0 +1,99 @@
+//! Per-epoch metrics and where they go. [`MetricSink`] is the seam (CSV here; the binary adds a
+//! progress bar); the training loop fills one [`EpochMetrics`] per epoch.
+
+use std::io::Write;
+use std::path::Path;
+
+/// One row of `metrics.csv`. Counters and times are cumulative; rates are over the epoch.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpochMetrics {
+    pub epoch: usize,
+    pub env_steps: u64,
+    pub wall_time_s: f64,
+    /// Success (is_success at the last step) of this epoch's training episodes, on their goals.
+    pub train_success: f64,
+    /// Success of the deterministic policy on the env's own goals.
+    pub test_success: f64,
+    pub critic_loss: f64,
+    pub actor_loss: f64,
+    pub mean_q: f64,
+    pub env_steps_per_s: f64,
+    /// MuJoCo warnings (instability, full arena) seen this epoch.
+    pub sim_warnings: u64,
+    /// Curriculum columns (`ddf_*`), in a fixed order per run.
+    pub extra: Vec<(&'static str, f64)>,
+}
+
+impl EpochMetrics {
+    pub const COLUMNS: [&'static str; 10] = [
+        "epoch",
+        "env_steps",
+        "wall_time_s",
+        "train_success",
+        "test_success",
+        "critic_loss",
+        "actor_loss",
+        "mean_q",
+        "env_steps_per_s",
+        "sim_warnings",
+    ];
+
+    fn values(&self) -> Vec<String> {
+        let mut values = vec![
+            self.epoch.to_string(),
+            self.env_steps.to_string(),
+            format!("{:.3}", self.wall_time_s),
+            self.train_success.to_string(),
+            self.test_success.to_string(),
+            self.critic_loss.to_string(),
+            self.actor_loss.to_string(),
+            self.mean_q.to_string(),
+            format!("{:.1}", self.env_steps_per_s),
+            self.sim_warnings.to_string(),
+        ];
+        values.extend(self.extra.iter().map(|(_, value)| value.to_string()));
+        values
+    }
+}
+
+pub trait MetricSink {
+    fn epoch(&mut self, metrics: &EpochMetrics) -> std::io::Result<()>;
+
+    /// Progress inside an epoch; most sinks ignore it.
+    fn cycle(&mut self, _epoch: usize, _cycle: usize) {}
+}
+
+/// Appends rows to `metrics.csv`, flushing each so a crash loses at most the current epoch.
+pub struct CsvSink {
+    file: std::fs::File,
+    header_written: bool,
+}
+
+impl CsvSink {
+    pub fn create(path: &Path) -> std::io::Result<Self> {
+        Ok(Self { file: std::fs::File::create(path)?, header_written: false })
+    }
+}
+
+impl MetricSink for CsvSink {
+    fn epoch(&mut self, metrics: &EpochMetrics) -> std::io::Result<()> {
+        if !self.header_written {
+            let mut header: Vec<&str> = EpochMetrics::COLUMNS.to_vec();
+            header.extend(metrics.extra.iter().map(|(name, _)| *name));
+            writeln!(self.file, "{}", header.join(","))?;
+            self.header_written = true;
+        }
+        writeln!(self.file, "{}", metrics.values().join(","))?;
+        self.file.flush()
+    }
+}
+
+/// Fans one row out to several sinks.
+impl MetricSink for Vec<Box<dyn MetricSink + '_>> {
+    fn epoch(&mut self, metrics: &EpochMetrics) -> std::io::Result<()> {
+        self.iter_mut().try_for_each(|sink| sink.epoch(metrics))
+    }
+    fn cycle(&mut self, epoch: usize, cycle: usize) {
+        self.iter_mut().for_each(|sink| sink.cycle(epoch, cycle));
+    }
+}

@@ -1,0 +1,511 @@
+//! Hand-written multilayer perceptrons on the `gemm` crate: forward, backward, Adam, polyak.
+//!
+//! This is the network of baselines' `her/util.py::nn`: dense layers with ReLU between them and
+//! no activation after the last one (the caller may ask for `tanh` there, as the actor does).
+//! Weights start Glorot-uniform and biases at zero, as `tf.layers.dense` with
+//! `xavier_initializer()` does in baselines.
+//!
+//! # Parameter layout (the invariant every flat buffer here shares)
+//! A network with layer sizes `[d_0, d_1, ..., d_L]` keeps all its parameters in one `Vec<f32>`:
+//! for each layer `l = 1..=L` in order, first its weight matrix `W_l` of shape `d_{l-1} x d_l`,
+//! row-major (the weight from input `i` to unit `j` at `offset_l + i * d_l + j`, the shape of a
+//! TF `dense` kernel), then its bias `b_l` (`d_l` values). Gradients, Adam moments and target
+//! networks use the same layout, so optimisers and polyak averaging are plain element-wise loops,
+//! and the order is that of baselines' `flatten_grads` (kernel, bias, per layer).
+//!
+//! Batches are row-major `batch x dim` matrices. A layer computes `a_l = f(a_{l-1} W_l + b_l)`.
+//!
+//! # Backend boundary
+//! [`Mlp`] (parameters), [`MlpWorkspace`] (activations of one batch), [`Adam`] and
+//! [`polyak_average`] are the whole interface the learning code uses; a GPU backend would
+//! provide the same four things with device buffers behind them.
+
+mod matmul;
+mod optim;
+#[cfg(test)]
+pub(crate) mod reference;
+
+use std::ops::Range;
+
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use matmul::{MatrixView, matmul};
+pub use optim::{ADAM_BETA1, ADAM_BETA2, ADAM_EPSILON, Adam, AdamState, polyak_average};
+
+/// Errors for values handed in from outside (configurations, checkpoints).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum NnError {
+    /// Fewer than two layer sizes, or a zero size.
+    #[error(
+        "an MLP needs at least an input and an output size, all non-zero; got layer sizes {sizes:?}"
+    )]
+    LayerSizes {
+        /// The sizes that were asked for.
+        sizes: Vec<usize>,
+    },
+    /// A flat buffer of the wrong length.
+    #[error("flat buffer has {actual} values, the network has {expected}")]
+    Length {
+        /// The network's parameter count.
+        expected: usize,
+        /// The length handed in.
+        actual: usize,
+    },
+}
+
+/// What the last layer applies to `a_{L-1} W_L + b_L`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum OutputActivation {
+    /// No activation (the critic's Q-value).
+    Identity,
+    /// `tanh`, outputs in (-1, 1) (the actor, before scaling by `max_u`).
+    Tanh,
+}
+
+/// Where one layer's weights and bias sit in the flat buffer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Layer {
+    inputs: usize,
+    outputs: usize,
+    weight_offset: usize,
+}
+
+impl Layer {
+    fn weights(self) -> Range<usize> {
+        self.weight_offset..self.bias_offset()
+    }
+
+    fn bias_offset(self) -> usize {
+        self.weight_offset + self.inputs * self.outputs
+    }
+
+    fn bias(self) -> Range<usize> {
+        self.bias_offset()..self.end()
+    }
+
+    fn end(self) -> usize {
+        self.bias_offset() + self.outputs
+    }
+}
+
+/// A multilayer perceptron: ReLU hidden layers, a chosen output activation, all parameters in
+/// one flat buffer (layout in the module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mlp {
+    sizes: Vec<usize>,
+    layers: Vec<Layer>,
+    output_activation: OutputActivation,
+    parameters: Vec<f32>,
+}
+
+/// Which input columns [`Mlp::backward`] should return the loss gradient for.
+///
+/// The DDPG actor only needs `dQ/da`, the action columns of the critic's input, so the product
+/// is restricted to those columns.
+#[derive(Debug)]
+pub struct InputGradient<'a> {
+    /// A range of input columns, within `0..input_dim`.
+    pub columns: Range<usize>,
+    /// Output: `batch x columns.len()`, row-major.
+    pub values: &'a mut [f32],
+}
+
+impl Mlp {
+    /// A network with layer sizes `[input, hidden..., output]`, Glorot-uniform weights
+    /// (`U(-l, l)`, `l = sqrt(6 / (fan_in + fan_out))`) drawn layer by layer, row by row, and zero
+    /// biases.
+    pub fn new(
+        layer_sizes: &[usize],
+        output_activation: OutputActivation,
+        rng: &mut impl Rng,
+    ) -> Result<Self, NnError> {
+        if layer_sizes.len() < 2 || layer_sizes.contains(&0) {
+            return Err(NnError::LayerSizes {
+                sizes: layer_sizes.to_vec(),
+            });
+        }
+        let mut layers = Vec::with_capacity(layer_sizes.len() - 1);
+        let mut offset = 0;
+        for pair in layer_sizes.windows(2) {
+            let layer = Layer {
+                inputs: pair[0],
+                outputs: pair[1],
+                weight_offset: offset,
+            };
+            offset = layer.end();
+            layers.push(layer);
+        }
+        let mut parameters = vec![0.0; offset];
+        for layer in &layers {
+            let limit = (6.0 / (layer.inputs + layer.outputs) as f64).sqrt() as f32;
+            for weight in &mut parameters[layer.weights()] {
+                *weight = rng.random_range(-limit..limit);
+            }
+        }
+        Ok(Self {
+            sizes: layer_sizes.to_vec(),
+            layers,
+            output_activation,
+            parameters,
+        })
+    }
+
+    /// `[input, hidden..., output]`.
+    pub fn layer_sizes(&self) -> &[usize] {
+        &self.sizes
+    }
+
+    /// Width of an input row.
+    pub fn input_dim(&self) -> usize {
+        self.sizes[0]
+    }
+
+    /// Width of an output row.
+    pub fn output_dim(&self) -> usize {
+        self.sizes[self.sizes.len() - 1]
+    }
+
+    /// The last layer's activation.
+    pub fn output_activation(&self) -> OutputActivation {
+        self.output_activation
+    }
+
+    /// Length of the flat parameter buffer (and of gradients and Adam moments).
+    pub fn parameter_count(&self) -> usize {
+        self.parameters.len()
+    }
+
+    /// The flat parameters, in the layout of the module docs.
+    pub fn parameters(&self) -> &[f32] {
+        &self.parameters
+    }
+
+    /// The flat parameters, for optimisers and polyak averaging.
+    pub fn parameters_mut(&mut self) -> &mut [f32] {
+        &mut self.parameters
+    }
+
+    /// Replaces all parameters, e.g. from a checkpoint.
+    pub fn set_parameters(&mut self, values: &[f32]) -> Result<(), NnError> {
+        if values.len() != self.parameters.len() {
+            return Err(NnError::Length {
+                expected: self.parameters.len(),
+                actual: values.len(),
+            });
+        }
+        self.parameters.copy_from_slice(values);
+        Ok(())
+    }
+
+    /// A workspace sized for this network (it grows to the largest batch it sees).
+    pub fn workspace(&self) -> MlpWorkspace {
+        MlpWorkspace {
+            sizes: self.sizes.clone(),
+            batch: 0,
+            activations: vec![Vec::new(); self.sizes.len()],
+            delta: Vec::new(),
+            delta_previous: Vec::new(),
+            forward_done: false,
+        }
+    }
+
+    /// Runs `input` (`batch x input_dim`, batch inferred) through the network, keeping every
+    /// layer's activations in `workspace` for [`Mlp::backward`]; returns the `batch x output_dim`
+    /// output.
+    ///
+    /// # Panics
+    /// If `input.len()` is not a multiple of `input_dim` or `workspace` belongs to a network of
+    /// other sizes.
+    pub fn forward<'w>(&self, input: &[f32], workspace: &'w mut MlpWorkspace) -> &'w [f32] {
+        let input_dim = self.input_dim();
+        assert!(
+            input.len().is_multiple_of(input_dim),
+            "MLP input of {} values is not a whole number of rows of {input_dim}",
+            input.len()
+        );
+        workspace
+            .input_mut(input.len() / input_dim)
+            .copy_from_slice(input);
+        self.forward_prepared(workspace)
+    }
+
+    /// As [`Mlp::forward`], on the input already written through [`MlpWorkspace::input_mut`]
+    /// (saves a copy when the caller assembles the input, e.g. the critic's `[obs, goal, action]`).
+    ///
+    /// # Panics
+    /// If `workspace` belongs to a network of other sizes.
+    pub fn forward_prepared<'w>(&self, workspace: &'w mut MlpWorkspace) -> &'w [f32] {
+        self.check_workspace(workspace);
+        let batch = workspace.batch;
+        let last = self.layers.len() - 1;
+        for (index, &layer) in self.layers.iter().enumerate() {
+            let (before, after) = workspace.activations.split_at_mut(index + 1);
+            let input = &before[index][..batch * layer.inputs];
+            let output = &mut after[0][..batch * layer.outputs];
+            matmul(
+                output,
+                MatrixView::row_major(input, batch, layer.inputs),
+                MatrixView::row_major(
+                    &self.parameters[layer.weights()],
+                    layer.inputs,
+                    layer.outputs,
+                ),
+            );
+            let bias = &self.parameters[layer.bias()];
+            if index < last {
+                add_bias_relu(output, bias);
+            } else {
+                match self.output_activation {
+                    OutputActivation::Identity => add_bias(output, bias),
+                    OutputActivation::Tanh => add_bias_tanh(output, bias),
+                }
+            }
+        }
+        workspace.forward_done = true;
+        workspace.output()
+    }
+
+    /// Back-propagates `output_gradient` (dLoss/dOutput, `batch x output_dim`) through the
+    /// activations of the last forward pass in `workspace`.
+    ///
+    /// Writes dLoss/dParameters into `parameter_gradient` (overwriting; same layout as the
+    /// parameters) and, if asked, dLoss/dInput for some input columns. With neither, it does
+    /// nothing.
+    ///
+    /// # Panics
+    /// If `workspace` holds no forward pass of this network, or a buffer has the wrong length.
+    pub fn backward(
+        &self,
+        workspace: &mut MlpWorkspace,
+        output_gradient: &[f32],
+        mut parameter_gradient: Option<&mut [f32]>,
+        input_gradient: Option<InputGradient<'_>>,
+    ) {
+        self.check_workspace(workspace);
+        assert!(
+            workspace.forward_done,
+            "MLP backward without a forward pass on the workspace's current input"
+        );
+        let batch = workspace.batch;
+        assert_eq!(
+            output_gradient.len(),
+            batch * self.output_dim(),
+            "MLP backward: output gradient length"
+        );
+        if let Some(gradient) = parameter_gradient.as_deref() {
+            assert_eq!(
+                gradient.len(),
+                self.parameters.len(),
+                "MLP backward: parameter gradient length"
+            );
+        }
+        if let Some(wanted) = &input_gradient {
+            assert!(
+                wanted.columns.start < wanted.columns.end && wanted.columns.end <= self.input_dim(),
+                "MLP backward: input gradient columns {:?} outside 0..{}",
+                wanted.columns,
+                self.input_dim()
+            );
+            assert_eq!(
+                wanted.values.len(),
+                batch * wanted.columns.len(),
+                "MLP backward: input gradient length"
+            );
+        }
+        if parameter_gradient.is_none() && input_gradient.is_none() {
+            return;
+        }
+
+        let MlpWorkspace {
+            activations,
+            delta,
+            delta_previous,
+            ..
+        } = workspace;
+        let last = self.layers.len() - 1;
+
+        // delta = dLoss/d(pre-activation) of the last layer.
+        {
+            let output = &activations[last + 1][..batch * self.output_dim()];
+            let delta = &mut delta[..output.len()];
+            match self.output_activation {
+                OutputActivation::Identity => delta.copy_from_slice(output_gradient),
+                OutputActivation::Tanh => {
+                    // d tanh(z)/dz = 1 - tanh(z)^2, from the stored output.
+                    for ((d, &g), &y) in delta.iter_mut().zip(output_gradient).zip(output) {
+                        *d = g * (1.0 - y * y);
+                    }
+                }
+            }
+        }
+
+        let mut input_gradient = input_gradient;
+        for index in (0..=last).rev() {
+            let layer = self.layers[index];
+            let input = &activations[index][..batch * layer.inputs];
+            let layer_delta = &delta[..batch * layer.outputs];
+            let weights = &self.parameters[layer.weights()];
+
+            if let Some(gradient) = parameter_gradient.as_deref_mut() {
+                // dW = a_{l-1}^T delta, db = column sums of delta.
+                let (weight_gradient, rest) =
+                    gradient[layer.weight_offset..].split_at_mut(layer.inputs * layer.outputs);
+                matmul(
+                    weight_gradient,
+                    MatrixView::row_major(input, batch, layer.inputs).transpose(),
+                    MatrixView::row_major(layer_delta, batch, layer.outputs),
+                );
+                column_sums(&mut rest[..layer.outputs], layer_delta, layer.outputs);
+            }
+
+            if index > 0 {
+                // delta_{l-1} = (delta_l W_l^T) * relu'(z_{l-1}); relu' from the stored output.
+                let previous = &mut delta_previous[..batch * layer.inputs];
+                matmul(
+                    previous,
+                    MatrixView::row_major(layer_delta, batch, layer.outputs),
+                    MatrixView::row_major(weights, layer.inputs, layer.outputs).transpose(),
+                );
+                mask_by_positive(previous, input);
+                std::mem::swap(delta, delta_previous);
+            } else if let Some(wanted) = input_gradient.take() {
+                // Only rows `columns` of W_1 touch the wanted input columns.
+                let columns = wanted.columns;
+                let rows = &weights[columns.start * layer.outputs..columns.end * layer.outputs];
+                matmul(
+                    wanted.values,
+                    MatrixView::row_major(layer_delta, batch, layer.outputs),
+                    MatrixView::row_major(rows, columns.len(), layer.outputs).transpose(),
+                );
+            }
+        }
+    }
+
+    fn check_workspace(&self, workspace: &MlpWorkspace) {
+        assert_eq!(
+            workspace.sizes, self.sizes,
+            "MLP workspace built for other layer sizes"
+        );
+    }
+}
+
+/// The activations of one batch through one network shape, kept for the backward pass.
+///
+/// Buffers grow to the largest batch seen and are never shrunk, so after warm-up neither
+/// forward nor backward allocates.
+#[derive(Debug, Clone)]
+pub struct MlpWorkspace {
+    sizes: Vec<usize>,
+    batch: usize,
+    /// `activations[0]` is the input, `activations[l]` the output of layer `l` after its
+    /// activation; only the first `batch * sizes[l]` values are meaningful.
+    activations: Vec<Vec<f32>>,
+    /// Back-propagation scratch, each at least `batch * max(sizes)`.
+    delta: Vec<f32>,
+    delta_previous: Vec<f32>,
+    /// Whether `activations` hold a forward pass of the current input.
+    forward_done: bool,
+}
+
+impl MlpWorkspace {
+    /// Sets the batch size and returns the `batch x input_dim` input buffer to fill before
+    /// [`Mlp::forward_prepared`]. Its previous contents are unspecified.
+    pub fn input_mut(&mut self, batch: usize) -> &mut [f32] {
+        self.batch = batch;
+        self.forward_done = false;
+        let widest = self.sizes.iter().copied().max().unwrap_or(0);
+        for (buffer, &width) in self.activations.iter_mut().zip(&self.sizes) {
+            grow(buffer, batch * width);
+        }
+        grow(&mut self.delta, batch * widest);
+        grow(&mut self.delta_previous, batch * widest);
+        &mut self.activations[0][..batch * self.sizes[0]]
+    }
+
+    /// Rows in the current batch.
+    pub fn batch(&self) -> usize {
+        self.batch
+    }
+
+    /// The network output of the last forward pass, `batch x output_dim`.
+    pub fn output(&self) -> &[f32] {
+        let last = self.sizes.len() - 1;
+        &self.activations[last][..self.batch * self.sizes[last]]
+    }
+}
+
+fn grow(buffer: &mut Vec<f32>, length: usize) {
+    if buffer.len() < length {
+        buffer.resize(length, 0.0);
+    }
+}
+
+/// `x = max(x + b, 0)` row by row, written so that NaN propagates (a diverged network must show
+/// up in the loss, not be silenced by the ReLU).
+fn add_bias_relu(matrix: &mut [f32], bias: &[f32]) {
+    for row in matrix.chunks_exact_mut(bias.len()) {
+        for (x, &b) in row.iter_mut().zip(bias) {
+            let z = *x + b;
+            *x = if z < 0.0 { 0.0 } else { z };
+        }
+    }
+}
+
+fn add_bias(matrix: &mut [f32], bias: &[f32]) {
+    for row in matrix.chunks_exact_mut(bias.len()) {
+        for (x, &b) in row.iter_mut().zip(bias) {
+            *x += b;
+        }
+    }
+}
+
+fn add_bias_tanh(matrix: &mut [f32], bias: &[f32]) {
+    for row in matrix.chunks_exact_mut(bias.len()) {
+        for (x, &b) in row.iter_mut().zip(bias) {
+            *x = (*x + b).tanh();
+        }
+    }
+}
+
+/// Zeroes `gradient` where the ReLU output `activation` is not positive (ReLU'(0) = 0, as TF).
+fn mask_by_positive(gradient: &mut [f32], activation: &[f32]) {
+    for (g, &a) in gradient.iter_mut().zip(activation) {
+        *g = if a > 0.0 { *g } else { 0.0 };
+    }
+}
+
+/// `sums[j] = sum_i matrix[i][j]` for a row-major matrix with `columns` columns.
+fn column_sums(sums: &mut [f32], matrix: &[f32], columns: usize) {
+    let mut rows = matrix.chunks_exact(columns);
+    match rows.next() {
+        Some(first) => sums.copy_from_slice(first),
+        None => {
+            sums.fill(0.0);
+            return;
+        }
+    }
+    for row in rows {
+        for (sum, &x) in sums.iter_mut().zip(row) {
+            *sum += x;
+        }
+    }
+}
+
+/// True when no value is NaN or infinite. `x * 0` is 0 for finite `x` and NaN otherwise, and
+/// lane-wise sums of those vectorise where an early-exit loop would not.
+pub fn all_finite(values: &[f32]) -> bool {
+    const LANES: usize = 16;
+    let mut lanes = [0.0_f32; LANES];
+    let mut chunks = values.chunks_exact(LANES);
+    for chunk in &mut chunks {
+        for (lane, &x) in lanes.iter_mut().zip(chunk) {
+            *lane += x * 0.0;
+        }
+    }
+    let tail_finite = chunks.remainder().iter().all(|x| x.is_finite());
+    tail_finite && lanes.iter().all(|lane| *lane == 0.0)
+}
+
+#[cfg(test)]
+mod tests;

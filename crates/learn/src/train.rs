@@ -1,0 +1,400 @@
+//! The training loop: DDPG + HER as in OpenAI baselines (`her/experiment/train.py`), one
+//! function that reads top to bottom — collect, store, update, evaluate, log.
+//!
+//! Per epoch: `cycles_per_epoch` x [collect `episodes_per_cycle` episodes with the exploring
+//! policy (goals from the proposer, else the env), store them and update the normalisers from
+//! HER samples of just those episodes, run `updates_per_cycle` DDPG updates, update the target
+//! networks], then evaluate the deterministic policy on the env's own goals, save the policy and
+//! log a row.
+//!
+//! Determinism: every episode's reset seed and exploration stream are derived from the run seed
+//! and the episode's index, and workers' results are gathered in episode order, so the metrics
+//! do not depend on `rollout_threads` or on thread timing.
+
+use crate::config::ResolvedConfig;
+use crate::curriculum::{CurriculumContext, GoalProposer};
+use crate::ddpg::{Ddpg, DdpgError, TransitionBatch, UpdateStats};
+use crate::metrics::{EpochMetrics, MetricSink};
+use crate::policy::{Policy, PolicyError, PolicyScratch};
+use crate::replay::{Episode, EpisodeSource, ReplayBuffer, ReplayError, TransitionSample};
+use dynagoal_core::{EnvError, EnvSpec, GoalEnv, GoalObservation, ResetOptions, SeedTree};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The file a run directory keeps its latest policy in.
+pub const POLICY_FILE: &str = "policy.safetensors";
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error("environment: {0}")]
+    Env(#[from] EnvError),
+    #[error("replay buffer: {0}")]
+    Replay(#[from] ReplayError),
+    #[error("epoch {epoch}: {source}; the last saved policy (end of epoch {last_saved}) is intact")]
+    Diverged { epoch: usize, last_saved: String, source: DdpgError },
+    #[error("could not set up the agent: {0}")]
+    Setup(DdpgError),
+    #[error(transparent)]
+    Policy(#[from] PolicyError),
+    #[error("cannot write metrics: {0}")]
+    Metrics(std::io::Error),
+    #[error("the envs do not match: {0}")]
+    Envs(String),
+}
+
+/// What a finished run reports.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainSummary {
+    pub epochs: usize,
+    pub env_steps: u64,
+    pub final_test_success: f64,
+    pub wall_time_s: f64,
+}
+
+/// An environment with the buffers one rollout thread needs.
+struct Worker {
+    env: Box<dyn GoalEnv>,
+    observation: GoalObservation,
+    scratch: PolicyScratch,
+    action: Vec<f32>,
+}
+
+/// How one episode ended.
+#[derive(Clone, Copy, Debug, Default)]
+struct EpisodeOutcome {
+    final_success: bool,
+    sim_warnings: u64,
+}
+
+/// Exploration as baselines' `_random_action` mix: Gaussian noise, clip, then with probability
+/// `random_action_probability` a uniform random action instead.
+#[derive(Clone, Copy, Debug)]
+struct Exploration {
+    gaussian_noise: f32,
+    random_action_probability: f64,
+    action_bound: f32,
+}
+
+impl Exploration {
+    fn perturb(&self, action: &mut [f32], rng: &mut ChaCha8Rng) {
+        let bound = self.action_bound;
+        for a in action.iter_mut() {
+            let noise: f32 = StandardNormal.sample(rng);
+            *a = (*a + self.gaussian_noise * bound * noise).clamp(-bound, bound);
+        }
+        // Faithful: baselines draws the coin once per action vector, then replaces all of it.
+        if rng.random::<f64>() < self.random_action_probability {
+            for a in action.iter_mut() {
+                *a = rng.random_range(-bound..bound);
+            }
+        }
+    }
+}
+
+/// Runs `worker`'s current episode (already reset) to its end. With `exploration` the actions are
+/// perturbed and the episode is recorded into `episode`.
+fn run_episode(
+    worker: &mut Worker,
+    policy: &Policy,
+    mut exploration: Option<(Exploration, &mut ChaCha8Rng)>,
+    mut episode: Option<&mut Episode>,
+) -> Result<EpisodeOutcome, TrainError> {
+    let mut outcome = EpisodeOutcome::default();
+    if let Some(episode) = episode.as_deref_mut() {
+        episode.begin_from(&worker.observation)?;
+    }
+    loop {
+        policy.act(&worker.observation, &mut worker.scratch, &mut worker.action);
+        if let Some((exploration, rng)) = exploration.as_mut() {
+            exploration.perturb(&mut worker.action, rng);
+        }
+        let step = worker.env.step(&worker.action, &mut worker.observation)?;
+        outcome.sim_warnings += u64::from(step.warning.is_some());
+        if let Some(episode) = episode.as_deref_mut() {
+            episode.push_step_from(&worker.action, &worker.observation, step.terminated)?;
+        }
+        if step.terminated || step.truncated {
+            outcome.final_success = step.is_success;
+            return Ok(outcome);
+        }
+    }
+}
+
+/// Runs one episode per `(worker, job)` pair, in parallel when there is more than one.
+fn run_wave<J: Send>(
+    workers: &mut [Worker],
+    jobs: Vec<J>,
+    run: impl Fn(&mut Worker, J) -> Result<EpisodeOutcome, TrainError> + Sync,
+) -> Result<Vec<EpisodeOutcome>, TrainError> {
+    if jobs.len() == 1 {
+        let job = jobs.into_iter().next().expect("one job");
+        return Ok(vec![run(&mut workers[0], job)?]);
+    }
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = workers
+            .iter_mut()
+            .zip(jobs)
+            .map(|(worker, job)| {
+                let run = &run;
+                scope.spawn(move || run(worker, job))
+            })
+            .collect();
+        handles.into_iter().map(|handle| handle.join().expect("rollout thread panicked")).collect()
+    })
+}
+
+/// Training inputs assembled from a HER sample, reused across updates.
+struct TrainingBatch {
+    sample: TransitionSample,
+    inputs: Vec<f32>,
+    next_inputs: Vec<f32>,
+}
+
+impl TrainingBatch {
+    fn new() -> Self {
+        Self { sample: TransitionSample::default(), inputs: Vec::new(), next_inputs: Vec::new() }
+    }
+
+    /// Samples from `source` and normalises `[observation, goal]` rows with the policy's stats.
+    fn sample(
+        &mut self,
+        source: &impl EpisodeSource,
+        config: &ResolvedConfig,
+        spec: &EnvSpec,
+        policy: &Policy,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<TransitionBatch<'_>, TrainError> {
+        let batch_size = config.config.agent.batch_size;
+        source.sample_transitions(batch_size, config.config.replay.relabel, &spec.reward, rng, &mut self.sample)?;
+        let (observation_dim, goal_dim) = (spec.observation_dim, spec.goal_dim);
+        let width = observation_dim + goal_dim;
+        self.inputs.resize(batch_size * width, 0.0);
+        self.next_inputs.resize(batch_size * width, 0.0);
+        let normalize = |normalizer: &crate::normalizer::Normalizer, raw: &[f32], out: &mut [f32], column| {
+            normalizer.normalize_into_columns(raw, out, width, column).expect("widths match the spec");
+        };
+        normalize(&policy.observation_normalizer, &self.sample.observations, &mut self.inputs, 0);
+        normalize(&policy.goal_normalizer, &self.sample.goals, &mut self.inputs, observation_dim);
+        normalize(&policy.observation_normalizer, &self.sample.next_observations, &mut self.next_inputs, 0);
+        normalize(&policy.goal_normalizer, &self.sample.goals, &mut self.next_inputs, observation_dim);
+        Ok(TransitionBatch {
+            inputs: &self.inputs,
+            actions: &self.sample.actions,
+            rewards: &self.sample.rewards,
+            next_inputs: &self.next_inputs,
+            bootstrap_mask: &self.sample.bootstrap_mask,
+        })
+    }
+}
+
+/// baselines' `_update_normalizer`: HER-sample `T x n_episodes` transitions from just the new
+/// episodes and feed their observations and (relabelled) goals to the normalisers.
+fn update_normalizers(
+    policy: &mut Policy,
+    episodes: &[Episode],
+    config: &ResolvedConfig,
+    spec: &EnvSpec,
+    sample: &mut TransitionSample,
+    rng: &mut ChaCha8Rng,
+) -> Result<(), TrainError> {
+    let count = episodes.iter().map(Episode::len).sum();
+    episodes.sample_transitions(count, config.config.replay.relabel, &spec.reward, rng, sample)?;
+    policy.observation_normalizer.update(&sample.observations).expect("observation width");
+    policy.goal_normalizer.update(&sample.goals).expect("goal width");
+    policy.observation_normalizer.recompute_stats();
+    policy.goal_normalizer.recompute_stats();
+    Ok(())
+}
+
+#[derive(Default)]
+struct Mean {
+    sum: f64,
+    count: usize,
+}
+
+impl Mean {
+    fn add(&mut self, value: f64) {
+        self.sum += value;
+        self.count += 1;
+    }
+    fn get(&self) -> f64 {
+        if self.count == 0 { f64::NAN } else { self.sum / self.count as f64 }
+    }
+}
+
+/// Trains on `envs` (one per rollout thread, all the same task) and writes the policy and
+/// metrics into `run_dir`.
+pub fn train(
+    config: &ResolvedConfig,
+    envs: Vec<Box<dyn GoalEnv>>,
+    proposer: &mut dyn GoalProposer,
+    sink: &mut dyn MetricSink,
+    run_dir: &Path,
+) -> Result<TrainSummary, TrainError> {
+    let spec = envs.first().ok_or_else(|| TrainError::Envs("no environments".into()))?.spec().clone();
+    if envs.iter().any(|env| env.spec() != &spec) {
+        return Err(TrainError::Envs("rollout envs have different specs".into()));
+    }
+    let (agent, schedule) = (&config.config.agent, &config.config.schedule);
+    let derived = &config.derived;
+    let seeds = SeedTree::new(config.seed);
+    let input_dim = spec.observation_dim + spec.goal_dim;
+
+    let mut ddpg = Ddpg::new(&config.config.ddpg, input_dim, spec.action_dim, &mut seeds.rng("init"))
+        .map_err(TrainError::Setup)?;
+    let mut actor_layers = vec![input_dim];
+    actor_layers.extend(&config.config.ddpg.hidden);
+    actor_layers.push(spec.action_dim);
+    let mut policy = Policy::from_ddpg(&ddpg, spec.observation_dim, spec.goal_dim, &actor_layers);
+    let mut buffer = ReplayBuffer::for_spec(&spec, config.config.replay.capacity_transitions)?;
+    let mut workers: Vec<Worker> = envs
+        .into_iter()
+        .map(|env| Worker {
+            observation: GoalObservation::for_spec(env.spec()),
+            env,
+            scratch: policy.scratch(),
+            action: vec![0.0; spec.action_dim],
+        })
+        .collect();
+    let exploration = Exploration {
+        gaussian_noise: agent.gaussian_noise,
+        random_action_probability: agent.random_action_probability,
+        action_bound: config.config.ddpg.max_action,
+    };
+    let discount = derived.discount as f32;
+    let target_clip = (
+        derived.target_clip_low.map_or(f32::NEG_INFINITY, |v| v as f32),
+        derived.target_clip_high.map_or(f32::INFINITY, |v| v as f32),
+    );
+    let mut episodes: Vec<Episode> = (0..schedule.episodes_per_cycle).map(|_| Episode::for_spec(&spec)).collect();
+    let mut batch = TrainingBatch::new();
+    let mut normalizer_sample = TransitionSample::default();
+    let mut replay_rng = seeds.rng("replay");
+    let mut curriculum_rng = seeds.rng("curriculum");
+    let policy_path: PathBuf = run_dir.join(POLICY_FILE);
+
+    let start = Instant::now();
+    let mut env_steps: u64 = 0;
+    let mut episode_index: u64 = 0;
+    let mut last_saved = "none yet".to_string();
+    let mut test_success = f64::NAN;
+    for epoch in 0..schedule.epochs {
+        let epoch_start = Instant::now();
+        let epoch_start_steps = env_steps;
+        let (mut train_success, mut critic_loss, mut actor_loss, mut mean_q) =
+            (Mean::default(), Mean::default(), Mean::default(), Mean::default());
+        let mut sim_warnings = 0;
+        for cycle in 0..schedule.cycles_per_epoch {
+            // 1. Collect: waves of one episode per worker. Resets and goal proposals happen here,
+            // in episode order, so they are deterministic; the episodes then run in parallel.
+            for wave in episodes.chunks_mut(workers.len()) {
+                let mut jobs = Vec::with_capacity(wave.len());
+                for (worker, episode) in workers.iter_mut().zip(wave.iter_mut()) {
+                    let reset_seed = seeds.derive_seed(&format!("train/reset/{episode_index}"));
+                    worker.env.reset(&ResetOptions { seed: Some(reset_seed), ..Default::default() }, &mut worker.observation)?;
+                    let context = CurriculumContext { buffer: &buffer, policy: &policy, env_steps, epoch };
+                    if let Some(goal) = proposer.propose(&worker.observation, &context, &mut curriculum_rng) {
+                        worker.env.set_goal(&goal, &mut worker.observation)?;
+                    }
+                    jobs.push((episode, seeds.rng(&format!("train/exploration/{episode_index}"))));
+                    episode_index += 1;
+                }
+                let outcomes = run_wave(&mut workers, jobs, |worker, (episode, mut rng)| {
+                    run_episode(worker, &policy, Some((exploration, &mut rng)), Some(episode))
+                })?;
+                for outcome in outcomes {
+                    train_success.add(f64::from(u8::from(outcome.final_success)));
+                    sim_warnings += outcome.sim_warnings;
+                }
+            }
+            // 2. Store, and update the normalisers from HER samples of the new episodes.
+            for episode in &episodes {
+                buffer.store(episode)?;
+                env_steps += episode.len() as u64;
+            }
+            update_normalizers(&mut policy, &episodes, config, &spec, &mut normalizer_sample, &mut replay_rng)?;
+            // 3. Update: DDPG on HER batches from the whole buffer, then the target networks.
+            for _ in 0..agent.updates_per_cycle {
+                let training_batch = batch.sample(&buffer, config, &spec, &policy, &mut replay_rng)?;
+                let stats: UpdateStats = ddpg
+                    .update(&training_batch, discount, target_clip)
+                    .map_err(|source| TrainError::Diverged { epoch, last_saved: last_saved.clone(), source })?;
+                critic_loss.add(f64::from(stats.critic_loss));
+                actor_loss.add(f64::from(stats.actor_loss));
+                mean_q.add(f64::from(stats.mean_q));
+            }
+            ddpg.update_target();
+            policy.sync_actor(&ddpg);
+            let context = CurriculumContext { buffer: &buffer, policy: &policy, env_steps, epoch };
+            proposer.after_cycle(&context, &mut curriculum_rng);
+            sink.cycle(epoch, cycle);
+        }
+
+        // 4. Evaluate the deterministic policy on the env's own goals.
+        let mut test = Mean::default();
+        let mut eval_index = 0;
+        while eval_index < schedule.eval_episodes {
+            let wave = workers.len().min(schedule.eval_episodes - eval_index);
+            for worker in &mut workers[..wave] {
+                let reset_seed = seeds.derive_seed(&format!("eval/reset/{epoch}/{eval_index}"));
+                worker.env.reset(&ResetOptions { seed: Some(reset_seed), ..Default::default() }, &mut worker.observation)?;
+                eval_index += 1;
+            }
+            let outcomes = run_wave(&mut workers[..wave], vec![(); wave], |worker, ()| run_episode(worker, &policy, None, None))?;
+            for outcome in outcomes {
+                test.add(f64::from(u8::from(outcome.final_success)));
+                sim_warnings += outcome.sim_warnings;
+            }
+        }
+        test_success = test.get();
+
+        // 5. Save and log.
+        policy.save(&policy_path, &spec.id)?;
+        last_saved = epoch.to_string();
+        let metrics = EpochMetrics {
+            epoch,
+            env_steps,
+            wall_time_s: start.elapsed().as_secs_f64(),
+            train_success: train_success.get(),
+            test_success,
+            critic_loss: critic_loss.get(),
+            actor_loss: actor_loss.get(),
+            mean_q: mean_q.get(),
+            env_steps_per_s: (env_steps - epoch_start_steps) as f64 / epoch_start.elapsed().as_secs_f64(),
+            sim_warnings,
+            extra: proposer.take_epoch_metrics(),
+        };
+        sink.epoch(&metrics).map_err(TrainError::Metrics)?;
+    }
+    Ok(TrainSummary {
+        epochs: schedule.epochs,
+        env_steps,
+        final_test_success: test_success,
+        wall_time_s: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// Success rate of a saved policy over `episodes` episodes on the env's own goals.
+pub fn evaluate(policy: &Policy, env: &mut dyn GoalEnv, episodes: usize, seed: u64) -> Result<f64, TrainError> {
+    let seeds = SeedTree::new(seed);
+    let mut observation = GoalObservation::for_spec(env.spec());
+    let mut scratch = policy.scratch();
+    let mut action = vec![0.0; env.spec().action_dim];
+    let mut successes = 0;
+    for index in 0..episodes {
+        let reset_seed = seeds.derive_seed(&format!("evaluate/reset/{index}"));
+        env.reset(&ResetOptions { seed: Some(reset_seed), ..Default::default() }, &mut observation)?;
+        loop {
+            policy.act(&observation, &mut scratch, &mut action);
+            let step = env.step(&action, &mut observation)?;
+            if step.terminated || step.truncated {
+                successes += usize::from(step.is_success);
+                break;
+            }
+        }
+    }
+    Ok(successes as f64 / episodes.max(1) as f64)
+}
