@@ -1,0 +1,115 @@
+//! Smoke tests of the binary as a user runs it: rollout output format, train -> eval, errors.
+
+use std::process::{Command, Output};
+
+fn dynagoal(args: &[&str], stdin: Option<&str>) -> Output {
+    use std::io::Write;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_dynagoal"))
+        .args(args)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    child.stdin.take().unwrap().write_all(stdin.unwrap_or("").as_bytes()).unwrap();
+    child.wait_with_output().unwrap()
+}
+
+fn stderr(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+fn temp_dir(label: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("dynagoal-cli-{label}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+#[test]
+fn rollout_prints_one_json_line_per_state_in_the_documented_format() {
+    let output = dynagoal(
+        &["env", "rollout", "--env", "FetchPush-v4", "--seed", "3", "--object-xy", "1.3,0.8", "--goal", "1.4,0.7,0.42", "--actions", "-"],
+        Some("0.5 0 0 0\n# a comment\n\n1,0,-1,0.3\n"),
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
+    let lines: Vec<serde_json::Value> =
+        String::from_utf8(output.stdout).unwrap().lines().map(|line| serde_json::from_str(line).unwrap()).collect();
+    assert_eq!(lines.len(), 3);
+    assert!(lines[0]["reward"].is_null() && lines[0]["is_success"].is_null());
+    assert_eq!(lines[0]["observation"].as_array().unwrap().len(), 25);
+    assert_eq!(lines[0]["observation"][3].as_f64(), Some(1.3), "object x from --object-xy");
+    assert_eq!(lines[0]["desired_goal"], serde_json::json!([1.4, 0.7, 0.42]));
+    for line in &lines[1..] {
+        assert_eq!(line["reward"].as_f64(), Some(-1.0));
+        assert_eq!(line["is_success"], serde_json::json!(false));
+        assert_eq!(line["truncated"], serde_json::json!(false));
+        assert_eq!(line["achieved_goal"].as_array().unwrap().len(), 3);
+    }
+}
+
+#[test]
+fn rollout_rejects_bad_input_with_a_message_naming_it() {
+    let cases: [(&[&str], &str, &str); 4] = [
+        (&["--env", "FetchPsh-v4"], "", "FetchPush-v4"),
+        (&["--env", "FetchPush-v4"], "0 0 nan 0\n", "not finite"),
+        (&["--env", "FetchPush-v4"], "0 0 0\n", "line 1: expected 4 numbers"),
+        (&["--env", "FetchReach-v4", "--object-xy", "1,1"], "", "no object"),
+    ];
+    for (args, stdin, expected) in cases {
+        let mut full = vec!["env", "rollout", "--actions", "-"];
+        full.extend_from_slice(args);
+        let output = dynagoal(&full, Some(stdin));
+        assert!(!output.status.success(), "{args:?} succeeded");
+        assert!(stderr(&output).contains(expected), "{args:?}: {}", stderr(&output));
+    }
+}
+
+#[test]
+fn train_writes_a_run_directory_that_eval_reads() {
+    let run_dir = temp_dir("train");
+    let run = run_dir.to_str().unwrap();
+    let output = dynagoal(&["train", "--env", "PointReach-v0", "--seed", "1", "--epochs", "2", "--run-dir", run, "--quiet"], None);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert!(output.stdout.is_empty(), "--quiet printed {:?}", String::from_utf8_lossy(&output.stdout));
+    let metrics = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
+    let mut lines = metrics.lines();
+    let header = lines.next().unwrap();
+    for column in ["epoch", "env_steps", "wall_time_s", "train_success", "test_success", "critic_loss", "actor_loss", "mean_q", "env_steps_per_s"] {
+        assert!(header.split(',').any(|c| c == column), "missing column {column} in {header}");
+    }
+    assert_eq!(lines.count(), 2);
+    let config = std::fs::read_to_string(run_dir.join("config.toml")).unwrap();
+    assert!(config.contains("epochs = 2") && config.contains("discount = 0.95"), "{config}");
+
+    let output = dynagoal(&["eval", run, "--episodes", "5"], None);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert!(String::from_utf8_lossy(&output.stdout).contains("success rate"));
+
+    // A second run into the same directory must not overwrite the first.
+    let output = dynagoal(&["train", "--env", "PointReach-v0", "--epochs", "1", "--run-dir", run, "--quiet"], None);
+    assert!(!output.status.success() && stderr(&output).contains("already holds a run"), "{}", stderr(&output));
+    std::fs::remove_dir_all(&run_dir).unwrap();
+}
+
+#[test]
+fn bad_configs_are_errors_that_name_the_key() {
+    let run_dir = temp_dir("bad-config");
+    let run = run_dir.to_str().unwrap();
+    let cases: [(&str, &str); 4] = [
+        ("agent.batch_sise=7", "batch_sise"),
+        ("agent.batch_size=0", "agent.batch_size"),
+        ("agent.random_action_probability=1.5", "agent.random_action_probability"),
+        ("replay.relabel.strategy=sometimes", "sometimes"),
+    ];
+    for (assignment, expected) in cases {
+        let output = dynagoal(&["train", "--env", "PointReach-v0", "--set", assignment, "--run-dir", run, "--quiet"], None);
+        assert!(!output.status.success(), "{assignment} accepted");
+        assert!(stderr(&output).contains(expected), "{assignment}: {}", stderr(&output));
+    }
+    let config_path = run_dir.with_extension("toml");
+    std::fs::write(&config_path, "[schedule\nepochs = 3").unwrap();
+    let output = dynagoal(&["train", "--env", "PointReach-v0", "--config", config_path.to_str().unwrap(), "--run-dir", run], None);
+    assert!(stderr(&output).contains("not valid TOML"), "{}", stderr(&output));
+    std::fs::remove_file(&config_path).unwrap();
+    let _ = std::fs::remove_dir_all(&run_dir);
+}
