@@ -13,6 +13,21 @@ use std::time::Instant;
 pub enum BenchCommand {
     /// Env steps/s per task on one thread, beside the Python env's figure measured in the same run.
     Env(EnvBenchArgs),
+    /// End-to-end training throughput (env steps/s including updates and evaluation) of the
+    /// task's preset recipe; each epoch is one timed repeat.
+    Train(TrainBenchArgs),
+}
+
+#[derive(Args)]
+pub struct TrainBenchArgs {
+    #[arg(long, default_value = "FetchPush-v4")]
+    env: String,
+    /// Timed epochs (after one warm-up epoch).
+    #[arg(long, default_value_t = 3)]
+    epochs: usize,
+    /// Config overrides, as for `dynagoal train`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
 }
 
 #[derive(Args)]
@@ -34,6 +49,7 @@ pub struct EnvBenchArgs {
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
         BenchCommand::Env(args) => bench_env(args),
+        BenchCommand::Train(args) => bench_train(args),
     }
 }
 
@@ -106,5 +122,56 @@ fn bench_env(args: EnvBenchArgs) -> anyhow::Result<()> {
     if python.is_none() {
         println!("(no Python reference: run scripts/reference_venv.sh, or pass --python)");
     }
+    Ok(())
+}
+
+/// Keeps the per-epoch rates.
+struct Rates(Vec<f64>);
+
+impl dynagoal_learn::metrics::MetricSink for Rates {
+    fn epoch(&mut self, metrics: &dynagoal_learn::metrics::EpochMetrics) -> std::io::Result<()> {
+        self.0.push(metrics.env_steps_per_s);
+        Ok(())
+    }
+}
+
+fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
+    let assets = AssetDir::locate();
+    let mut overrides = args.overrides.clone();
+    overrides.push(format!("schedule.epochs={}", args.epochs + 1));
+    let config = crate::config_file::load(&args.env, None, &overrides)?;
+    let probe = dynagoal_envs::make(&args.env, &assets)?;
+    let resolved = config.resolve(probe.spec(), dynagoal_learn::config::GoalSource::Env, 0)?;
+    let schedule = &resolved.config.schedule;
+    let threads = schedule.rollout_threads.min(schedule.episodes_per_cycle);
+    let mut envs = vec![probe];
+    for _ in 1..threads {
+        envs.push(dynagoal_envs::make(&args.env, &assets)?);
+    }
+    let run_dir = std::env::temp_dir().join(format!("dynagoal-bench-train-{}", std::process::id()));
+    std::fs::create_dir_all(&run_dir)?;
+    println!(
+        "{}: {} cycles x ({} episodes, {} updates of batch {}), {} eval episodes per epoch, {} rollout threads",
+        resolved.env_id,
+        schedule.cycles_per_epoch,
+        schedule.episodes_per_cycle,
+        resolved.config.agent.updates_per_cycle,
+        resolved.config.agent.batch_size,
+        schedule.eval_episodes,
+        threads
+    );
+    let mut rates = Rates(Vec::new());
+    let result = dynagoal_learn::train::train(&resolved, envs, &mut dynagoal_learn::curriculum::EnvGoals, &mut rates, &run_dir);
+    std::fs::remove_dir_all(&run_dir).ok();
+    result?;
+    let mut timed = rates.0[1..].to_vec();
+    let value = median(&mut timed);
+    println!(
+        "end-to-end env steps/s: median {value:.0} over {} epochs [{:.0}, {:.0}] (warm-up epoch {:.0})",
+        timed.len(),
+        timed[0],
+        timed[timed.len() - 1],
+        rates.0[0]
+    );
     Ok(())
 }
