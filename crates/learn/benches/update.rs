@@ -60,9 +60,10 @@ fn summary(mut samples: Vec<f64>) -> (f64, f64, f64) {
     )
 }
 
-fn bench_updates(batch: usize, updates_per_repetition: usize, rng: &mut ChaCha8Rng) {
-    let mut agent = Ddpg::new(&DdpgConfig::default(), INPUT_DIM, ACTION_DIM, rng)
-        .expect("default config is valid");
+fn bench_updates(batch: usize, updates_per_repetition: usize, parallel_update: bool, rng: &mut ChaCha8Rng) {
+    let config = DdpgConfig { parallel_update, ..DdpgConfig::default() };
+    let mut agent = Ddpg::new(&config, INPUT_DIM, ACTION_DIM, rng).expect("default config is valid");
+    let threads = if parallel_update { "2 threads" } else { "1 thread " };
     let data = RandomBatch::new(batch, rng);
     let clip = (-1.0 / (1.0 - DISCOUNT), 0.0);
     let mut run = |count: usize| {
@@ -84,7 +85,7 @@ fn bench_updates(batch: usize, updates_per_repetition: usize, rng: &mut ChaCha8R
         .collect();
     let (median, min, max) = summary(rates);
     println!(
-        "ddpg update, batch {batch:>5}: median {median:8.2} updates/s (min {min:.2}, max {max:.2}; \
+        "ddpg update, batch {batch:>5}, {threads}: median {median:8.2} updates/s (min {min:.2}, max {max:.2}; \
          {REPETITIONS} x {updates_per_repetition} updates)"
     );
 }
@@ -129,11 +130,13 @@ fn main() {
         .collect();
     let wanted = |name: &str| selected.is_empty() || selected.iter().any(|s| s == name);
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    if wanted("256") {
-        bench_updates(256, 200, &mut rng);
-    }
-    if wanted("4864") {
-        bench_updates(4864, 10, &mut rng);
+    for parallel_update in [false, true] {
+        if wanted("256") {
+            bench_updates(256, 200, parallel_update, &mut rng);
+        }
+        if wanted("4864") {
+            bench_updates(4864, 10, parallel_update, &mut rng);
+        }
     }
     if wanted("actor") {
         bench_actor_latency(&mut rng);

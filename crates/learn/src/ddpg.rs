@@ -39,6 +39,9 @@ pub struct DdpgConfig {
     pub action_l2: f32,
     /// Largest action magnitude (`max_u`); the actor outputs `max_action * tanh(.)`.
     pub max_action: f32,
+    /// Compute the critic's and the actor's gradients (and Adam steps) on two threads. The
+    /// results are bit-identical to the sequential order; it only changes the speed.
+    pub parallel_update: bool,
 }
 
 impl Default for DdpgConfig {
@@ -50,6 +53,7 @@ impl Default for DdpgConfig {
             polyak: 0.95,
             action_l2: 1.0,
             max_action: 1.0,
+            parallel_update: true,
         }
     }
 }
@@ -428,10 +432,27 @@ impl Ddpg {
         target_clip: (f32, f32),
     ) -> Result<UpdateStats, DdpgError> {
         let stats = self.compute_gradients(batch, discount, target_clip)?;
-        self.critic_optimizer
-            .step(self.critic.parameters_mut(), &self.buffers.critic_gradient);
-        self.actor_optimizer
-            .step(self.actor.parameters_mut(), &self.buffers.actor_gradient);
+        let Self {
+            config,
+            actor,
+            critic,
+            actor_optimizer,
+            critic_optimizer,
+            buffers,
+            ..
+        } = self;
+        let (critic_gradient, actor_gradient) = (&buffers.critic_gradient, &buffers.actor_gradient);
+        let mut critic_step = move || critic_optimizer.step(critic.parameters_mut(), critic_gradient);
+        let mut actor_step = move || actor_optimizer.step(actor.parameters_mut(), actor_gradient);
+        if config.parallel_update {
+            std::thread::scope(|scope| {
+                scope.spawn(actor_step);
+                critic_step();
+            });
+        } else {
+            critic_step();
+            actor_step();
+        }
         Ok(stats)
     }
 
@@ -607,106 +628,141 @@ impl Ddpg {
             buffer.resize(batch_size * action_dim, 0.0);
         }
 
-        // TD target from the target networks. The actor's tanh output is already pi / max_u,
-        // which is what the critic takes.
-        let next_policy = target_actor.forward(batch.next_inputs, &mut workspaces.target_actor);
-        write_critic_input(
-            workspaces.target_critic.input_mut(batch_size),
-            batch.next_inputs,
-            next_policy,
-            (input_dim, action_dim),
-            1.0,
-        );
-        let next_q = target_critic.forward_prepared(&mut workspaces.target_critic);
-        for (((target, &reward), &mask), &q) in buffers
-            .td_targets
-            .iter_mut()
-            .zip(batch.rewards)
-            .zip(batch.bootstrap_mask)
-            .zip(next_q)
-        {
-            // clamp, unlike max/min, keeps a NaN visible.
-            *target = (reward + discount * mask * q).clamp(clip_low, clip_high);
-        }
+        let UpdateBuffers {
+            td_targets,
+            critic_output_gradient,
+            policy_q_gradient,
+            action_gradient,
+            actor_output_gradient,
+            actor_gradient,
+            critic_gradient,
+        } = buffers;
+        let Workspaces {
+            actor: actor_workspace,
+            critic_batch_action,
+            critic_policy_action,
+            target_actor: target_actor_workspace,
+            target_critic: target_critic_workspace,
+            ..
+        } = workspaces;
+        let (critic, actor, config) = (&*critic, &*actor, &*config);
 
-        // Critic: mean squared TD error on the batch's actions; the target is a constant.
-        write_critic_input(
-            workspaces.critic_batch_action.input_mut(batch_size),
-            batch.inputs,
-            batch.actions,
-            (input_dim, action_dim),
-            config.max_action,
-        );
-        let q = critic.forward_prepared(&mut workspaces.critic_batch_action);
-        let mut squared_error_sum = 0.0_f64;
-        for ((gradient, &q), &target) in buffers
-            .critic_output_gradient
-            .iter_mut()
-            .zip(q)
-            .zip(&buffers.td_targets)
-        {
-            let error = q - target;
-            squared_error_sum += f64::from(error * error);
-            *gradient = 2.0 * error * batch_scale;
-        }
-        let critic_loss = (squared_error_sum / batch_size as f64) as f32;
-        critic.backward(
-            &mut workspaces.critic_batch_action,
-            &buffers.critic_output_gradient,
-            Some(&mut buffers.critic_gradient),
-            None,
-        );
+        // The critic's and the actor's gradients read only the pre-update networks, so the two
+        // halves are independent and, when `parallel_update` is on, run on two cores. The
+        // arithmetic is the same either way (bit for bit: no reduction crosses the halves).
+        let mut critic_half = move || -> f32 {
+            // TD target from the target networks. The actor's tanh output is already
+            // pi / max_u, which is what the critic takes.
+            let next_policy = target_actor.forward(batch.next_inputs, target_actor_workspace);
+            write_critic_input(
+                target_critic_workspace.input_mut(batch_size),
+                batch.next_inputs,
+                next_policy,
+                (input_dim, action_dim),
+                1.0,
+            );
+            let next_q = target_critic.forward_prepared(target_critic_workspace);
+            for (((target, &reward), &mask), &q) in td_targets
+                .iter_mut()
+                .zip(batch.rewards)
+                .zip(batch.bootstrap_mask)
+                .zip(next_q)
+            {
+                // clamp, unlike max/min, keeps a NaN visible.
+                *target = (reward + discount * mask * q).clamp(clip_low, clip_high);
+            }
 
-        // Actor: through the same, not yet updated critic.
-        let policy = actor.forward(batch.inputs, &mut workspaces.actor);
-        write_critic_input(
-            workspaces.critic_policy_action.input_mut(batch_size),
-            batch.inputs,
-            policy,
-            (input_dim, action_dim),
-            1.0,
-        );
-        let policy_q = critic.forward_prepared(&mut workspaces.critic_policy_action);
-        let mean_q =
-            (policy_q.iter().map(|&q| f64::from(q)).sum::<f64>() / batch_size as f64) as f32;
-        let squared_action_sum: f64 = policy.iter().map(|&y| f64::from(y * y)).sum();
-        let action_count = (batch_size * action_dim) as f32;
-        let actor_loss =
-            -mean_q + config.action_l2 * (squared_action_sum / f64::from(action_count)) as f32;
-        // d(-mean Q)/dQ_i = -1/batch; only dQ/d(action columns) is needed, not the critic's
-        // parameter gradient.
-        buffers.policy_q_gradient.fill(-batch_scale);
-        critic.backward(
-            &mut workspaces.critic_policy_action,
-            &buffers.policy_q_gradient,
-            None,
-            Some(InputGradient {
-                columns: input_dim..input_dim + action_dim,
-                values: &mut buffers.action_gradient,
-            }),
-        );
-        // The actor network's output y = tanh(.) is pi / max_u, the critic's action input, and
-        // the penalty is action_l2 * mean(y^2).
-        let penalty_scale = 2.0 * config.action_l2 / action_count;
-        for ((gradient, &through_critic), &y) in buffers
-            .actor_output_gradient
-            .iter_mut()
-            .zip(&buffers.action_gradient)
-            .zip(workspaces.actor.output())
-        {
-            *gradient = through_critic + penalty_scale * y;
-        }
-        actor.backward(
-            &mut workspaces.actor,
-            &buffers.actor_output_gradient,
-            Some(&mut buffers.actor_gradient),
-            None,
-        );
+            // Critic: mean squared TD error on the batch's actions; the target is a constant.
+            write_critic_input(
+                critic_batch_action.input_mut(batch_size),
+                batch.inputs,
+                batch.actions,
+                (input_dim, action_dim),
+                config.max_action,
+            );
+            let q = critic.forward_prepared(critic_batch_action);
+            let mut squared_error_sum = 0.0_f64;
+            for ((gradient, &q), &target) in critic_output_gradient
+                .iter_mut()
+                .zip(q)
+                .zip(td_targets.iter())
+            {
+                let error = q - target;
+                squared_error_sum += f64::from(error * error);
+                *gradient = 2.0 * error * batch_scale;
+            }
+            critic.backward(
+                critic_batch_action,
+                critic_output_gradient,
+                Some(critic_gradient),
+                None,
+            );
+            (squared_error_sum / batch_size as f64) as f32
+        };
+
+        let mut actor_half = move || -> (f32, f32) {
+            // Actor: through the same, not yet updated critic.
+            let policy = actor.forward(batch.inputs, actor_workspace);
+            write_critic_input(
+                critic_policy_action.input_mut(batch_size),
+                batch.inputs,
+                policy,
+                (input_dim, action_dim),
+                1.0,
+            );
+            let policy_q = critic.forward_prepared(critic_policy_action);
+            let mean_q =
+                (policy_q.iter().map(|&q| f64::from(q)).sum::<f64>() / batch_size as f64) as f32;
+            let squared_action_sum: f64 = policy.iter().map(|&y| f64::from(y * y)).sum();
+            let action_count = (batch_size * action_dim) as f32;
+            let actor_loss =
+                -mean_q + config.action_l2 * (squared_action_sum / f64::from(action_count)) as f32;
+            // d(-mean Q)/dQ_i = -1/batch; only dQ/d(action columns) is needed, not the critic's
+            // parameter gradient.
+            policy_q_gradient.fill(-batch_scale);
+            critic.backward(
+                critic_policy_action,
+                policy_q_gradient,
+                None,
+                Some(InputGradient {
+                    columns: input_dim..input_dim + action_dim,
+                    values: action_gradient,
+                }),
+            );
+            // The actor network's output y = tanh(.) is pi / max_u, the critic's action input,
+            // and the penalty is action_l2 * mean(y^2).
+            let penalty_scale = 2.0 * config.action_l2 / action_count;
+            for ((gradient, &through_critic), &y) in actor_output_gradient
+                .iter_mut()
+                .zip(action_gradient.iter())
+                .zip(actor_workspace.output())
+            {
+                *gradient = through_critic + penalty_scale * y;
+            }
+            actor.backward(
+                actor_workspace,
+                actor_output_gradient,
+                Some(actor_gradient),
+                None,
+            );
+            (actor_loss, mean_q)
+        };
+
+        let (critic_loss, (actor_loss, mean_q)) = if config.parallel_update {
+            std::thread::scope(|scope| {
+                let actor_thread = scope.spawn(actor_half);
+                let critic_loss = critic_half();
+                (critic_loss, actor_thread.join().expect("actor gradient thread panicked"))
+            })
+        } else {
+            (critic_half(), actor_half())
+        };
+        let (critic_gradient, actor_gradient) = (&buffers.critic_gradient, &buffers.actor_gradient);
 
         // Critic first: a NaN in the critic also poisons the actor's gradient.
         for (component, loss, gradient) in [
-            (Component::Critic, critic_loss, &buffers.critic_gradient),
-            (Component::Actor, actor_loss, &buffers.actor_gradient),
+            (Component::Critic, critic_loss, critic_gradient),
+            (Component::Actor, actor_loss, actor_gradient),
         ] {
             if !loss.is_finite() {
                 return Err(DdpgError::NonFinite {
