@@ -21,6 +21,8 @@ pub struct EnvSpec {
     pub reward: GoalReward,
     /// Whether the task can end an episode early (`terminated`); the Fetch tasks never do.
     pub can_terminate: bool,
+    /// Observation indices holding the end effector's position (Fetch: `grip_pos`), for plots.
+    pub effector_position: Option<std::ops::Range<usize>>,
 }
 
 /// One observation in Gymnasium's goal-dict layout, as flat f64 vectors.

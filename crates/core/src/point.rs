@@ -53,6 +53,7 @@ impl PointReach {
                     success_boundary: SuccessBoundary::Exclusive,
                 },
                 can_terminate: false,
+                effector_position: None,
             },
             rng: ChaCha8Rng::seed_from_u64(0),
             position: [0.0; 2],

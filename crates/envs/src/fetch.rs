@@ -262,6 +262,7 @@ impl FetchEnv {
                 success_boundary: SuccessBoundary::Exclusive,
             },
             can_terminate: false,
+            effector_position: Some(layout::GRIP_POS),
         };
         Ok(Self {
             task: task.clone(),

@@ -2,6 +2,7 @@
 //! with one worker), `deny_unknown_fields` everywhere, validated once into a [`ResolvedConfig`]
 //! that is saved in every run directory.
 
+use crate::ddf::{DdfConfig, DistanceBins};
 use crate::ddpg::DdpgConfig;
 use crate::replay::Relabel;
 use dynagoal_core::EnvSpec;
@@ -15,6 +16,8 @@ pub struct TrainConfig {
     pub agent: AgentConfig,
     pub replay: ReplayConfig,
     pub schedule: ScheduleConfig,
+    /// The DDF goal generator (`--goals ddf` only).
+    pub ddf: DdfConfig,
 }
 
 impl Default for TrainConfig {
@@ -24,6 +27,7 @@ impl Default for TrainConfig {
             agent: AgentConfig::default(),
             replay: ReplayConfig::default(),
             schedule: ScheduleConfig::default(),
+            ddf: DdfConfig::default(),
         }
     }
 }
@@ -105,14 +109,17 @@ impl Default for ScheduleConfig {
 pub enum GoalSource {
     /// The environment's own random goals (the HER baseline).
     Env,
+    /// The DDF goal generator (the paper's method).
+    Ddf,
 }
 
 impl GoalSource {
-    pub const ALL: [GoalSource; 1] = [GoalSource::Env];
+    pub const ALL: [GoalSource; 2] = [GoalSource::Env, GoalSource::Ddf];
 
     pub fn name(self) -> &'static str {
         match self {
             GoalSource::Env => "env",
+            GoalSource::Ddf => "ddf",
         }
     }
 }
@@ -123,6 +130,8 @@ pub enum ConfigError {
     Invalid { field: &'static str, value: String, reason: &'static str },
     #[error("ddpg: {0}")]
     Ddpg(String),
+    #[error(transparent)]
+    Ddf(#[from] crate::ddf::DdfConfigError),
 }
 
 fn check(ok: bool, field: &'static str, value: impl ToString, reason: &'static str) -> Result<(), ConfigError> {
@@ -153,6 +162,8 @@ pub struct Derived {
     pub action_dim: usize,
     pub max_episode_steps: usize,
     pub env_steps_per_epoch: usize,
+    /// The DDF's distance bins (inclusive upper distance of each), for `--goals ddf`.
+    pub ddf_bins: Option<DistanceBins>,
 }
 
 impl TrainConfig {
@@ -197,6 +208,10 @@ impl TrainConfig {
         let (reward_low, reward_high) = spec.reward.reward_range();
         let horizon = 1.0 / (1.0 - discount);
         let bound = |r: f64| (agent.clip_target && r.is_finite()).then_some(r * horizon);
+        let ddf_bins = match goals {
+            GoalSource::Ddf => Some(self.ddf.validate(spec.max_episode_steps)?),
+            GoalSource::Env => None,
+        };
         let derived = Derived {
             discount,
             target_clip_low: bound(reward_low),
@@ -206,6 +221,7 @@ impl TrainConfig {
             action_dim: spec.action_dim,
             max_episode_steps: spec.max_episode_steps,
             env_steps_per_epoch: schedule.cycles_per_epoch * schedule.episodes_per_cycle * spec.max_episode_steps,
+            ddf_bins,
         };
         Ok(ResolvedConfig { env_id: spec.id.clone(), goals, seed, config: self, derived })
     }

@@ -6,6 +6,12 @@ use crate::policy::Policy;
 use crate::replay::ReplayBuffer;
 use dynagoal_core::GoalObservation;
 use rand_chacha::ChaCha8Rng;
+use std::io::Write;
+use std::ops::Range;
+use std::path::PathBuf;
+
+/// Goal snapshots of a run (`--goals ddf`): `epoch,env_steps,kind,x,y,z`.
+pub const GOALS_FILE: &str = "goals.csv";
 
 /// What a proposer may read when it chooses a goal or updates itself.
 pub struct CurriculumContext<'a> {
@@ -28,8 +34,24 @@ pub trait GoalProposer {
     /// Called after each cycle's updates (the DDF retrains here when it is due).
     fn after_cycle(&mut self, _context: &CurriculumContext<'_>, _rng: &mut ChaCha8Rng) {}
 
-    /// Extra per-epoch metrics (`ddf_*` columns), cleared by the call.
-    fn take_epoch_metrics(&mut self) -> Vec<(&'static str, f64)> {
+    /// How a training episode ended: `proposed` when this proposer chose its goal.
+    fn record_outcome(&mut self, _proposed: bool, _final_success: bool) {}
+
+    /// Goals for the goal-snapshot figure (paper, Figures 4 and 5), proposed from `initial` at
+    /// the end of `epoch`; empty when none are due. Does not count towards the epoch metrics.
+    fn snapshot(
+        &mut self,
+        _epoch: usize,
+        _initial: &GoalObservation,
+        _context: &CurriculumContext<'_>,
+        _rng: &mut ChaCha8Rng,
+    ) -> Vec<Vec<f64>> {
+        Vec::new()
+    }
+
+    /// Extra per-epoch metrics (`ddf_*` columns, always the same names in the same order),
+    /// reset by the call.
+    fn take_epoch_metrics(&mut self) -> Vec<(String, f64)> {
         Vec::new()
     }
 }
@@ -41,5 +63,48 @@ pub struct EnvGoals;
 impl GoalProposer for EnvGoals {
     fn propose(&mut self, _: &GoalObservation, _: &CurriculumContext<'_>, _: &mut ChaCha8Rng) -> Option<Vec<f64>> {
         None
+    }
+}
+
+/// Appends goal snapshots to `goals.csv`. Each snapshot writes the initial state's gripper
+/// (when the env names one) and achieved goal, then the proposed goals; `z` is empty for 2-D
+/// goals.
+pub struct GoalSnapshots {
+    path: PathBuf,
+    file: Option<std::fs::File>,
+}
+
+impl GoalSnapshots {
+    pub fn new(path: PathBuf) -> Self {
+        Self { path, file: None }
+    }
+
+    pub fn append(
+        &mut self,
+        epoch: usize,
+        env_steps: u64,
+        initial: &GoalObservation,
+        effector_position: Option<Range<usize>>,
+        goals: &[Vec<f64>],
+    ) -> Result<(), crate::train::TrainError> {
+        let error = crate::train::TrainError::Snapshots;
+        if self.file.is_none() {
+            let mut file = std::fs::File::create(&self.path).map_err(error)?;
+            writeln!(file, "epoch,env_steps,kind,x,y,z").map_err(error)?;
+            self.file = Some(file);
+        }
+        let file = self.file.as_mut().expect("opened above");
+        let mut row = |kind: &str, point: &[f64]| -> std::io::Result<()> {
+            let z = point.get(2).map_or(String::new(), |z| z.to_string());
+            writeln!(file, "{epoch},{env_steps},{kind},{},{},{z}", point[0], point[1])
+        };
+        if let Some(range) = effector_position {
+            row("initial_gripper", &initial.observation[range]).map_err(error)?;
+        }
+        row("initial_achieved_goal", &initial.achieved_goal).map_err(error)?;
+        for goal in goals {
+            row("proposed_goal", goal).map_err(error)?;
+        }
+        file.flush().map_err(error)
     }
 }

@@ -6,6 +6,7 @@
 
 pub mod config;
 pub mod curriculum;
+pub mod ddf;
 pub mod ddpg;
 pub mod metrics;
 pub mod nn;

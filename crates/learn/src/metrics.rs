@@ -21,7 +21,7 @@ pub struct EpochMetrics {
     /// MuJoCo warnings (instability, full arena) seen this epoch.
     pub sim_warnings: u64,
     /// Curriculum columns (`ddf_*`), in a fixed order per run.
-    pub extra: Vec<(&'static str, f64)>,
+    pub extra: Vec<(String, f64)>,
 }
 
 impl EpochMetrics {
@@ -79,7 +79,7 @@ impl MetricSink for CsvSink {
     fn epoch(&mut self, metrics: &EpochMetrics) -> std::io::Result<()> {
         if !self.header_written {
             let mut header: Vec<&str> = EpochMetrics::COLUMNS.to_vec();
-            header.extend(metrics.extra.iter().map(|(name, _)| *name));
+            header.extend(metrics.extra.iter().map(|(name, _)| name.as_str()));
             writeln!(self.file, "{}", header.join(","))?;
             self.header_written = true;
         }

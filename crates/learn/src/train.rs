@@ -12,7 +12,7 @@
 //! do not depend on `rollout_threads` or on thread timing.
 
 use crate::config::ResolvedConfig;
-use crate::curriculum::{CurriculumContext, GoalProposer};
+use crate::curriculum::{CurriculumContext, GOALS_FILE, GoalProposer, GoalSnapshots};
 use crate::ddpg::{Ddpg, DdpgError, TransitionBatch, UpdateStats};
 use crate::metrics::{EpochMetrics, MetricSink};
 use crate::policy::{Policy, PolicyError, PolicyScratch};
@@ -41,6 +41,8 @@ pub enum TrainError {
     Policy(#[from] PolicyError),
     #[error("cannot write metrics: {0}")]
     Metrics(std::io::Error),
+    #[error("cannot write goal snapshots: {0}")]
+    Snapshots(std::io::Error),
     #[error("the envs do not match: {0}")]
     Envs(String),
 }
@@ -275,6 +277,8 @@ pub fn train(
     let mut replay_rng = seeds.rng("replay");
     let mut curriculum_rng = seeds.rng("curriculum");
     let policy_path: PathBuf = run_dir.join(POLICY_FILE);
+    let mut snapshots = GoalSnapshots::new(run_dir.join(GOALS_FILE));
+    let snapshot_seed = seeds.derive_seed("snapshot/reset");
 
     let start = Instant::now();
     let mut env_steps: u64 = 0;
@@ -292,22 +296,26 @@ pub fn train(
             // in episode order, so they are deterministic; the episodes then run in parallel.
             for wave in episodes.chunks_mut(workers.len()) {
                 let mut jobs = Vec::with_capacity(wave.len());
+                let mut proposed = Vec::with_capacity(wave.len());
                 for (worker, episode) in workers.iter_mut().zip(wave.iter_mut()) {
                     let reset_seed = seeds.derive_seed(&format!("train/reset/{episode_index}"));
                     worker.env.reset(&ResetOptions { seed: Some(reset_seed), ..Default::default() }, &mut worker.observation)?;
                     let context = CurriculumContext { buffer: &buffer, policy: &policy, env_steps, epoch };
-                    if let Some(goal) = proposer.propose(&worker.observation, &context, &mut curriculum_rng) {
-                        worker.env.set_goal(&goal, &mut worker.observation)?;
+                    let proposal = proposer.propose(&worker.observation, &context, &mut curriculum_rng);
+                    if let Some(goal) = &proposal {
+                        worker.env.set_goal(goal, &mut worker.observation)?;
                     }
+                    proposed.push(proposal.is_some());
                     jobs.push((episode, seeds.rng(&format!("train/exploration/{episode_index}"))));
                     episode_index += 1;
                 }
                 let outcomes = run_wave(&mut workers, jobs, |worker, (episode, mut rng)| {
                     run_episode(worker, &policy, Some((exploration, &mut rng)), Some(episode))
                 })?;
-                for outcome in outcomes {
+                for (outcome, proposed) in outcomes.into_iter().zip(proposed.drain(..)) {
                     train_success.add(f64::from(u8::from(outcome.final_success)));
                     sim_warnings += outcome.sim_warnings;
+                    proposer.record_outcome(proposed, outcome.final_success);
                 }
             }
             // 2. Store, and update the normalisers from HER samples of the new episodes.
@@ -351,7 +359,16 @@ pub fn train(
         }
         test_success = test.get();
 
-        // 5. Save and log.
+        // 5. Goal snapshot (the paper's Figures 4-5): goals proposed from one fixed initial state.
+        let worker = &mut workers[0];
+        worker.env.reset(&ResetOptions { seed: Some(snapshot_seed), ..Default::default() }, &mut worker.observation)?;
+        let context = CurriculumContext { buffer: &buffer, policy: &policy, env_steps, epoch };
+        let goals = proposer.snapshot(epoch, &worker.observation, &context, &mut seeds.rng(&format!("snapshot/{epoch}")));
+        if !goals.is_empty() {
+            snapshots.append(epoch, env_steps, &worker.observation, spec.effector_position.clone(), &goals)?;
+        }
+
+        // 6. Save and log.
         policy.save(&policy_path, &spec.id)?;
         last_saved = epoch.to_string();
         let metrics = EpochMetrics {

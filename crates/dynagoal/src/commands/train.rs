@@ -6,6 +6,7 @@ use clap::Args;
 use dynagoal_envs::AssetDir;
 use dynagoal_learn::config::{GoalSource, ResolvedConfig};
 use dynagoal_learn::curriculum::{EnvGoals, GoalProposer};
+use dynagoal_learn::ddf::DdfGoals;
 use dynagoal_learn::metrics::{CsvSink, EpochMetrics, MetricSink};
 use dynagoal_learn::policy::{Policy, write_atomically};
 use dynagoal_learn::train::{POLICY_FILE, evaluate, train};
@@ -44,13 +45,17 @@ pub struct TrainArgs {
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 pub enum GoalsArg {
+    /// The env's own random goals (the HER baseline).
     Env,
+    /// Goals from the dynamical-distance goal generator (the paper's method).
+    Ddf,
 }
 
 impl From<GoalsArg> for GoalSource {
     fn from(value: GoalsArg) -> Self {
         match value {
             GoalsArg::Env => GoalSource::Env,
+            GoalsArg::Ddf => GoalSource::Ddf,
         }
     }
 }
@@ -102,8 +107,13 @@ struct ProgressSink {
 
 impl MetricSink for ProgressSink {
     fn epoch(&mut self, metrics: &EpochMetrics) -> std::io::Result<()> {
+        let ddf = metrics
+            .extra
+            .iter()
+            .find(|(name, _)| name == "ddf_val_accuracy")
+            .map_or(String::new(), |(_, accuracy)| format!(" ddf acc {accuracy:.2} |"));
         self.bar.set_message(format!(
-            "test {:.3} train {:.3} | {:.0} steps/s",
+            "test {:.3} train {:.3} |{ddf} {:.0} steps/s",
             metrics.test_success, metrics.train_success, metrics.env_steps_per_s
         ));
         self.bar.println(format!(
@@ -143,8 +153,15 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
     write_atomically(&run_dir.join(CONFIG_FILE), resolved_text.as_bytes())
         .with_context(|| format!("run directory {} is not writable", run_dir.display()))?;
 
-    let mut proposer: Box<dyn GoalProposer> = match goals {
-        GoalSource::Env => Box::new(EnvGoals),
+    let mut proposer: Box<dyn GoalProposer> = match (goals, resolved.derived.ddf_bins.clone()) {
+        (GoalSource::Ddf, Some(bins)) => Box::new(DdfGoals::new(
+            resolved.config.ddf.clone(),
+            bins,
+            resolved.derived.observation_dim,
+            resolved.derived.goal_dim,
+            run_dir.clone(),
+        )),
+        _ => Box::new(EnvGoals),
     };
     let schedule = &resolved.config.schedule;
     let mut sinks: Vec<Box<dyn MetricSink>> = vec![Box::new(CsvSink::create(&run_dir.join(METRICS_FILE))?)];

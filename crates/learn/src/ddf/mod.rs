@@ -1,0 +1,413 @@
+//! The paper's method: a dynamical distance function (DDF) trained on recent replay episodes,
+//! and a goal generator that proposes, from each episode's first state, a replay state the DDF
+//! predicts to be in the furthest distance bin — "difficult but achievable" (Prakash et al.
+//! 2021, section 3.2, appendix A.1).
+//!
+//! Choices the paper leaves open are [`DdfConfig`] fields with the paper's behaviour (as we read
+//! it) as the default; docs/implementation-notes.md lists each.
+
+mod bins;
+mod model;
+
+pub use bins::{BinsError, DistanceBins};
+pub use model::{DistanceClassifier, softmax_cross_entropy};
+
+use crate::curriculum::{CurriculumContext, GoalProposer};
+use crate::replay::{EpisodeSource, StateSample};
+use dynagoal_core::GoalObservation;
+use rand::Rng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::num::NonZeroUsize;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Which predicted bin the generator takes its goal from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum TargetBin {
+    /// The furthest bin present among the candidates (the paper).
+    Furthest,
+    /// Any candidate whose bin is in `low..=high` (0-based); env goal when none is.
+    Band { low: usize, high: usize },
+}
+
+/// Where candidate goal states come from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CandidateSource {
+    /// A random batch of the whole replay buffer (the paper: "a random batch of states from the
+    /// replay buffer").
+    Buffer,
+    /// Only the episodes the DDF was trained on (the most recent `recent_steps`).
+    Recent,
+}
+
+/// How each retrain starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DdfInit {
+    /// Fresh weights each time (our reading of "re-trained at fixed intervals").
+    Scratch,
+    /// Continue from the previous DDF's weights and optimiser state.
+    WarmStart,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DdfConfig {
+    /// Number of log-spaced distance bins K.
+    pub bins: usize,
+    pub hidden: Vec<usize>,
+    pub learning_rate: f32,
+    /// Pairs per gradient step.
+    pub batch_size: usize,
+    /// Gradient steps per retrain.
+    pub train_steps: usize,
+    /// The DDF trains on episodes among the most recent this many env steps (paper: 1e5).
+    pub recent_steps: usize,
+    /// Env steps between retrains (paper: 5e4 to 1e5 depending on the env).
+    pub retrain_every: usize,
+    pub init: DdfInit,
+    /// Fraction of the recent episodes held out for validation.
+    pub validation_fraction: f64,
+    /// Pairs the validation accuracy and confusion matrix are computed on.
+    pub validation_pairs: usize,
+    /// Candidate states scored per proposal (B).
+    pub candidates: usize,
+    pub candidate_source: CandidateSource,
+    pub target: TargetBin,
+    /// Record a goal snapshot (goals.csv) every this many epochs; none when absent.
+    pub snapshot_every: Option<NonZeroUsize>,
+    /// Goals proposed per snapshot.
+    pub snapshot_goals: usize,
+}
+
+impl Default for DdfConfig {
+    fn default() -> Self {
+        Self {
+            bins: 5,
+            hidden: vec![256, 256],
+            learning_rate: 1e-3,
+            batch_size: 1024,
+            train_steps: 500,
+            recent_steps: 100_000,
+            retrain_every: 50_000,
+            init: DdfInit::Scratch,
+            validation_fraction: 0.1,
+            validation_pairs: 4096,
+            candidates: 1024,
+            candidate_source: CandidateSource::Buffer,
+            target: TargetBin::Furthest,
+            snapshot_every: NonZeroUsize::new(5),
+            snapshot_goals: 100,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum DdfConfigError {
+    #[error(transparent)]
+    Bins(#[from] BinsError),
+    #[error("ddf.{field} = {value}: {reason}")]
+    Invalid { field: &'static str, value: String, reason: &'static str },
+}
+
+impl DdfConfig {
+    /// Checks every value; `max_episode_steps` bounds the bin count.
+    pub fn validate(&self, max_episode_steps: usize) -> Result<DistanceBins, DdfConfigError> {
+        let check = |ok: bool, field, value: &dyn ToString, reason| {
+            if ok { Ok(()) } else { Err(DdfConfigError::Invalid { field, value: value.to_string(), reason }) }
+        };
+        let bins = DistanceBins::new(max_episode_steps, self.bins)?;
+        check(!self.hidden.is_empty() && !self.hidden.contains(&0), "hidden", &format!("{:?}", self.hidden), "needs at least one non-zero width")?;
+        check(self.learning_rate.is_finite() && self.learning_rate > 0.0, "learning_rate", &self.learning_rate, "must be > 0")?;
+        check(self.batch_size > 0, "batch_size", &self.batch_size, "must be at least 1")?;
+        check(self.train_steps > 0, "train_steps", &self.train_steps, "must be at least 1")?;
+        check(self.recent_steps >= max_episode_steps, "recent_steps", &self.recent_steps, "must cover at least one episode")?;
+        check(self.retrain_every > 0, "retrain_every", &self.retrain_every, "must be at least 1")?;
+        check(
+            self.validation_fraction > 0.0 && self.validation_fraction <= 0.5,
+            "validation_fraction",
+            &self.validation_fraction,
+            "must be in (0, 0.5]",
+        )?;
+        check(self.validation_pairs > 0, "validation_pairs", &self.validation_pairs, "must be at least 1")?;
+        check(self.candidates > 0, "candidates", &self.candidates, "must be at least 1")?;
+        if let TargetBin::Band { low, high } = self.target {
+            check(low <= high && high < self.bins, "target.band", &format!("{low}..={high}"), "needs low <= high < bins")?;
+        }
+        Ok(bins)
+    }
+}
+
+/// Counters behind the `ddf_*` columns of one epoch.
+#[derive(Default)]
+struct EpochStats {
+    episodes: u64,
+    proposals: u64,
+    proposed_successes: u64,
+    chosen_bins: Vec<u64>,
+    goal_distance_sum: f64,
+    train_time_s: f64,
+    propose_time_s: f64,
+}
+
+/// The result of the last retrain.
+#[derive(Clone, Debug, Default)]
+struct RetrainReport {
+    retrains: u64,
+    validation_accuracy: f64,
+    train_loss: f64,
+}
+
+/// The DDF goal generator behind `--goals ddf`.
+pub struct DdfGoals {
+    config: DdfConfig,
+    bins: DistanceBins,
+    observation_dim: usize,
+    goal_dim: usize,
+    classifier: Option<DistanceClassifier>,
+    next_retrain_at: u64,
+    run_dir: PathBuf,
+    candidates: StateSample,
+    firsts: Vec<f32>,
+    predicted: Vec<usize>,
+    chosen: Vec<usize>,
+    pair_firsts: Vec<f32>,
+    pair_seconds: Vec<f32>,
+    labels: Vec<usize>,
+    stats: EpochStats,
+    report: RetrainReport,
+}
+
+impl DdfGoals {
+    /// `run_dir` receives one confusion-matrix table per retrain.
+    pub fn new(config: DdfConfig, bins: DistanceBins, observation_dim: usize, goal_dim: usize, run_dir: PathBuf) -> Self {
+        let stats = EpochStats { chosen_bins: vec![0; bins.count()], ..Default::default() };
+        Self {
+            next_retrain_at: config.retrain_every as u64,
+            config,
+            bins,
+            observation_dim,
+            goal_dim,
+            classifier: None,
+            run_dir,
+            candidates: StateSample::default(),
+            firsts: Vec::new(),
+            predicted: Vec::new(),
+            chosen: Vec::new(),
+            pair_firsts: Vec::new(),
+            pair_seconds: Vec::new(),
+            labels: Vec::new(),
+            stats,
+            report: RetrainReport { validation_accuracy: f64::NAN, train_loss: f64::NAN, ..Default::default() },
+        }
+    }
+
+    pub fn bins(&self) -> &DistanceBins {
+        &self.bins
+    }
+
+    /// Samples `count` pairs `(s_i, s_j)`, `i < j` uniform over the pairs of a uniformly chosen
+    /// episode among `episodes`, labelled `bin(j - i)`.
+    fn sample_pairs(
+        &mut self,
+        source: &impl EpisodeSource,
+        episodes: &[usize],
+        count: usize,
+        rng: &mut ChaCha8Rng,
+    ) {
+        let dim = self.observation_dim;
+        self.pair_firsts.clear();
+        self.pair_seconds.clear();
+        self.labels.clear();
+        for _ in 0..count {
+            let episode = source.episode(episodes[rng.random_range(0..episodes.len())]);
+            let states = episode.len() + 1;
+            let a = rng.random_range(0..states);
+            let mut b = rng.random_range(0..states - 1);
+            if b >= a {
+                b += 1;
+            }
+            let (i, j) = (a.min(b), a.max(b));
+            self.pair_firsts.extend_from_slice(&episode.observation(i)[..dim]);
+            self.pair_seconds.extend_from_slice(&episode.observation(j)[..dim]);
+            self.labels.push(self.bins.bin(j - i));
+        }
+    }
+
+    /// Trains the DDF on the recent window (paper: the most recent 1e5 steps) and writes the
+    /// validation confusion matrix.
+    fn retrain(&mut self, context: &CurriculumContext<'_>, rng: &mut ChaCha8Rng) {
+        let start = Instant::now();
+        let window = context.buffer.recent_episodes(self.config.recent_steps);
+        let count = window.episode_count();
+        if count < 2 {
+            return;
+        }
+        let mut order: Vec<usize> = (0..count).collect();
+        order.shuffle(rng);
+        let validation_count = ((count as f64 * self.config.validation_fraction).round() as usize).clamp(1, count - 1);
+        let (validation, training) = order.split_at(validation_count);
+        let (validation, training) = (validation.to_vec(), training.to_vec());
+
+        let normalizer = context.policy.observation_normalizer.clone();
+        let fresh = self.classifier.is_none() || self.config.init == DdfInit::Scratch;
+        if fresh {
+            self.classifier = Some(DistanceClassifier::new(
+                self.observation_dim,
+                self.bins.count(),
+                &self.config.hidden,
+                self.config.learning_rate,
+                normalizer,
+                rng,
+            ));
+        } else if let Some(classifier) = self.classifier.as_mut() {
+            classifier.set_normalizer(normalizer);
+        }
+        let mut loss = f32::NAN;
+        for _ in 0..self.config.train_steps {
+            self.sample_pairs(&window, &training, self.config.batch_size, rng);
+            let classifier = self.classifier.as_mut().expect("created above");
+            loss = classifier.train_step(&self.pair_firsts, &self.pair_seconds, &self.labels);
+        }
+
+        self.sample_pairs(&window, &validation, self.config.validation_pairs, rng);
+        let classifier = self.classifier.as_mut().expect("created above");
+        classifier.predict(&self.pair_firsts, &self.pair_seconds, &mut self.predicted);
+        let k = self.bins.count();
+        let mut confusion = vec![0u64; k * k];
+        for (&truth, &predicted) in self.labels.iter().zip(&self.predicted) {
+            confusion[truth * k + predicted] += 1;
+        }
+        let correct: u64 = (0..k).map(|b| confusion[b * k + b]).sum();
+        self.report.retrains += 1;
+        self.report.validation_accuracy = correct as f64 / self.labels.len() as f64;
+        self.report.train_loss = f64::from(loss);
+        if !classifier.parameters_are_finite() {
+            // A diverged DDF must not steer the curriculum; fall back to env goals until the next retrain.
+            self.classifier = None;
+            self.report.validation_accuracy = f64::NAN;
+        }
+        self.write_confusion(context.env_steps, &confusion);
+        self.stats.train_time_s += start.elapsed().as_secs_f64();
+    }
+
+    fn write_confusion(&self, env_steps: u64, confusion: &[u64]) {
+        let k = self.bins.count();
+        let mut text = String::from("# rows: true bin, columns: predicted bin; counts of validation pairs\ntrue_bin,distances");
+        for predicted in 0..k {
+            text.push_str(&format!(",predicted_{predicted}"));
+        }
+        text.push('\n');
+        for truth in 0..k {
+            let (low, high) = self.bins.range(truth);
+            text.push_str(&format!("{truth},{low}-{high}"));
+            for predicted in 0..k {
+                text.push_str(&format!(",{}", confusion[truth * k + predicted]));
+            }
+            text.push('\n');
+        }
+        let path = self.run_dir.join(format!("ddf_confusion_{env_steps:09}.csv"));
+        // Diagnostics only: a failed write must not stop training, but it is reported.
+        if let Err(error) = std::fs::write(&path, text) {
+            eprintln!("warning: cannot write {}: {error}", path.display());
+        }
+    }
+
+    /// Picks a goal for `initial`: `(goal, chosen bin)`, or `None` before the first retrain or
+    /// when no candidate is in the target band.
+    fn choose(&mut self, initial: &GoalObservation, context: &CurriculumContext<'_>, rng: &mut ChaCha8Rng) -> Option<(Vec<f64>, usize)> {
+        let classifier = self.classifier.as_mut()?;
+        let count = self.config.candidates;
+        let sampled = match self.config.candidate_source {
+            CandidateSource::Buffer => context.buffer.sample_states(count, rng, &mut self.candidates),
+            CandidateSource::Recent => {
+                context.buffer.recent_episodes(self.config.recent_steps).sample_states(count, rng, &mut self.candidates)
+            }
+        };
+        sampled.ok()?;
+        self.firsts.clear();
+        for _ in 0..count {
+            self.firsts.extend(initial.observation.iter().map(|&v| v as f32));
+        }
+        classifier.predict(&self.firsts, &self.candidates.observations, &mut self.predicted);
+        let (low, high) = match self.config.target {
+            TargetBin::Furthest => {
+                let furthest = *self.predicted.iter().max()?;
+                (furthest, furthest)
+            }
+            TargetBin::Band { low, high } => (low, high),
+        };
+        self.chosen.clear();
+        self.chosen.extend((0..count).filter(|&i| (low..=high).contains(&self.predicted[i])));
+        let pick = *self.chosen.get(rng.random_range(0..self.chosen.len().max(1)))?;
+        let goal = self.candidates.achieved_goals[pick * self.goal_dim..(pick + 1) * self.goal_dim]
+            .iter()
+            .map(|&v| f64::from(v))
+            .collect();
+        Some((goal, self.predicted[pick]))
+    }
+}
+
+impl GoalProposer for DdfGoals {
+    fn propose(&mut self, initial: &GoalObservation, context: &CurriculumContext<'_>, rng: &mut ChaCha8Rng) -> Option<Vec<f64>> {
+        let start = Instant::now();
+        let choice = self.choose(initial, context, rng);
+        self.stats.propose_time_s += start.elapsed().as_secs_f64();
+        let (goal, bin) = choice?;
+        self.stats.proposals += 1;
+        self.stats.chosen_bins[bin] += 1;
+        self.stats.goal_distance_sum += dynagoal_core::GoalReward::distance(&goal, &initial.achieved_goal);
+        Some(goal)
+    }
+
+    fn after_cycle(&mut self, context: &CurriculumContext<'_>, rng: &mut ChaCha8Rng) {
+        if context.env_steps >= self.next_retrain_at {
+            self.retrain(context, rng);
+            while self.next_retrain_at <= context.env_steps {
+                self.next_retrain_at += self.config.retrain_every as u64;
+            }
+        }
+    }
+
+    fn record_outcome(&mut self, proposed: bool, final_success: bool) {
+        self.stats.episodes += 1;
+        self.stats.proposed_successes += u64::from(proposed && final_success);
+    }
+
+    fn snapshot(&mut self, epoch: usize, initial: &GoalObservation, context: &CurriculumContext<'_>, rng: &mut ChaCha8Rng) -> Vec<Vec<f64>> {
+        let due = self.config.snapshot_every.is_some_and(|every| (epoch + 1) % every.get() == 0);
+        if !due {
+            return Vec::new();
+        }
+        (0..self.config.snapshot_goals).filter_map(|_| self.choose(initial, context, rng).map(|(goal, _)| goal)).collect()
+    }
+
+    fn take_epoch_metrics(&mut self) -> Vec<(String, f64)> {
+        let stats = std::mem::replace(
+            &mut self.stats,
+            EpochStats { chosen_bins: vec![0; self.bins.count()], ..Default::default() },
+        );
+        let ratio = |a: u64, b: u64| if b == 0 { f64::NAN } else { a as f64 / b as f64 };
+        let mut metrics = vec![
+            ("ddf_val_accuracy".to_string(), self.report.validation_accuracy),
+            ("ddf_train_loss".to_string(), self.report.train_loss),
+            ("ddf_retrains".to_string(), self.report.retrains as f64),
+            ("ddf_proposed_fraction".to_string(), ratio(stats.proposals, stats.episodes)),
+            ("ddf_proposed_success".to_string(), ratio(stats.proposed_successes, stats.proposals)),
+            (
+                "ddf_goal_distance".to_string(),
+                if stats.proposals == 0 { f64::NAN } else { stats.goal_distance_sum / stats.proposals as f64 },
+            ),
+            ("ddf_train_time_s".to_string(), stats.train_time_s),
+            ("ddf_propose_time_s".to_string(), stats.propose_time_s),
+        ];
+        for (bin, &count) in stats.chosen_bins.iter().enumerate() {
+            metrics.push((format!("ddf_bin_{bin}"), ratio(count, stats.proposals)));
+        }
+        metrics
+    }
+}

@@ -1,0 +1,164 @@
+//! The dynamical distance function as a classifier: an MLP on `[s_i, s_j]` (both normalised
+//! with a frozen copy of the agent's observation normaliser) giving one logit per distance bin,
+//! trained with softmax cross-entropy (paper, section 3.2 and appendix A.1).
+
+use crate::nn::{Adam, Mlp, MlpWorkspace, OutputActivation};
+use crate::normalizer::Normalizer;
+use rand::Rng;
+
+pub struct DistanceClassifier {
+    network: Mlp,
+    optimizer: Adam,
+    workspace: MlpWorkspace,
+    /// The agent's observation statistics when this classifier was trained; inputs are always
+    /// normalised with them so training and prediction see the same scale.
+    normalizer: Normalizer,
+    observation_dim: usize,
+    bins: usize,
+    input: Vec<f32>,
+    output_gradient: Vec<f32>,
+    gradient: Vec<f32>,
+}
+
+impl DistanceClassifier {
+    pub fn new(
+        observation_dim: usize,
+        bins: usize,
+        hidden: &[usize],
+        learning_rate: f32,
+        normalizer: Normalizer,
+        rng: &mut impl Rng,
+    ) -> Self {
+        let mut sizes = vec![2 * observation_dim];
+        sizes.extend_from_slice(hidden);
+        sizes.push(bins);
+        let network = Mlp::new(&sizes, OutputActivation::Identity, rng).expect("validated sizes");
+        Self {
+            optimizer: Adam::new(network.parameter_count(), learning_rate),
+            workspace: network.workspace(),
+            gradient: vec![0.0; network.parameter_count()],
+            network,
+            normalizer,
+            observation_dim,
+            bins,
+            input: Vec::new(),
+            output_gradient: Vec::new(),
+        }
+    }
+
+    pub fn set_normalizer(&mut self, normalizer: Normalizer) {
+        self.normalizer = normalizer;
+    }
+
+    /// Writes the normalised input rows `[s_i, s_j]` for `firsts` and `seconds` (`n x obs_dim`).
+    fn write_input(&mut self, firsts: &[f32], seconds: &[f32]) {
+        let width = 2 * self.observation_dim;
+        self.input.resize(firsts.len() * 2, 0.0);
+        self.normalizer.normalize_into_columns(firsts, &mut self.input, width, 0).expect("obs width");
+        self.normalizer
+            .normalize_into_columns(seconds, &mut self.input, width, self.observation_dim)
+            .expect("obs width");
+    }
+
+    /// One Adam step of cross-entropy on the pairs `(firsts[i], seconds[i])` with `labels[i]`;
+    /// returns the mean loss before the step.
+    pub fn train_step(&mut self, firsts: &[f32], seconds: &[f32], labels: &[usize]) -> f32 {
+        self.write_input(firsts, seconds);
+        let logits = self.network.forward(&self.input, &mut self.workspace);
+        self.output_gradient.resize(labels.len() * self.bins, 0.0);
+        let loss = softmax_cross_entropy(logits, labels, self.bins, &mut self.output_gradient);
+        self.network.backward(&mut self.workspace, &self.output_gradient, Some(&mut self.gradient), None);
+        self.optimizer.step(self.network.parameters_mut(), &self.gradient);
+        loss
+    }
+
+    /// The most likely bin of each pair into `bins_out`.
+    pub fn predict(&mut self, firsts: &[f32], seconds: &[f32], bins_out: &mut Vec<usize>) {
+        self.write_input(firsts, seconds);
+        let logits = self.network.forward(&self.input, &mut self.workspace);
+        bins_out.clear();
+        bins_out.extend(logits.chunks_exact(self.bins).map(|row| {
+            row.iter().enumerate().fold((0, f32::NEG_INFINITY), |best, (k, &z)| if z > best.1 { (k, z) } else { best }).0
+        }));
+    }
+
+    pub fn parameters_are_finite(&self) -> bool {
+        crate::nn::all_finite(self.network.parameters())
+    }
+}
+
+/// Mean softmax cross-entropy of `logits` (`batch x bins`) against `labels`, and its gradient
+/// with respect to the logits, `(softmax - onehot) / batch`, into `gradient`.
+pub fn softmax_cross_entropy(logits: &[f32], labels: &[usize], bins: usize, gradient: &mut [f32]) -> f32 {
+    let scale = 1.0 / labels.len() as f32;
+    let mut loss = 0.0f64;
+    for ((row, gradient), &label) in logits.chunks_exact(bins).zip(gradient.chunks_exact_mut(bins)).zip(labels) {
+        // Shift by the row maximum so exp never overflows.
+        let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let mut total = 0.0f32;
+        for (g, &z) in gradient.iter_mut().zip(row) {
+            *g = (z - max).exp();
+            total += *g;
+        }
+        loss += f64::from(max + total.ln() - row[label]);
+        for g in gradient.iter_mut() {
+            *g *= scale / total;
+        }
+        gradient[label] -= scale;
+    }
+    (loss / labels.len() as f64) as f32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn cross_entropy_gradient_matches_central_differences() {
+        let logits = [0.3f32, -1.2, 2.0, 0.1, 0.0, 0.5, -0.7, 1.1, 4.0];
+        let labels = [2, 0, 1];
+        let mut gradient = [0.0f32; 9];
+        let loss = softmax_cross_entropy(&logits, &labels, 3, &mut gradient);
+        // Hand value: the mean over rows of logsumexp(row) - row[label], in f64.
+        let expected = logits
+            .chunks_exact(3)
+            .zip(labels)
+            .map(|(row, label)| row.iter().map(|&z| f64::from(z).exp()).sum::<f64>().ln() - f64::from(row[label]))
+            .sum::<f64>()
+            / 3.0;
+        assert!((f64::from(loss) - expected).abs() < 1e-6, "loss {loss} vs {expected}");
+        let mut scratch = [0.0f32; 9];
+        for i in 0..9 {
+            let step = 1e-2f32;
+            let (mut plus, mut minus) = (logits, logits);
+            plus[i] += step;
+            minus[i] -= step;
+            let numeric = (softmax_cross_entropy(&plus, &labels, 3, &mut scratch)
+                - softmax_cross_entropy(&minus, &labels, 3, &mut scratch))
+                / (2.0 * step);
+            assert!((numeric - gradient[i]).abs() < 1e-3, "logit {i}: numeric {numeric} analytic {}", gradient[i]);
+        }
+        for row in gradient.chunks_exact(3) {
+            assert!(row.iter().sum::<f32>().abs() < 1e-6, "softmax minus one-hot sums to zero");
+        }
+    }
+
+    #[test]
+    fn training_fits_a_fixed_batch() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut classifier = DistanceClassifier::new(3, 4, &[16], 1e-2, Normalizer::new(3), &mut rng);
+        let firsts: Vec<f32> = (0..24).map(|i| (i % 5) as f32 * 0.3).collect();
+        let seconds: Vec<f32> = (0..24).map(|i| (i % 7) as f32 * 0.2).collect();
+        let labels = [0, 1, 2, 3, 1, 2, 0, 3];
+        let first_loss = classifier.train_step(&firsts, &seconds, &labels);
+        let mut loss = first_loss;
+        for _ in 0..200 {
+            loss = classifier.train_step(&firsts, &seconds, &labels);
+        }
+        assert!(first_loss > 1.0 && loss < 0.1, "loss {first_loss} -> {loss}");
+        let mut predicted = Vec::new();
+        classifier.predict(&firsts, &seconds, &mut predicted);
+        assert_eq!(predicted, labels);
+    }
+}
