@@ -3,6 +3,7 @@
 
 mod commands;
 mod config_file;
+mod runs;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;

@@ -113,3 +113,44 @@ fn bad_configs_are_errors_that_name_the_key() {
     std::fs::remove_file(&config_path).unwrap();
     let _ = std::fs::remove_dir_all(&run_dir);
 }
+
+#[test]
+fn ddf_run_on_fetch_reach_writes_diagnostics_and_goal_snapshots() {
+    let run_dir = temp_dir("ddf");
+    let run = run_dir.to_str().unwrap();
+    let settings = [
+        "schedule.cycles_per_epoch=2",
+        "schedule.eval_episodes=2",
+        "agent.updates_per_cycle=5",
+        "ddf.retrain_every=100",
+        "ddf.train_steps=20",
+        "ddf.batch_size=64",
+        "ddf.candidates=64",
+        "ddf.snapshot_every=1",
+        "ddf.snapshot_goals=10",
+    ];
+    let mut args = vec!["train", "--env", "FetchReach-v4", "--goals", "ddf", "--seed", "2", "--epochs", "2", "--run-dir", run, "--quiet"];
+    for setting in &settings {
+        args.extend(["--set", setting]);
+    }
+    let output = dynagoal(&args, None);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let metrics = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
+    let header: Vec<&str> = metrics.lines().next().unwrap().split(',').collect();
+    for column in ["ddf_val_accuracy", "ddf_retrains", "ddf_proposed_fraction", "ddf_proposed_success", "ddf_goal_distance", "ddf_bin_0", "ddf_bin_4"] {
+        assert!(header.contains(&column), "missing {column}");
+    }
+    let last: Vec<&str> = metrics.lines().last().unwrap().split(',').collect();
+    let value = |name: &str| last[header.iter().position(|c| *c == name).unwrap()].parse::<f64>().unwrap();
+    assert!(value("ddf_retrains") >= 3.0, "{metrics}");
+    assert_eq!(value("ddf_proposed_fraction"), 1.0, "after the first retrain every training goal is proposed");
+    let goals = std::fs::read_to_string(run_dir.join("goals.csv")).unwrap();
+    assert!(goals.starts_with("epoch,env_steps,kind,x,y,z\n"));
+    assert_eq!(goals.lines().filter(|line| line.contains("proposed_goal")).count(), 20, "{goals}");
+    assert_eq!(goals.lines().filter(|line| line.contains("initial_gripper")).count(), 2);
+    let confusions = std::fs::read_dir(&run_dir).unwrap().filter(|entry| {
+        entry.as_ref().unwrap().file_name().to_string_lossy().starts_with("ddf_confusion_")
+    });
+    assert!(confusions.count() >= 3);
+    std::fs::remove_dir_all(&run_dir).unwrap();
+}

@@ -1,3 +1,5 @@
 pub mod bench;
 pub mod env;
 pub mod train;
+pub mod plot;
+pub mod report;

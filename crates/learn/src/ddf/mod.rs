@@ -334,22 +334,31 @@ impl DdfGoals {
             self.firsts.extend(initial.observation.iter().map(|&v| v as f32));
         }
         classifier.predict(&self.firsts, &self.candidates.observations, &mut self.predicted);
-        let (low, high) = match self.config.target {
-            TargetBin::Furthest => {
-                let furthest = *self.predicted.iter().max()?;
-                (furthest, furthest)
-            }
-            TargetBin::Band { low, high } => (low, high),
-        };
-        self.chosen.clear();
-        self.chosen.extend((0..count).filter(|&i| (low..=high).contains(&self.predicted[i])));
-        let pick = *self.chosen.get(rng.random_range(0..self.chosen.len().max(1)))?;
+        select_candidates(&self.predicted, self.config.target, &mut self.chosen);
+        if self.chosen.is_empty() {
+            return None;
+        }
+        let pick = self.chosen[rng.random_range(0..self.chosen.len())];
         let goal = self.candidates.achieved_goals[pick * self.goal_dim..(pick + 1) * self.goal_dim]
             .iter()
             .map(|&v| f64::from(v))
             .collect();
         Some((goal, self.predicted[pick]))
     }
+}
+
+/// The indices of the candidates whose predicted bin is the target: the furthest bin present,
+/// or any bin of a band. The generator then picks one of them uniformly.
+pub fn select_candidates(predicted_bins: &[usize], target: TargetBin, chosen: &mut Vec<usize>) {
+    chosen.clear();
+    let (low, high) = match target {
+        TargetBin::Furthest => match predicted_bins.iter().max() {
+            Some(&furthest) => (furthest, furthest),
+            None => return,
+        },
+        TargetBin::Band { low, high } => (low, high),
+    };
+    chosen.extend((0..predicted_bins.len()).filter(|&i| (low..=high).contains(&predicted_bins[i])));
 }
 
 impl GoalProposer for DdfGoals {
@@ -411,3 +420,6 @@ impl GoalProposer for DdfGoals {
         metrics
     }
 }
+
+#[cfg(test)]
+mod tests;
