@@ -85,11 +85,21 @@ pub struct ResetOptions {
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum EnvError {
     #[error("action has {got} values, but {env_id} expects {expected}")]
-    ActionLength { env_id: String, expected: usize, got: usize },
-    #[error("action value {index} is {value}, which is not finite; actions must be finite numbers in [-1, 1]")]
+    ActionLength {
+        env_id: String,
+        expected: usize,
+        got: usize,
+    },
+    #[error(
+        "action value {index} is {value}, which is not finite; actions must be finite numbers in [-1, 1]"
+    )]
     NonFiniteAction { index: usize, value: f32 },
     #[error("goal has {got} values, but {env_id} goals have {expected}")]
-    GoalLength { env_id: String, expected: usize, got: usize },
+    GoalLength {
+        env_id: String,
+        expected: usize,
+        got: usize,
+    },
     #[error("goal value {index} is {value}, which is not finite")]
     NonFiniteGoal { index: usize, value: f64 },
     #[error("{env_id} has no free initial position to set (it has no object)")]
@@ -116,7 +126,8 @@ pub trait GoalEnv: Send {
 
     /// Replaces the current episode's desired goal (a curriculum choosing a goal from the
     /// episode's first state) and rewrites `observation` to show it. State is otherwise untouched.
-    fn set_goal(&mut self, goal: &[f64], observation: &mut GoalObservation) -> Result<(), EnvError>;
+    fn set_goal(&mut self, goal: &[f64], observation: &mut GoalObservation)
+    -> Result<(), EnvError>;
 
     /// Applies `action`, advances one step and writes the next observation into `observation`.
     fn step(

@@ -99,7 +99,10 @@ impl GoalEnv for PointReach {
         };
         self.goal = match &options.goal {
             Some(goal) => [goal[0], goal[1]],
-            None => [self.rng.random_range(-1.0..1.0), self.rng.random_range(-1.0..1.0)],
+            None => [
+                self.rng.random_range(-1.0..1.0),
+                self.rng.random_range(-1.0..1.0),
+            ],
         };
         self.elapsed_steps = 0;
         self.is_reset = true;
@@ -145,11 +148,23 @@ mod tests {
     fn rollout(seed: u64) -> Vec<f64> {
         let mut env = PointReach::new();
         let mut obs = GoalObservation::for_spec(env.spec());
-        env.reset(&ResetOptions { seed: Some(seed), ..Default::default() }, &mut obs).unwrap();
+        env.reset(
+            &ResetOptions {
+                seed: Some(seed),
+                ..Default::default()
+            },
+            &mut obs,
+        )
+        .unwrap();
         let mut trace = obs.desired_goal.clone();
         for t in 0..MAX_EPISODE_STEPS {
             let outcome = env.step(&[0.5, -0.25 * (t % 3) as f32], &mut obs).unwrap();
-            assert_eq!(outcome.reward, env.spec().reward.reward(&obs.achieved_goal, &obs.desired_goal));
+            assert_eq!(
+                outcome.reward,
+                env.spec()
+                    .reward
+                    .reward(&obs.achieved_goal, &obs.desired_goal)
+            );
             assert_eq!(outcome.truncated, t + 1 == MAX_EPISODE_STEPS);
             trace.extend_from_slice(&obs.observation);
         }
@@ -166,10 +181,23 @@ mod tests {
     fn bad_action_is_rejected_and_state_kept() {
         let mut env = PointReach::new();
         let mut obs = GoalObservation::for_spec(env.spec());
-        env.reset(&ResetOptions { seed: Some(1), ..Default::default() }, &mut obs).unwrap();
+        env.reset(
+            &ResetOptions {
+                seed: Some(1),
+                ..Default::default()
+            },
+            &mut obs,
+        )
+        .unwrap();
         let before = obs.clone();
-        assert!(matches!(env.step(&[f32::NAN, 0.0], &mut obs), Err(EnvError::NonFiniteAction { index: 0, .. })));
-        assert!(matches!(env.step(&[0.0], &mut obs), Err(EnvError::ActionLength { .. })));
+        assert!(matches!(
+            env.step(&[f32::NAN, 0.0], &mut obs),
+            Err(EnvError::NonFiniteAction { index: 0, .. })
+        ));
+        assert!(matches!(
+            env.step(&[0.0], &mut obs),
+            Err(EnvError::ActionLength { .. })
+        ));
         assert_eq!(obs, before);
         env.step(&[0.0, 0.0], &mut obs).unwrap();
         assert_eq!(obs.observation, before.observation);

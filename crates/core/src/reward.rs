@@ -156,7 +156,10 @@ mod tests {
         assert_eq!(sparse.reward_from_distance(0.45), 1.0);
         assert!(sparse.success_from_distance(0.45));
         assert_eq!(sparse.reward_from_distance(0.46), 0.0);
-        let dense = GoalReward { shape: RewardShape::DenseExpNegativeDistance, ..sparse };
+        let dense = GoalReward {
+            shape: RewardShape::DenseExpNegativeDistance,
+            ..sparse
+        };
         assert!((dense.reward(&[0.0, 0.0], &[3.0, 4.0]) - (-5.0f64).exp()).abs() < 1e-15);
     }
 

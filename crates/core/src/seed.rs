@@ -51,6 +51,9 @@ mod tests {
         let tree = SeedTree::new(7);
         assert_eq!(tree.rng("a").next_u64(), tree.rng("a").next_u64());
         assert_ne!(tree.rng("a").next_u64(), tree.rng("b").next_u64());
-        assert_ne!(SeedTree::new(8).rng("a").next_u64(), tree.rng("a").next_u64());
+        assert_ne!(
+            SeedTree::new(8).rng("a").next_u64(),
+            tree.rng("a").next_u64()
+        );
     }
 }

@@ -202,8 +202,14 @@ pub struct FetchEnv {
 }
 
 impl FetchEnv {
-    pub fn new(task: &FetchTask, reward_type: FetchRewardType, assets: &AssetDir) -> Result<Self, FetchError> {
-        let model_path = assets.fetch_model(task.model_file).map_err(FetchError::Assets)?;
+    pub fn new(
+        task: &FetchTask,
+        reward_type: FetchRewardType,
+        assets: &AssetDir,
+    ) -> Result<Self, FetchError> {
+        let model_path = assets
+            .fetch_model(task.model_file)
+            .map_err(FetchError::Assets)?;
         let mut sim = Sim::load_xml(&model_path)?;
         let handles = resolve_handles(&sim, task)?;
         let nv = sim.nv();
@@ -235,7 +241,9 @@ impl FetchEnv {
             sim.step();
         }
         let gripper_xpos = sim.site_xpos(handles.grip_site);
-        let height_offset = handles.object_site.map_or(0.0, |site| sim.site_xpos(site)[2]);
+        let height_offset = handles
+            .object_site
+            .map_or(0.0, |site| sim.site_xpos(site)[2]);
         let initial = InitialState {
             time: sim.time(),
             qpos: sim.qpos().to_vec(),
@@ -331,7 +339,11 @@ impl FetchEnv {
         let nv = qvel.len();
         let dt = self.spec.dt;
         std::array::from_fn(|row| {
-            let dot: f64 = jacobian[row * nv..(row + 1) * nv].iter().zip(qvel).map(|(j, v)| j * v).sum();
+            let dot: f64 = jacobian[row * nv..(row + 1) * nv]
+                .iter()
+                .zip(qvel)
+                .map(|(j, v)| j * v)
+                .sum();
             dot * dt
         })
     }
@@ -339,7 +351,8 @@ impl FetchEnv {
     fn write_observation(&mut self, out: &mut GoalObservation) {
         let dt = self.spec.dt;
         let grip_pos = self.sim.site_xpos(self.handles.grip_site);
-        self.sim.jac_site(self.handles.grip_site, &mut self.jacp, &mut self.jacr);
+        self.sim
+            .jac_site(self.handles.grip_site, &mut self.jacp, &mut self.jacr);
         let grip_velp = self.velocity(&self.jacp);
         let qpos = self.sim.qpos();
         let qvel = self.sim.qvel();
@@ -391,17 +404,26 @@ fn resolve_handles(sim: &Sim, task: &FetchTask) -> Result<Handles, FetchError> {
     let grip_site = sim.id(ObjectKind::Site, "robot0:grip")?;
     let (object_site, object_qpos) = if task.has_object {
         let joint = sim.id(ObjectKind::Joint, "object0:joint")?;
-        (Some(sim.id(ObjectKind::Site, "object0")?), Some(sim.jnt_qposadr(joint)))
+        (
+            Some(sim.id(ObjectKind::Site, "object0")?),
+            Some(sim.jnt_qposadr(joint)),
+        )
     } else {
         (None, None)
     };
     // Faithful: `robot_get_obs` keeps the joints whose names start with "robot" and the
     // observation takes the last two of them, whatever they are called.
     let robot_joints: Vec<usize> = (0..sim.njnt())
-        .filter(|&j| sim.name(ObjectKind::Joint, j).is_some_and(|name| name.starts_with("robot")))
+        .filter(|&j| {
+            sim.name(ObjectKind::Joint, j)
+                .is_some_and(|name| name.starts_with("robot"))
+        })
         .collect();
     let [.., r, l] = robot_joints[..] else {
-        return Err(FetchError::Sim(SimError::MissingName { kind: "joint", name: "robot* (two fingers)".into() }));
+        return Err(FetchError::Sim(SimError::MissingName {
+            kind: "joint",
+            name: "robot* (two fingers)".into(),
+        }));
     };
     let mut welds = Vec::new();
     for (body1, body2) in sim.weld_bodies() {
@@ -415,7 +437,10 @@ fn resolve_handles(sim: &Sim, task: &FetchTask) -> Result<Handles, FetchError> {
         welds.push((mocap, body));
     }
     if welds.is_empty() {
-        return Err(FetchError::Sim(SimError::MissingName { kind: "mocap weld", name: "robot0:mocap".into() }));
+        return Err(FetchError::Sim(SimError::MissingName {
+            kind: "mocap weld",
+            name: "robot0:mocap".into(),
+        }));
     }
     let actuator_position_qpos = (0..sim.nu())
         .map(|i| (sim.actuator_biastype(i) != 0).then(|| sim.jnt_qposadr(sim.actuator_joint(i))))
@@ -442,7 +467,9 @@ impl GoalEnv for FetchEnv {
         }
         if let Some(xy) = options.initial_xy {
             if !self.task.has_object {
-                return Err(EnvError::NoInitialPosition { env_id: self.spec.id.clone() });
+                return Err(EnvError::NoInitialPosition {
+                    env_id: self.spec.id.clone(),
+                });
             }
             if !(xy[0].is_finite() && xy[1].is_finite()) {
                 return Err(EnvError::NonFiniteInitialPosition { value: xy });
@@ -492,11 +519,22 @@ impl GoalEnv for FetchEnv {
         let action: [f32; ACTION_DIM] =
             std::array::from_fn(|i| action[i].clamp(self.spec.action_low, self.spec.action_high));
         // Faithful: Python scales the float32 action in float32, then widens to float64.
-        let position_delta: [f64; 3] = std::array::from_fn(|i| f64::from(action[i] * POSITION_ACTION_SCALE));
-        let gripper = if self.task.block_gripper { 0.0 } else { f64::from(action[3]) };
+        let position_delta: [f64; 3] =
+            std::array::from_fn(|i| f64::from(action[i] * POSITION_ACTION_SCALE));
+        let gripper = if self.task.block_gripper {
+            0.0
+        } else {
+            f64::from(action[3])
+        };
 
         // `ctrl_set_action`: the two gripper values go to the actuators in order.
-        for (i, position_qpos) in self.handles.actuator_position_qpos.iter().enumerate().take(2) {
+        for (i, position_qpos) in self
+            .handles
+            .actuator_position_qpos
+            .iter()
+            .enumerate()
+            .take(2)
+        {
             let target = match position_qpos {
                 None => gripper,
                 Some(address) => self.sim.qpos()[*address] + gripper,
@@ -549,7 +587,11 @@ pub fn mat2euler(mat: &[f64; 9]) -> [f64; 3] {
     let eps4 = f64::EPSILON * 4.0;
     let cy = (at(2, 2) * at(2, 2) + at(1, 2) * at(1, 2)).sqrt();
     if cy > eps4 {
-        [-at(1, 2).atan2(at(2, 2)), -(-at(0, 2)).atan2(cy), -at(0, 1).atan2(at(0, 0))]
+        [
+            -at(1, 2).atan2(at(2, 2)),
+            -(-at(0, 2)).atan2(cy),
+            -at(0, 1).atan2(at(0, 0)),
+        ]
     } else {
         [0.0, -(-at(0, 2)).atan2(cy), -(-at(1, 0)).atan2(at(1, 1))]
     }

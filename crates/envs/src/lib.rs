@@ -19,14 +19,22 @@ pub enum MakeError {
     #[error("unknown environment id {id:?}; valid ids: {}", valid_ids().join(", "))]
     UnknownId { id: String },
     #[error("could not build {id}: {source}")]
-    Fetch { id: String, source: fetch::FetchError },
+    Fetch {
+        id: String,
+        source: fetch::FetchError,
+    },
 }
 
 /// Every id [`make`] accepts.
 pub fn valid_ids() -> Vec<String> {
     let mut ids: Vec<String> = fetch::TASKS
         .iter()
-        .flat_map(|task| [task.id(FetchRewardType::Sparse), task.id(FetchRewardType::Dense)])
+        .flat_map(|task| {
+            [
+                task.id(FetchRewardType::Sparse),
+                task.id(FetchRewardType::Dense),
+            ]
+        })
         .collect();
     ids.push(POINT_REACH_ID.to_string());
     ids
@@ -45,8 +53,12 @@ pub fn make_fetch(id: &str, assets: &AssetDir) -> Result<FetchEnv, MakeError> {
     for task in fetch::TASKS {
         for reward_type in [FetchRewardType::Sparse, FetchRewardType::Dense] {
             if task.id(reward_type) == id {
-                return FetchEnv::new(task, reward_type, assets)
-                    .map_err(|source| MakeError::Fetch { id: id.to_string(), source });
+                return FetchEnv::new(task, reward_type, assets).map_err(|source| {
+                    MakeError::Fetch {
+                        id: id.to_string(),
+                        source,
+                    }
+                });
             }
         }
     }

@@ -86,17 +86,27 @@ impl Sim {
     /// Loads an MJCF file; included files and meshes resolve relative to it.
     pub fn load_xml(path: &Path) -> Result<Self, SimError> {
         install_silent_warning_handler();
-        let load_error = |message: String| SimError::Load { path: path.display().to_string(), message };
+        let load_error = |message: String| SimError::Load {
+            path: path.display().to_string(),
+            message,
+        };
         let c_path = CString::new(path.as_os_str().as_encoded_bytes())
             .map_err(|_| load_error("path contains a NUL byte".into()))?;
         let mut error = [0 as c_char; ERROR_BUFFER_LEN];
         // SAFETY: c_path is NUL-terminated; the error buffer's length is passed.
         let model = unsafe {
-            ffi::mj_loadXML(c_path.as_ptr(), std::ptr::null(), error.as_mut_ptr(), ERROR_BUFFER_LEN as i32)
+            ffi::mj_loadXML(
+                c_path.as_ptr(),
+                std::ptr::null(),
+                error.as_mut_ptr(),
+                ERROR_BUFFER_LEN as i32,
+            )
         };
         if model.is_null() {
             // SAFETY: MuJoCo NUL-terminates the message within the buffer.
-            let message = unsafe { CStr::from_ptr(error.as_ptr()) }.to_string_lossy().into_owned();
+            let message = unsafe { CStr::from_ptr(error.as_ptr()) }
+                .to_string_lossy()
+                .into_owned();
             return Err(load_error(message));
         }
         // SAFETY: model is a valid, freshly loaded model.
@@ -125,7 +135,10 @@ impl Sim {
     }
 
     pub fn id(&self, kind: ObjectKind, name: &str) -> Result<usize, SimError> {
-        let missing = || SimError::MissingName { kind: kind.label(), name: name.to_string() };
+        let missing = || SimError::MissingName {
+            kind: kind.label(),
+            name: name.to_string(),
+        };
         let c_name = CString::new(name).map_err(|_| missing())?;
         // SAFETY: valid model, NUL-terminated name.
         let id = unsafe { ffi::mj_name2id(self.model, kind.raw(), c_name.as_ptr()) };
@@ -135,7 +148,11 @@ impl Sim {
     pub fn name(&self, kind: ObjectKind, id: usize) -> Option<String> {
         // SAFETY: valid model; MuJoCo returns NULL for an out-of-range id.
         let name = unsafe { ffi::mj_id2name(self.model, kind.raw(), id as i32) };
-        (!name.is_null()).then(|| unsafe { CStr::from_ptr(name) }.to_string_lossy().into_owned())
+        (!name.is_null()).then(|| {
+            unsafe { CStr::from_ptr(name) }
+                .to_string_lossy()
+                .into_owned()
+        })
     }
 
     pub fn timestep(&self) -> f64 {
@@ -271,9 +288,20 @@ impl Sim {
     /// Site Jacobians (3 x nv each, row-major) into caller buffers.
     pub fn jac_site(&self, site: usize, jacp: &mut [f64], jacr: &mut [f64]) {
         let nv = self.nv();
-        assert!(jacp.len() == 3 * nv && jacr.len() == 3 * nv, "Jacobian buffers must be 3 x nv");
+        assert!(
+            jacp.len() == 3 * nv && jacr.len() == 3 * nv,
+            "Jacobian buffers must be 3 x nv"
+        );
         // SAFETY: valid model/data; buffers hold 3 x nv values as mj_jacSite requires.
-        unsafe { ffi::mj_jacSite(self.model, self.data, jacp.as_mut_ptr(), jacr.as_mut_ptr(), site as i32) }
+        unsafe {
+            ffi::mj_jacSite(
+                self.model,
+                self.data,
+                jacp.as_mut_ptr(),
+                jacr.as_mut_ptr(),
+                site as i32,
+            )
+        }
     }
 
     pub fn step(&mut self) {
@@ -296,10 +324,14 @@ impl Sim {
 }
 
 /// The most serious warning whose counter grew between two readings.
-pub fn new_warning(before: &[i32; WARNING_COUNT], after: &[i32; WARNING_COUNT]) -> Option<SimWarning> {
+pub fn new_warning(
+    before: &[i32; WARNING_COUNT],
+    after: &[i32; WARNING_COUNT],
+) -> Option<SimWarning> {
     use ffi::mjtWarning::*;
     let grew = |w: ffi::mjtWarning| after[w as usize] > before[w as usize];
-    if grew(mjWARN_BADQPOS) || grew(mjWARN_BADQVEL) || grew(mjWARN_BADQACC) || grew(mjWARN_BADCTRL) {
+    if grew(mjWARN_BADQPOS) || grew(mjWARN_BADQVEL) || grew(mjWARN_BADQACC) || grew(mjWARN_BADCTRL)
+    {
         Some(SimWarning::Unstable)
     } else if grew(mjWARN_CONTACTFULL) || grew(mjWARN_CNSTRFULL) {
         Some(SimWarning::ArenaFull)

@@ -46,7 +46,8 @@ fn fixtures() -> Vec<(PathBuf, Fixture)> {
         .into_iter()
         .map(|path| {
             let text = std::fs::read_to_string(&path).unwrap();
-            let fixture = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            let fixture =
+                serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
             (path, fixture)
         })
         .collect()
@@ -55,28 +56,61 @@ fn fixtures() -> Vec<(PathBuf, Fixture)> {
 /// Largest |a - b| over two equally long vectors.
 fn max_abs_difference(a: &[f64], b: &[f64], context: &str) -> f64 {
     assert_eq!(a.len(), b.len(), "{context}: length");
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
 }
 
-fn check_step(context: &str, has_object: bool, got: &GoalObservation, qpos: &[f64], qvel: &[f64], want: &Step) -> f64 {
+fn check_step(
+    context: &str,
+    has_object: bool,
+    got: &GoalObservation,
+    qpos: &[f64],
+    qvel: &[f64],
+    want: &Step,
+) -> f64 {
     let position_ranges = if has_object {
-        vec![layout::GRIP_POS, layout::OBJECT_POS, layout::OBJECT_REL_POS, layout::GRIPPER_STATE]
+        vec![
+            layout::GRIP_POS,
+            layout::OBJECT_POS,
+            layout::OBJECT_REL_POS,
+            layout::GRIPPER_STATE,
+        ]
     } else {
         vec![layout::REACH_GRIP_POS, layout::REACH_GRIPPER_STATE]
     };
     let mut worst = 0.0f64;
     let mut check = |name: &str, got: &[f64], want: &[f64], tolerance: f64| {
         let difference = max_abs_difference(got, want, &format!("{context} {name}"));
-        assert!(difference <= tolerance, "{context}: {name} differs by {difference:e} (> {tolerance:e})\n got {got:?}\nwant {want:?}");
+        assert!(
+            difference <= tolerance,
+            "{context}: {name} differs by {difference:e} (> {tolerance:e})\n got {got:?}\nwant {want:?}"
+        );
         worst = worst.max(difference);
     };
     check("qpos", qpos, &want.qpos, POSITION_TOLERANCE);
     check("qvel", qvel, &want.qvel, VALUE_TOLERANCE);
-    check("observation", &got.observation, &want.observation, VALUE_TOLERANCE);
+    check(
+        "observation",
+        &got.observation,
+        &want.observation,
+        VALUE_TOLERANCE,
+    );
     for range in position_ranges {
-        check("observation positions", &got.observation[range.clone()], &want.observation[range], POSITION_TOLERANCE);
+        check(
+            "observation positions",
+            &got.observation[range.clone()],
+            &want.observation[range],
+            POSITION_TOLERANCE,
+        );
     }
-    check("achieved_goal", &got.achieved_goal, &want.achieved_goal, POSITION_TOLERANCE);
+    check(
+        "achieved_goal",
+        &got.achieved_goal,
+        &want.achieved_goal,
+        POSITION_TOLERANCE,
+    );
     check("desired_goal", &got.desired_goal, &want.desired_goal, 0.0);
     worst
 }
@@ -84,33 +118,82 @@ fn check_step(context: &str, has_object: bool, got: &GoalObservation, qpos: &[f6
 #[test]
 fn rust_port_matches_the_python_reference_step_for_step() {
     let fixtures = fixtures();
-    assert!(fixtures.len() >= 4, "expected golden fixtures for every Fetch task");
+    assert!(
+        fixtures.len() >= 4,
+        "expected golden fixtures for every Fetch task"
+    );
     let assets = AssetDir::locate();
     let mut covered = std::collections::BTreeSet::new();
     for (path, fixture) in fixtures {
-        let context = format!("{} ({})", fixture.env_id, path.file_name().unwrap().to_string_lossy());
+        let context = format!(
+            "{} ({})",
+            fixture.env_id,
+            path.file_name().unwrap().to_string_lossy()
+        );
         let mut env = make_fetch(&fixture.env_id, &assets).unwrap();
         let has_object = env.task().has_object;
         let mut observation = GoalObservation::for_spec(env.spec());
-        let options = ResetOptions { seed: Some(0), goal: Some(fixture.goal.to_vec()), initial_xy: fixture.object_xy };
+        let options = ResetOptions {
+            seed: Some(0),
+            goal: Some(fixture.goal.to_vec()),
+            initial_xy: fixture.object_xy,
+        };
         env.reset(&options, &mut observation).unwrap();
-        assert_eq!(fixture.steps.len(), fixture.actions.len() + 1, "{context}: steps");
-        let mut worst = check_step(&format!("{context} reset"), has_object, &observation, env.qpos(), env.qvel(), &fixture.steps[0]);
+        assert_eq!(
+            fixture.steps.len(),
+            fixture.actions.len() + 1,
+            "{context}: steps"
+        );
+        let mut worst = check_step(
+            &format!("{context} reset"),
+            has_object,
+            &observation,
+            env.qpos(),
+            env.qvel(),
+            &fixture.steps[0],
+        );
         let mut successes = 0;
         for (t, (action, want)) in fixture.actions.iter().zip(&fixture.steps[1..]).enumerate() {
             let outcome = env.step(action, &mut observation).unwrap();
             let step_context = format!("{context} step {}", t + 1);
-            worst = worst.max(check_step(&step_context, has_object, &observation, env.qpos(), env.qvel(), want));
+            worst = worst.max(check_step(
+                &step_context,
+                has_object,
+                &observation,
+                env.qpos(),
+                env.qvel(),
+                want,
+            ));
             assert_eq!(Some(outcome.reward), want.reward, "{step_context}: reward");
-            assert_eq!(Some(outcome.is_success), want.is_success, "{step_context}: is_success");
-            assert_eq!(Some(outcome.truncated), want.truncated, "{step_context}: truncated");
-            assert_eq!(outcome.warning, None, "{step_context}: unexpected MuJoCo warning");
+            assert_eq!(
+                Some(outcome.is_success),
+                want.is_success,
+                "{step_context}: is_success"
+            );
+            assert_eq!(
+                Some(outcome.truncated),
+                want.truncated,
+                "{step_context}: truncated"
+            );
+            assert_eq!(
+                outcome.warning, None,
+                "{step_context}: unexpected MuJoCo warning"
+            );
             successes += usize::from(outcome.is_success);
         }
-        println!("{context} [{}]: {} steps, max abs difference {worst:e}, {successes} successes", fixture.scenario, fixture.actions.len());
+        println!(
+            "{context} [{}]: {} steps, max abs difference {worst:e}, {successes} successes",
+            fixture.scenario,
+            fixture.actions.len()
+        );
         covered.insert(fixture.env_id.clone());
     }
-    for task in ["FetchReach-v4", "FetchPush-v4", "FetchPickAndPlace-v4", "FetchSlide-v4"] {
+    for task in [
+        "FetchReach-v4",
+        "FetchPush-v4",
+        "FetchPickAndPlace-v4",
+        "FetchSlide-v4",
+    ] {
         assert!(covered.contains(task), "no golden fixture for {task}");
     }
 }

@@ -60,10 +60,23 @@ fn summary(mut samples: Vec<f64>) -> (f64, f64, f64) {
     )
 }
 
-fn bench_updates(batch: usize, updates_per_repetition: usize, parallel_update: bool, rng: &mut ChaCha8Rng) {
-    let config = DdpgConfig { parallel_update, ..DdpgConfig::default() };
-    let mut agent = Ddpg::new(&config, INPUT_DIM, ACTION_DIM, rng).expect("default config is valid");
-    let threads = if parallel_update { "2 threads" } else { "1 thread " };
+fn bench_updates(
+    batch: usize,
+    updates_per_repetition: usize,
+    parallel_update: bool,
+    rng: &mut ChaCha8Rng,
+) {
+    let config = DdpgConfig {
+        parallel_update,
+        ..DdpgConfig::default()
+    };
+    let mut agent =
+        Ddpg::new(&config, INPUT_DIM, ACTION_DIM, rng).expect("default config is valid");
+    let threads = if parallel_update {
+        "2 threads"
+    } else {
+        "1 thread "
+    };
     let data = RandomBatch::new(batch, rng);
     let clip = (-1.0 / (1.0 - DISCOUNT), 0.0);
     let mut run = |count: usize| {

@@ -8,7 +8,7 @@ use crate::replay::Relabel;
 use dynagoal_core::EnvSpec;
 use serde::{Deserialize, Serialize};
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {
     /// Networks and optimisers.
@@ -18,18 +18,6 @@ pub struct TrainConfig {
     pub schedule: ScheduleConfig,
     /// The DDF goal generator (`--goals ddf` only).
     pub ddf: DdfConfig,
-}
-
-impl Default for TrainConfig {
-    fn default() -> Self {
-        Self {
-            ddpg: DdpgConfig::default(),
-            agent: AgentConfig::default(),
-            replay: ReplayConfig::default(),
-            schedule: ScheduleConfig::default(),
-            ddf: DdfConfig::default(),
-        }
-    }
 }
 
 /// How the TD discount is chosen.
@@ -79,7 +67,10 @@ pub struct ReplayConfig {
 
 impl Default for ReplayConfig {
     fn default() -> Self {
-        Self { capacity_transitions: 1_000_000, relabel: Relabel::Future { k: 4 } }
+        Self {
+            capacity_transitions: 1_000_000,
+            relabel: Relabel::Future { k: 4 },
+        }
     }
 }
 
@@ -99,7 +90,13 @@ pub struct ScheduleConfig {
 
 impl Default for ScheduleConfig {
     fn default() -> Self {
-        Self { epochs: 50, cycles_per_epoch: 50, episodes_per_cycle: 2, eval_episodes: 10, rollout_threads: 2 }
+        Self {
+            epochs: 50,
+            cycles_per_epoch: 50,
+            episodes_per_cycle: 2,
+            eval_episodes: 10,
+            rollout_threads: 2,
+        }
     }
 }
 
@@ -127,15 +124,32 @@ impl GoalSource {
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ConfigError {
     #[error("{field} = {value}: {reason}")]
-    Invalid { field: &'static str, value: String, reason: &'static str },
+    Invalid {
+        field: &'static str,
+        value: String,
+        reason: &'static str,
+    },
     #[error("ddpg: {0}")]
     Ddpg(String),
     #[error(transparent)]
     Ddf(#[from] crate::ddf::DdfConfigError),
 }
 
-fn check(ok: bool, field: &'static str, value: impl ToString, reason: &'static str) -> Result<(), ConfigError> {
-    if ok { Ok(()) } else { Err(ConfigError::Invalid { field, value: value.to_string(), reason }) }
+fn check(
+    ok: bool,
+    field: &'static str,
+    value: impl ToString,
+    reason: &'static str,
+) -> Result<(), ConfigError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(ConfigError::Invalid {
+            field,
+            value: value.to_string(),
+            reason,
+        })
+    }
 }
 
 /// A validated config plus everything derived from it and the env, saved as `config.toml`.
@@ -168,11 +182,28 @@ pub struct Derived {
 
 impl TrainConfig {
     /// Validates every value once and derives what depends on the env.
-    pub fn resolve(self, spec: &EnvSpec, goals: GoalSource, seed: u64) -> Result<ResolvedConfig, ConfigError> {
-        self.ddpg.validate().map_err(|e| ConfigError::Ddpg(e.to_string()))?;
+    pub fn resolve(
+        self,
+        spec: &EnvSpec,
+        goals: GoalSource,
+        seed: u64,
+    ) -> Result<ResolvedConfig, ConfigError> {
+        self.ddpg
+            .validate()
+            .map_err(|e| ConfigError::Ddpg(e.to_string()))?;
         let agent = &self.agent;
-        check(agent.batch_size > 0, "agent.batch_size", agent.batch_size, "must be at least 1")?;
-        check(agent.updates_per_cycle > 0, "agent.updates_per_cycle", agent.updates_per_cycle, "must be at least 1")?;
+        check(
+            agent.batch_size > 0,
+            "agent.batch_size",
+            agent.batch_size,
+            "must be at least 1",
+        )?;
+        check(
+            agent.updates_per_cycle > 0,
+            "agent.updates_per_cycle",
+            agent.updates_per_cycle,
+            "must be at least 1",
+        )?;
         check(
             agent.gaussian_noise.is_finite() && agent.gaussian_noise >= 0.0,
             "agent.gaussian_noise",
@@ -188,7 +219,12 @@ impl TrainConfig {
         let discount = match agent.discount {
             Discount::FromHorizon => 1.0 - 1.0 / spec.max_episode_steps as f64,
             Discount::Fixed(value) => {
-                check(value > 0.0 && value < 1.0, "agent.discount.fixed", value, "must be in (0, 1)")?;
+                check(
+                    value > 0.0 && value < 1.0,
+                    "agent.discount.fixed",
+                    value,
+                    "must be in (0, 1)",
+                )?;
                 value
             }
         };
@@ -200,10 +236,30 @@ impl TrainConfig {
             "must hold at least one episode",
         )?;
         let schedule = &self.schedule;
-        check(schedule.epochs > 0, "schedule.epochs", schedule.epochs, "must be at least 1")?;
-        check(schedule.cycles_per_epoch > 0, "schedule.cycles_per_epoch", schedule.cycles_per_epoch, "must be at least 1")?;
-        check(schedule.episodes_per_cycle > 0, "schedule.episodes_per_cycle", schedule.episodes_per_cycle, "must be at least 1")?;
-        check(schedule.rollout_threads > 0, "schedule.rollout_threads", schedule.rollout_threads, "must be at least 1")?;
+        check(
+            schedule.epochs > 0,
+            "schedule.epochs",
+            schedule.epochs,
+            "must be at least 1",
+        )?;
+        check(
+            schedule.cycles_per_epoch > 0,
+            "schedule.cycles_per_epoch",
+            schedule.cycles_per_epoch,
+            "must be at least 1",
+        )?;
+        check(
+            schedule.episodes_per_cycle > 0,
+            "schedule.episodes_per_cycle",
+            schedule.episodes_per_cycle,
+            "must be at least 1",
+        )?;
+        check(
+            schedule.rollout_threads > 0,
+            "schedule.rollout_threads",
+            schedule.rollout_threads,
+            "must be at least 1",
+        )?;
         // Returns of a never-ending episode lie in [r_min, r_max] / (1 - discount).
         let (reward_low, reward_high) = spec.reward.reward_range();
         let horizon = 1.0 / (1.0 - discount);
@@ -220,9 +276,17 @@ impl TrainConfig {
             goal_dim: spec.goal_dim,
             action_dim: spec.action_dim,
             max_episode_steps: spec.max_episode_steps,
-            env_steps_per_epoch: schedule.cycles_per_epoch * schedule.episodes_per_cycle * spec.max_episode_steps,
+            env_steps_per_epoch: schedule.cycles_per_epoch
+                * schedule.episodes_per_cycle
+                * spec.max_episode_steps,
             ddf_bins,
         };
-        Ok(ResolvedConfig { env_id: spec.id.clone(), goals, seed, config: self, derived })
+        Ok(ResolvedConfig {
+            env_id: spec.id.clone(),
+            goals,
+            seed,
+            config: self,
+            derived,
+        })
     }
 }

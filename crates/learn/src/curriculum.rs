@@ -61,7 +61,12 @@ pub trait GoalProposer {
 pub struct EnvGoals;
 
 impl GoalProposer for EnvGoals {
-    fn propose(&mut self, _: &GoalObservation, _: &CurriculumContext<'_>, _: &mut ChaCha8Rng) -> Option<Vec<f64>> {
+    fn propose(
+        &mut self,
+        _: &GoalObservation,
+        _: &CurriculumContext<'_>,
+        _: &mut ChaCha8Rng,
+    ) -> Option<Vec<f64>> {
         None
     }
 }
@@ -96,7 +101,11 @@ impl GoalSnapshots {
         let file = self.file.as_mut().expect("opened above");
         let mut row = |kind: &str, point: &[f64]| -> std::io::Result<()> {
             let z = point.get(2).map_or(String::new(), |z| z.to_string());
-            writeln!(file, "{epoch},{env_steps},{kind},{},{},{z}", point[0], point[1])
+            writeln!(
+                file,
+                "{epoch},{env_steps},{kind},{},{},{z}",
+                point[0], point[1]
+            )
         };
         if let Some(range) = effector_position {
             row("initial_gripper", &initial.observation[range]).map_err(error)?;

@@ -442,7 +442,8 @@ impl Ddpg {
             ..
         } = self;
         let (critic_gradient, actor_gradient) = (&buffers.critic_gradient, &buffers.actor_gradient);
-        let mut critic_step = move || critic_optimizer.step(critic.parameters_mut(), critic_gradient);
+        let mut critic_step =
+            move || critic_optimizer.step(critic.parameters_mut(), critic_gradient);
         let mut actor_step = move || actor_optimizer.step(actor.parameters_mut(), actor_gradient);
         if config.parallel_update {
             std::thread::scope(|scope| {
@@ -752,7 +753,10 @@ impl Ddpg {
             std::thread::scope(|scope| {
                 let actor_thread = scope.spawn(actor_half);
                 let critic_loss = critic_half();
-                (critic_loss, actor_thread.join().expect("actor gradient thread panicked"))
+                (
+                    critic_loss,
+                    actor_thread.join().expect("actor gradient thread panicked"),
+                )
             })
         } else {
             (critic_half(), actor_half())

@@ -71,7 +71,10 @@ pub struct CsvSink {
 
 impl CsvSink {
     pub fn create(path: &Path) -> std::io::Result<Self> {
-        Ok(Self { file: std::fs::File::create(path)?, header_written: false })
+        Ok(Self {
+            file: std::fs::File::create(path)?,
+            header_written: false,
+        })
     }
 }
 

@@ -22,13 +22,23 @@ pub const POLICY_FORMAT_VERSION: u32 = 1;
 #[derive(Debug, thiserror::Error)]
 pub enum PolicyError {
     #[error("cannot write {path}: {source}")]
-    Write { path: String, source: std::io::Error },
+    Write {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("cannot read {path}: {source}")]
-    Read { path: String, source: std::io::Error },
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("{path} is not a dynagoal policy file ({reason}); it may be truncated or corrupt")]
     Corrupt { path: String, reason: String },
     #[error("{path} is a policy for {found}, not {expected}")]
-    WrongEnv { path: String, found: String, expected: String },
+    WrongEnv {
+        path: String,
+        found: String,
+        expected: String,
+    },
 }
 
 #[derive(Clone, Debug)]
@@ -48,10 +58,18 @@ pub struct PolicyScratch {
 
 impl Policy {
     /// The policy of `ddpg`'s current actor with fresh normalisers.
-    pub fn from_ddpg(ddpg: &Ddpg, observation_dim: usize, goal_dim: usize, actor_layers: &[usize]) -> Self {
+    pub fn from_ddpg(
+        ddpg: &Ddpg,
+        observation_dim: usize,
+        goal_dim: usize,
+        actor_layers: &[usize],
+    ) -> Self {
         let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0); // overwritten below
-        let mut actor = Mlp::new(actor_layers, OutputActivation::Tanh, &mut rng).expect("DDPG validated the layer sizes");
-        actor.set_parameters(ddpg.parameters(Network::Actor)).expect("same actor shape");
+        let mut actor = Mlp::new(actor_layers, OutputActivation::Tanh, &mut rng)
+            .expect("DDPG validated the layer sizes");
+        actor
+            .set_parameters(ddpg.parameters(Network::Actor))
+            .expect("same actor shape");
         Self {
             actor,
             observation_normalizer: Normalizer::new(observation_dim),
@@ -62,7 +80,9 @@ impl Policy {
 
     /// Copies the online actor's parameters after an update phase.
     pub fn sync_actor(&mut self, ddpg: &Ddpg) {
-        self.actor.set_parameters(ddpg.parameters(Network::Actor)).expect("same actor shape");
+        self.actor
+            .set_parameters(ddpg.parameters(Network::Actor))
+            .expect("same actor shape");
     }
 
     pub fn observation_dim(&self) -> usize {
@@ -87,7 +107,12 @@ impl Policy {
     }
 
     /// Writes `[normalised observation, normalised goal]` for one goal observation into `input`.
-    pub fn write_input(&self, observation: &GoalObservation, raw: &mut Vec<f32>, input: &mut [f32]) {
+    pub fn write_input(
+        &self,
+        observation: &GoalObservation,
+        raw: &mut Vec<f32>,
+        input: &mut [f32],
+    ) {
         let observation_dim = self.observation_dim();
         raw.clear();
         raw.extend(observation.observation.iter().map(|&v| v as f32));
@@ -102,7 +127,12 @@ impl Policy {
     }
 
     /// The deterministic action `max_action * tanh(actor(normalised o, g))`.
-    pub fn act(&self, observation: &GoalObservation, scratch: &mut PolicyScratch, action: &mut [f32]) {
+    pub fn act(
+        &self,
+        observation: &GoalObservation,
+        scratch: &mut PolicyScratch,
+        action: &mut [f32],
+    ) {
         self.write_input(observation, &mut scratch.raw, &mut scratch.input);
         let output = self.actor.forward(&scratch.input, &mut scratch.workspace);
         for (a, &y) in action.iter_mut().zip(output) {
@@ -112,15 +142,32 @@ impl Policy {
 
     /// Saves atomically to `path` (temp file in the same directory, fsync, rename).
     pub fn save(&self, path: &Path, env_id: &str) -> Result<(), PolicyError> {
-        let write_error = |source| PolicyError::Write { path: path.display().to_string(), source };
-        let actor_bytes: Vec<u8> = self.actor.parameters().iter().flat_map(|v| v.to_le_bytes()).collect();
-        let f64_bytes = |values: &[f64]| values.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>();
+        let write_error = |source| PolicyError::Write {
+            path: path.display().to_string(),
+            source,
+        };
+        let actor_bytes: Vec<u8> = self
+            .actor
+            .parameters()
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let f64_bytes = |values: &[f64]| {
+            values
+                .iter()
+                .flat_map(|v| v.to_le_bytes())
+                .collect::<Vec<u8>>()
+        };
         let observation = self.observation_normalizer.state();
         let goal = self.goal_normalizer.state();
         let buffers = [
             ("actor", Dtype::F32, actor_bytes),
             ("observation_sum", Dtype::F64, f64_bytes(&observation.sum)),
-            ("observation_sum_squares", Dtype::F64, f64_bytes(&observation.sum_squares)),
+            (
+                "observation_sum_squares",
+                Dtype::F64,
+                f64_bytes(&observation.sum_squares),
+            ),
             ("goal_sum", Dtype::F64, f64_bytes(&goal.sum)),
             ("goal_sum_squares", Dtype::F64, f64_bytes(&goal.sum_squares)),
         ];
@@ -128,16 +175,29 @@ impl Policy {
             .iter()
             .map(|(name, dtype, bytes)| {
                 let width = if *dtype == Dtype::F32 { 4 } else { 8 };
-                (name.to_string(), TensorView::new(*dtype, vec![bytes.len() / width], bytes).expect("shape matches bytes"))
+                (
+                    name.to_string(),
+                    TensorView::new(*dtype, vec![bytes.len() / width], bytes)
+                        .expect("shape matches bytes"),
+                )
             })
             .collect();
         let metadata = HashMap::from([
             ("format".to_string(), POLICY_FORMAT.to_string()),
-            ("format_version".to_string(), POLICY_FORMAT_VERSION.to_string()),
+            (
+                "format_version".to_string(),
+                POLICY_FORMAT_VERSION.to_string(),
+            ),
             ("env_id".to_string(), env_id.to_string()),
-            ("actor_layers".to_string(), serde_json::to_string(self.actor.layer_sizes()).expect("plain list")),
+            (
+                "actor_layers".to_string(),
+                serde_json::to_string(self.actor.layer_sizes()).expect("plain list"),
+            ),
             ("max_action".to_string(), self.max_action.to_string()),
-            ("observation_count".to_string(), observation.count.to_string()),
+            (
+                "observation_count".to_string(),
+                observation.count.to_string(),
+            ),
             ("goal_count".to_string(), goal.count.to_string()),
         ]);
         let bytes = safetensors::serialize(views, Some(metadata))
@@ -148,40 +208,83 @@ impl Policy {
     /// Loads a policy saved by [`Policy::save`], checking it is one for `expected_env_id`.
     pub fn load(path: &Path, expected_env_id: &str) -> Result<Self, PolicyError> {
         let display = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|source| PolicyError::Read { path: display.clone(), source })?;
-        let corrupt = |reason: String| PolicyError::Corrupt { path: display.clone(), reason };
-        let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| corrupt(e.to_string()))?;
-        let tensors = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| corrupt(e.to_string()))?;
-        let metadata = header.metadata().clone().ok_or_else(|| corrupt("no metadata".into()))?;
-        let field = |key: &str| metadata.get(key).cloned().ok_or_else(|| corrupt(format!("metadata has no {key}")));
+        let bytes = std::fs::read(path).map_err(|source| PolicyError::Read {
+            path: display.clone(),
+            source,
+        })?;
+        let corrupt = |reason: String| PolicyError::Corrupt {
+            path: display.clone(),
+            reason,
+        };
+        let (_, header) =
+            safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| corrupt(e.to_string()))?;
+        let tensors =
+            safetensors::SafeTensors::deserialize(&bytes).map_err(|e| corrupt(e.to_string()))?;
+        let metadata = header
+            .metadata()
+            .clone()
+            .ok_or_else(|| corrupt("no metadata".into()))?;
+        let field = |key: &str| {
+            metadata
+                .get(key)
+                .cloned()
+                .ok_or_else(|| corrupt(format!("metadata has no {key}")))
+        };
         if field("format")? != POLICY_FORMAT {
             return Err(corrupt("wrong format tag".into()));
         }
         let version = field("format_version")?;
         if version != POLICY_FORMAT_VERSION.to_string() {
-            return Err(corrupt(format!("format version {version}, this build reads {POLICY_FORMAT_VERSION}")));
+            return Err(corrupt(format!(
+                "format version {version}, this build reads {POLICY_FORMAT_VERSION}"
+            )));
         }
         let env_id = field("env_id")?;
         if env_id != expected_env_id {
-            return Err(PolicyError::WrongEnv { path: display, found: env_id, expected: expected_env_id.to_string() });
+            return Err(PolicyError::WrongEnv {
+                path: display,
+                found: env_id,
+                expected: expected_env_id.to_string(),
+            });
         }
-        let layers: Vec<usize> = serde_json::from_str(&field("actor_layers")?).map_err(|e| corrupt(e.to_string()))?;
+        let layers: Vec<usize> =
+            serde_json::from_str(&field("actor_layers")?).map_err(|e| corrupt(e.to_string()))?;
         let number = |key: &str| -> Result<f64, PolicyError> {
-            field(key)?.parse::<f64>().map_err(|_| corrupt(format!("{key} is not a number")))
+            field(key)?
+                .parse::<f64>()
+                .map_err(|_| corrupt(format!("{key} is not a number")))
         };
         let max_action = number("max_action")? as f32;
         let tensor = |name: &str, dtype: Dtype| -> Result<Vec<u8>, PolicyError> {
-            let view = tensors.tensor(name).map_err(|_| corrupt(format!("no tensor {name}")))?;
+            let view = tensors
+                .tensor(name)
+                .map_err(|_| corrupt(format!("no tensor {name}")))?;
             if view.dtype() != dtype {
-                return Err(corrupt(format!("tensor {name} has dtype {:?}", view.dtype())));
+                return Err(corrupt(format!(
+                    "tensor {name} has dtype {:?}",
+                    view.dtype()
+                )));
             }
             Ok(view.data().to_vec())
         };
-        let f32s = |bytes: Vec<u8>| bytes.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect::<Vec<f32>>();
-        let f64s = |bytes: Vec<u8>| bytes.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect::<Vec<f64>>();
+        let f32s = |bytes: Vec<u8>| {
+            bytes
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+                .collect::<Vec<f32>>()
+        };
+        let f64s = |bytes: Vec<u8>| {
+            bytes
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+                .collect::<Vec<f64>>()
+        };
         let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0); // overwritten below
-        let mut actor = Mlp::new(&layers, OutputActivation::Tanh, &mut rng).map_err(|e| corrupt(e.to_string()))?;
-        actor.set_parameters(&f32s(tensor("actor", Dtype::F32)?)).map_err(|e| corrupt(e.to_string()))?;
+        let mut actor = Mlp::new(&layers, OutputActivation::Tanh, &mut rng)
+            .map_err(|e| corrupt(e.to_string()))?;
+        actor
+            .set_parameters(&f32s(tensor("actor", Dtype::F32)?))
+            .map_err(|e| corrupt(e.to_string()))?;
         let normalizer = |prefix: &str, count_key: &str| -> Result<Normalizer, PolicyError> {
             let state = NormalizerState {
                 sum: f64s(tensor(&format!("{prefix}_sum"), Dtype::F64)?),
@@ -189,22 +292,36 @@ impl Policy {
                 count: number(count_key)?,
             };
             let mut normalizer = Normalizer::new(state.sum.len());
-            normalizer.restore(state).map_err(|e| corrupt(e.to_string()))?;
+            normalizer
+                .restore(state)
+                .map_err(|e| corrupt(e.to_string()))?;
             Ok(normalizer)
         };
         let observation_normalizer = normalizer("observation", "observation_count")?;
         let goal_normalizer = normalizer("goal", "goal_count")?;
         if layers[0] != observation_normalizer.dim() + goal_normalizer.dim() {
-            return Err(corrupt("actor input width does not match the normalisers".into()));
+            return Err(corrupt(
+                "actor input width does not match the normalisers".into(),
+            ));
         }
-        Ok(Self { actor, observation_normalizer, goal_normalizer, max_action })
+        Ok(Self {
+            actor,
+            observation_normalizer,
+            goal_normalizer,
+            max_action,
+        })
     }
 }
 
 /// Writes `bytes` to `path` via a temp file in the same directory, fsync and rename.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let directory = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let file_name = path.file_name().ok_or_else(|| std::io::Error::other("path has no file name"))?;
+    let directory = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let file_name = path
+        .file_name()
+        .ok_or_else(|| std::io::Error::other("path has no file name"))?;
     let temporary = directory.join(format!(".{}.tmp", file_name.to_string_lossy()));
     {
         let mut file = std::fs::File::create(&temporary)?;

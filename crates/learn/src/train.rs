@@ -34,7 +34,11 @@ pub enum TrainError {
     #[error("replay buffer: {0}")]
     Replay(#[from] ReplayError),
     #[error("epoch {epoch}: {source}; the last saved policy (end of epoch {last_saved}) is intact")]
-    Diverged { epoch: usize, last_saved: String, source: DdpgError },
+    Diverged {
+        epoch: usize,
+        last_saved: String,
+        source: DdpgError,
+    },
     #[error("could not set up the agent: {0}")]
     Setup(DdpgError),
     #[error(transparent)]
@@ -144,7 +148,10 @@ fn run_wave<J: Send>(
                 scope.spawn(move || run(worker, job))
             })
             .collect();
-        handles.into_iter().map(|handle| handle.join().expect("rollout thread panicked")).collect()
+        handles
+            .into_iter()
+            .map(|handle| handle.join().expect("rollout thread panicked"))
+            .collect()
     })
 }
 
@@ -157,7 +164,11 @@ struct TrainingBatch {
 
 impl TrainingBatch {
     fn new() -> Self {
-        Self { sample: TransitionSample::default(), inputs: Vec::new(), next_inputs: Vec::new() }
+        Self {
+            sample: TransitionSample::default(),
+            inputs: Vec::new(),
+            next_inputs: Vec::new(),
+        }
     }
 
     /// Samples from `source` and normalises `[observation, goal]` rows with the policy's stats.
@@ -170,18 +181,47 @@ impl TrainingBatch {
         rng: &mut ChaCha8Rng,
     ) -> Result<TransitionBatch<'_>, TrainError> {
         let batch_size = config.config.agent.batch_size;
-        source.sample_transitions(batch_size, config.config.replay.relabel, &spec.reward, rng, &mut self.sample)?;
+        source.sample_transitions(
+            batch_size,
+            config.config.replay.relabel,
+            &spec.reward,
+            rng,
+            &mut self.sample,
+        )?;
         let (observation_dim, goal_dim) = (spec.observation_dim, spec.goal_dim);
         let width = observation_dim + goal_dim;
         self.inputs.resize(batch_size * width, 0.0);
         self.next_inputs.resize(batch_size * width, 0.0);
-        let normalize = |normalizer: &crate::normalizer::Normalizer, raw: &[f32], out: &mut [f32], column| {
-            normalizer.normalize_into_columns(raw, out, width, column).expect("widths match the spec");
-        };
-        normalize(&policy.observation_normalizer, &self.sample.observations, &mut self.inputs, 0);
-        normalize(&policy.goal_normalizer, &self.sample.goals, &mut self.inputs, observation_dim);
-        normalize(&policy.observation_normalizer, &self.sample.next_observations, &mut self.next_inputs, 0);
-        normalize(&policy.goal_normalizer, &self.sample.goals, &mut self.next_inputs, observation_dim);
+        let normalize =
+            |normalizer: &crate::normalizer::Normalizer, raw: &[f32], out: &mut [f32], column| {
+                normalizer
+                    .normalize_into_columns(raw, out, width, column)
+                    .expect("widths match the spec");
+            };
+        normalize(
+            &policy.observation_normalizer,
+            &self.sample.observations,
+            &mut self.inputs,
+            0,
+        );
+        normalize(
+            &policy.goal_normalizer,
+            &self.sample.goals,
+            &mut self.inputs,
+            observation_dim,
+        );
+        normalize(
+            &policy.observation_normalizer,
+            &self.sample.next_observations,
+            &mut self.next_inputs,
+            0,
+        );
+        normalize(
+            &policy.goal_normalizer,
+            &self.sample.goals,
+            &mut self.next_inputs,
+            observation_dim,
+        );
         Ok(TransitionBatch {
             inputs: &self.inputs,
             actions: &self.sample.actions,
@@ -203,9 +243,21 @@ fn update_normalizers(
     rng: &mut ChaCha8Rng,
 ) -> Result<(), TrainError> {
     let count = episodes.iter().map(Episode::len).sum();
-    episodes.sample_transitions(count, config.config.replay.relabel, &spec.reward, rng, sample)?;
-    policy.observation_normalizer.update(&sample.observations).expect("observation width");
-    policy.goal_normalizer.update(&sample.goals).expect("goal width");
+    episodes.sample_transitions(
+        count,
+        config.config.replay.relabel,
+        &spec.reward,
+        rng,
+        sample,
+    )?;
+    policy
+        .observation_normalizer
+        .update(&sample.observations)
+        .expect("observation width");
+    policy
+        .goal_normalizer
+        .update(&sample.goals)
+        .expect("goal width");
     policy.observation_normalizer.recompute_stats();
     policy.goal_normalizer.recompute_stats();
     Ok(())
@@ -223,7 +275,11 @@ impl Mean {
         self.count += 1;
     }
     fn get(&self) -> f64 {
-        if self.count == 0 { f64::NAN } else { self.sum / self.count as f64 }
+        if self.count == 0 {
+            f64::NAN
+        } else {
+            self.sum / self.count as f64
+        }
     }
 }
 
@@ -236,7 +292,11 @@ pub fn train(
     sink: &mut dyn MetricSink,
     run_dir: &Path,
 ) -> Result<TrainSummary, TrainError> {
-    let spec = envs.first().ok_or_else(|| TrainError::Envs("no environments".into()))?.spec().clone();
+    let spec = envs
+        .first()
+        .ok_or_else(|| TrainError::Envs("no environments".into()))?
+        .spec()
+        .clone();
     if envs.iter().any(|env| env.spec() != &spec) {
         return Err(TrainError::Envs("rollout envs have different specs".into()));
     }
@@ -245,8 +305,13 @@ pub fn train(
     let seeds = SeedTree::new(config.seed);
     let input_dim = spec.observation_dim + spec.goal_dim;
 
-    let mut ddpg = Ddpg::new(&config.config.ddpg, input_dim, spec.action_dim, &mut seeds.rng("init"))
-        .map_err(TrainError::Setup)?;
+    let mut ddpg = Ddpg::new(
+        &config.config.ddpg,
+        input_dim,
+        spec.action_dim,
+        &mut seeds.rng("init"),
+    )
+    .map_err(TrainError::Setup)?;
     let mut actor_layers = vec![input_dim];
     actor_layers.extend(&config.config.ddpg.hidden);
     actor_layers.push(spec.action_dim);
@@ -268,10 +333,14 @@ pub fn train(
     };
     let discount = derived.discount as f32;
     let target_clip = (
-        derived.target_clip_low.map_or(f32::NEG_INFINITY, |v| v as f32),
+        derived
+            .target_clip_low
+            .map_or(f32::NEG_INFINITY, |v| v as f32),
         derived.target_clip_high.map_or(f32::INFINITY, |v| v as f32),
     );
-    let mut episodes: Vec<Episode> = (0..schedule.episodes_per_cycle).map(|_| Episode::for_spec(&spec)).collect();
+    let mut episodes: Vec<Episode> = (0..schedule.episodes_per_cycle)
+        .map(|_| Episode::for_spec(&spec))
+        .collect();
     let mut batch = TrainingBatch::new();
     let mut normalizer_sample = TransitionSample::default();
     let mut replay_rng = seeds.rng("replay");
@@ -288,8 +357,12 @@ pub fn train(
     for epoch in 0..schedule.epochs {
         let epoch_start = Instant::now();
         let epoch_start_steps = env_steps;
-        let (mut train_success, mut critic_loss, mut actor_loss, mut mean_q) =
-            (Mean::default(), Mean::default(), Mean::default(), Mean::default());
+        let (mut train_success, mut critic_loss, mut actor_loss, mut mean_q) = (
+            Mean::default(),
+            Mean::default(),
+            Mean::default(),
+            Mean::default(),
+        );
         let mut sim_warnings = 0;
         for cycle in 0..schedule.cycles_per_epoch {
             // 1. Collect: waves of one episode per worker. Resets and goal proposals happen here,
@@ -299,18 +372,38 @@ pub fn train(
                 let mut proposed = Vec::with_capacity(wave.len());
                 for (worker, episode) in workers.iter_mut().zip(wave.iter_mut()) {
                     let reset_seed = seeds.derive_seed(&format!("train/reset/{episode_index}"));
-                    worker.env.reset(&ResetOptions { seed: Some(reset_seed), ..Default::default() }, &mut worker.observation)?;
-                    let context = CurriculumContext { buffer: &buffer, policy: &policy, env_steps, epoch };
-                    let proposal = proposer.propose(&worker.observation, &context, &mut curriculum_rng);
+                    worker.env.reset(
+                        &ResetOptions {
+                            seed: Some(reset_seed),
+                            ..Default::default()
+                        },
+                        &mut worker.observation,
+                    )?;
+                    let context = CurriculumContext {
+                        buffer: &buffer,
+                        policy: &policy,
+                        env_steps,
+                        epoch,
+                    };
+                    let proposal =
+                        proposer.propose(&worker.observation, &context, &mut curriculum_rng);
                     if let Some(goal) = &proposal {
                         worker.env.set_goal(goal, &mut worker.observation)?;
                     }
                     proposed.push(proposal.is_some());
-                    jobs.push((episode, seeds.rng(&format!("train/exploration/{episode_index}"))));
+                    jobs.push((
+                        episode,
+                        seeds.rng(&format!("train/exploration/{episode_index}")),
+                    ));
                     episode_index += 1;
                 }
                 let outcomes = run_wave(&mut workers, jobs, |worker, (episode, mut rng)| {
-                    run_episode(worker, &policy, Some((exploration, &mut rng)), Some(episode))
+                    run_episode(
+                        worker,
+                        &policy,
+                        Some((exploration, &mut rng)),
+                        Some(episode),
+                    )
                 })?;
                 for (outcome, proposed) in outcomes.into_iter().zip(proposed.drain(..)) {
                     train_success.add(f64::from(u8::from(outcome.final_success)));
@@ -323,20 +416,37 @@ pub fn train(
                 buffer.store(episode)?;
                 env_steps += episode.len() as u64;
             }
-            update_normalizers(&mut policy, &episodes, config, &spec, &mut normalizer_sample, &mut replay_rng)?;
+            update_normalizers(
+                &mut policy,
+                &episodes,
+                config,
+                &spec,
+                &mut normalizer_sample,
+                &mut replay_rng,
+            )?;
             // 3. Update: DDPG on HER batches from the whole buffer, then the target networks.
             for _ in 0..agent.updates_per_cycle {
-                let training_batch = batch.sample(&buffer, config, &spec, &policy, &mut replay_rng)?;
+                let training_batch =
+                    batch.sample(&buffer, config, &spec, &policy, &mut replay_rng)?;
                 let stats: UpdateStats = ddpg
                     .update(&training_batch, discount, target_clip)
-                    .map_err(|source| TrainError::Diverged { epoch, last_saved: last_saved.clone(), source })?;
+                    .map_err(|source| TrainError::Diverged {
+                        epoch,
+                        last_saved: last_saved.clone(),
+                        source,
+                    })?;
                 critic_loss.add(f64::from(stats.critic_loss));
                 actor_loss.add(f64::from(stats.actor_loss));
                 mean_q.add(f64::from(stats.mean_q));
             }
             ddpg.update_target();
             policy.sync_actor(&ddpg);
-            let context = CurriculumContext { buffer: &buffer, policy: &policy, env_steps, epoch };
+            let context = CurriculumContext {
+                buffer: &buffer,
+                policy: &policy,
+                env_steps,
+                epoch,
+            };
             proposer.after_cycle(&context, &mut curriculum_rng);
             sink.cycle(epoch, cycle);
         }
@@ -348,10 +458,18 @@ pub fn train(
             let wave = workers.len().min(schedule.eval_episodes - eval_index);
             for worker in &mut workers[..wave] {
                 let reset_seed = seeds.derive_seed(&format!("eval/reset/{epoch}/{eval_index}"));
-                worker.env.reset(&ResetOptions { seed: Some(reset_seed), ..Default::default() }, &mut worker.observation)?;
+                worker.env.reset(
+                    &ResetOptions {
+                        seed: Some(reset_seed),
+                        ..Default::default()
+                    },
+                    &mut worker.observation,
+                )?;
                 eval_index += 1;
             }
-            let outcomes = run_wave(&mut workers[..wave], vec![(); wave], |worker, ()| run_episode(worker, &policy, None, None))?;
+            let outcomes = run_wave(&mut workers[..wave], vec![(); wave], |worker, ()| {
+                run_episode(worker, &policy, None, None)
+            })?;
             for outcome in outcomes {
                 test.add(f64::from(u8::from(outcome.final_success)));
                 sim_warnings += outcome.sim_warnings;
@@ -361,11 +479,33 @@ pub fn train(
 
         // 5. Goal snapshot (the paper's Figures 4-5): goals proposed from one fixed initial state.
         let worker = &mut workers[0];
-        worker.env.reset(&ResetOptions { seed: Some(snapshot_seed), ..Default::default() }, &mut worker.observation)?;
-        let context = CurriculumContext { buffer: &buffer, policy: &policy, env_steps, epoch };
-        let goals = proposer.snapshot(epoch, &worker.observation, &context, &mut seeds.rng(&format!("snapshot/{epoch}")));
+        worker.env.reset(
+            &ResetOptions {
+                seed: Some(snapshot_seed),
+                ..Default::default()
+            },
+            &mut worker.observation,
+        )?;
+        let context = CurriculumContext {
+            buffer: &buffer,
+            policy: &policy,
+            env_steps,
+            epoch,
+        };
+        let goals = proposer.snapshot(
+            epoch,
+            &worker.observation,
+            &context,
+            &mut seeds.rng(&format!("snapshot/{epoch}")),
+        );
         if !goals.is_empty() {
-            snapshots.append(epoch, env_steps, &worker.observation, spec.effector_position.clone(), &goals)?;
+            snapshots.append(
+                epoch,
+                env_steps,
+                &worker.observation,
+                spec.effector_position.clone(),
+                &goals,
+            )?;
         }
 
         // 6. Save and log.
@@ -380,7 +520,8 @@ pub fn train(
             critic_loss: critic_loss.get(),
             actor_loss: actor_loss.get(),
             mean_q: mean_q.get(),
-            env_steps_per_s: (env_steps - epoch_start_steps) as f64 / epoch_start.elapsed().as_secs_f64(),
+            env_steps_per_s: (env_steps - epoch_start_steps) as f64
+                / epoch_start.elapsed().as_secs_f64(),
             sim_warnings,
             extra: proposer.take_epoch_metrics(),
         };
@@ -395,7 +536,12 @@ pub fn train(
 }
 
 /// Success rate of a saved policy over `episodes` episodes on the env's own goals.
-pub fn evaluate(policy: &Policy, env: &mut dyn GoalEnv, episodes: usize, seed: u64) -> Result<f64, TrainError> {
+pub fn evaluate(
+    policy: &Policy,
+    env: &mut dyn GoalEnv,
+    episodes: usize,
+    seed: u64,
+) -> Result<f64, TrainError> {
     let seeds = SeedTree::new(seed);
     let mut observation = GoalObservation::for_spec(env.spec());
     let mut scratch = policy.scratch();
@@ -403,7 +549,13 @@ pub fn evaluate(policy: &Policy, env: &mut dyn GoalEnv, episodes: usize, seed: u
     let mut successes = 0;
     for index in 0..episodes {
         let reset_seed = seeds.derive_seed(&format!("evaluate/reset/{index}"));
-        env.reset(&ResetOptions { seed: Some(reset_seed), ..Default::default() }, &mut observation)?;
+        env.reset(
+            &ResetOptions {
+                seed: Some(reset_seed),
+                ..Default::default()
+            },
+            &mut observation,
+        )?;
         loop {
             policy.act(&observation, &mut scratch, &mut action);
             let step = env.step(&action, &mut observation)?;

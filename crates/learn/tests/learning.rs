@@ -25,9 +25,16 @@ fn preset() -> TrainConfig {
 }
 
 fn run(config: TrainConfig, threads: usize, seed: u64, label: &str) -> Vec<EpochMetrics> {
-    let envs: Vec<Box<dyn GoalEnv>> = (0..threads).map(|_| Box::new(PointReach::new()) as Box<dyn GoalEnv>).collect();
-    let resolved = config.resolve(envs[0].spec(), GoalSource::Env, seed).unwrap();
-    let run_dir = std::env::temp_dir().join(format!("dynagoal-{label}-{}-{seed}-{threads}", std::process::id()));
+    let envs: Vec<Box<dyn GoalEnv>> = (0..threads)
+        .map(|_| Box::new(PointReach::new()) as Box<dyn GoalEnv>)
+        .collect();
+    let resolved = config
+        .resolve(envs[0].spec(), GoalSource::Env, seed)
+        .unwrap();
+    let run_dir = std::env::temp_dir().join(format!(
+        "dynagoal-{label}-{}-{seed}-{threads}",
+        std::process::id()
+    ));
     std::fs::create_dir_all(&run_dir).unwrap();
     let mut rows = Rows::default();
     let summary = train(&resolved, envs, &mut EnvGoals, &mut rows, &run_dir).unwrap();
@@ -43,18 +50,30 @@ fn final_test_success(relabel: Relabel, seed: u64) -> f64 {
     let mut config = preset();
     config.replay.relabel = relabel;
     config.schedule.eval_episodes = 100;
-    run(config, 2, seed, "learning").last().unwrap().test_success
+    run(config, 2, seed, "learning")
+        .last()
+        .unwrap()
+        .test_success
 }
 
 #[test]
 fn her_solves_point_reach_and_plain_ddpg_does_not() {
     let seeds = [0, 1];
-    let with_her: Vec<f64> = seeds.iter().map(|&seed| final_test_success(Relabel::Future { k: 4 }, seed)).collect();
-    let without: Vec<f64> = seeds.iter().map(|&seed| final_test_success(Relabel::None, seed)).collect();
+    let with_her: Vec<f64> = seeds
+        .iter()
+        .map(|&seed| final_test_success(Relabel::Future { k: 4 }, seed))
+        .collect();
+    let without: Vec<f64> = seeds
+        .iter()
+        .map(|&seed| final_test_success(Relabel::None, seed))
+        .collect();
     let mean = |values: &[f64]| values.iter().sum::<f64>() / values.len() as f64;
     println!("test success with HER {with_her:?}, without {without:?}");
     assert!(mean(&with_her) >= 0.9, "HER reached only {with_her:?}");
-    assert!(mean(&without) <= mean(&with_her) - 0.5, "without HER {without:?} vs with {with_her:?}");
+    assert!(
+        mean(&without) <= mean(&with_her) - 0.5,
+        "without HER {without:?} vs with {with_her:?}"
+    );
 }
 
 #[test]
@@ -65,7 +84,16 @@ fn same_seed_gives_identical_metrics_whatever_the_thread_count() {
         config.schedule.rollout_threads = threads;
         run(config, threads, 9, "determinism")
             .into_iter()
-            .map(|row| (row.env_steps, row.train_success, row.test_success, row.critic_loss, row.actor_loss, row.mean_q))
+            .map(|row| {
+                (
+                    row.env_steps,
+                    row.train_success,
+                    row.test_success,
+                    row.critic_loss,
+                    row.actor_loss,
+                    row.mean_q,
+                )
+            })
             .collect::<Vec<_>>()
     };
     let one = metrics(1);

@@ -17,7 +17,9 @@ use serde::{Deserialize, Serialize};
 pub enum BinsError {
     #[error("ddf.bins = {bins}: need at least 1 bin")]
     NoBins { bins: usize },
-    #[error("ddf.bins = {bins} is more than the {max_distance} possible distances of a {max_distance}-step episode")]
+    #[error(
+        "ddf.bins = {bins} is more than the {max_distance} possible distances of a {max_distance}-step episode"
+    )]
     TooManyBins { bins: usize, max_distance: usize },
 }
 
@@ -36,11 +38,15 @@ impl DistanceBins {
             return Err(BinsError::TooManyBins { bins, max_distance });
         }
         if bins == 1 {
-            return Ok(Self { upper: vec![max_distance] });
+            return Ok(Self {
+                upper: vec![max_distance],
+            });
         }
         let mut upper = Vec::with_capacity(bins);
         for k in 0..bins {
-            let geometric = (max_distance as f64).powf(k as f64 / (bins - 1) as f64).round() as usize;
+            let geometric = (max_distance as f64)
+                .powf(k as f64 / (bins - 1) as f64)
+                .round() as usize;
             // At least one distance per bin so far, and room for one in every bin still to come.
             let lowest = upper.last().map_or(1, |&previous: &usize| previous + 1);
             let highest = max_distance - (bins - 1 - k);
@@ -65,7 +71,9 @@ impl DistanceBins {
 
     /// The bin of a step distance; distances beyond the maximum go to the last bin.
     pub fn bin(&self, distance: usize) -> usize {
-        self.upper.partition_point(|&upper| upper < distance).min(self.upper.len() - 1)
+        self.upper
+            .partition_point(|&upper| upper < distance)
+            .min(self.upper.len() - 1)
     }
 }
 
@@ -80,7 +88,10 @@ mod tests {
     #[test]
     fn documented_table_for_fifty_steps_and_five_bins() {
         let bins = DistanceBins::new(50, 5).unwrap();
-        assert_eq!(ranges(&bins), vec![(1, 1), (2, 3), (4, 7), (8, 19), (20, 50)]);
+        assert_eq!(
+            ranges(&bins),
+            vec![(1, 1), (2, 3), (4, 7), (8, 19), (20, 50)]
+        );
     }
 
     #[test]
@@ -92,17 +103,32 @@ mod tests {
                 assert_eq!(table.range(0).0, 1);
                 assert_eq!(table.max_distance(), max_distance);
                 for k in 1..bins {
-                    assert_eq!(table.range(k).0, table.range(k - 1).1 + 1, "T={max_distance} K={bins}: gap or overlap");
-                    assert!(table.range(k).1 > table.range(k - 1).1, "T={max_distance} K={bins}: edges not increasing");
+                    assert_eq!(
+                        table.range(k).0,
+                        table.range(k - 1).1 + 1,
+                        "T={max_distance} K={bins}: gap or overlap"
+                    );
+                    assert!(
+                        table.range(k).1 > table.range(k - 1).1,
+                        "T={max_distance} K={bins}: edges not increasing"
+                    );
                 }
                 for distance in 1..=max_distance {
                     let containing: Vec<usize> = (0..bins)
                         .filter(|&k| (table.range(k).0..=table.range(k).1).contains(&distance))
                         .collect();
-                    assert_eq!(containing, vec![table.bin(distance)], "T={max_distance} K={bins} d={distance}");
+                    assert_eq!(
+                        containing,
+                        vec![table.bin(distance)],
+                        "T={max_distance} K={bins} d={distance}"
+                    );
                 }
                 if bins > 1 {
-                    assert_eq!(table.range(0), (1, 1), "the first bin holds distance 1 alone");
+                    assert_eq!(
+                        table.range(0),
+                        (1, 1),
+                        "the first bin holds distance 1 alone"
+                    );
                 }
             }
         }
@@ -112,9 +138,18 @@ mod tests {
     fn edge_cases() {
         assert_eq!(ranges(&DistanceBins::new(50, 1).unwrap()), vec![(1, 50)]);
         let one_per_distance = DistanceBins::new(6, 6).unwrap();
-        assert_eq!(ranges(&one_per_distance), (1..=6).map(|d| (d, d)).collect::<Vec<_>>());
+        assert_eq!(
+            ranges(&one_per_distance),
+            (1..=6).map(|d| (d, d)).collect::<Vec<_>>()
+        );
         assert_eq!(DistanceBins::new(50, 0), Err(BinsError::NoBins { bins: 0 }));
-        assert_eq!(DistanceBins::new(50, 51), Err(BinsError::TooManyBins { bins: 51, max_distance: 50 }));
+        assert_eq!(
+            DistanceBins::new(50, 51),
+            Err(BinsError::TooManyBins {
+                bins: 51,
+                max_distance: 50
+            })
+        );
         let bins = DistanceBins::new(50, 5).unwrap();
         assert_eq!(bins.bin(0), 0);
         assert_eq!(bins.bin(80), 4);

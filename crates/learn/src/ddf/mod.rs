@@ -111,32 +111,89 @@ pub enum DdfConfigError {
     #[error(transparent)]
     Bins(#[from] BinsError),
     #[error("ddf.{field} = {value}: {reason}")]
-    Invalid { field: &'static str, value: String, reason: &'static str },
+    Invalid {
+        field: &'static str,
+        value: String,
+        reason: &'static str,
+    },
 }
 
 impl DdfConfig {
     /// Checks every value; `max_episode_steps` bounds the bin count.
     pub fn validate(&self, max_episode_steps: usize) -> Result<DistanceBins, DdfConfigError> {
         let check = |ok: bool, field, value: &dyn ToString, reason| {
-            if ok { Ok(()) } else { Err(DdfConfigError::Invalid { field, value: value.to_string(), reason }) }
+            if ok {
+                Ok(())
+            } else {
+                Err(DdfConfigError::Invalid {
+                    field,
+                    value: value.to_string(),
+                    reason,
+                })
+            }
         };
         let bins = DistanceBins::new(max_episode_steps, self.bins)?;
-        check(!self.hidden.is_empty() && !self.hidden.contains(&0), "hidden", &format!("{:?}", self.hidden), "needs at least one non-zero width")?;
-        check(self.learning_rate.is_finite() && self.learning_rate > 0.0, "learning_rate", &self.learning_rate, "must be > 0")?;
-        check(self.batch_size > 0, "batch_size", &self.batch_size, "must be at least 1")?;
-        check(self.train_steps > 0, "train_steps", &self.train_steps, "must be at least 1")?;
-        check(self.recent_steps >= max_episode_steps, "recent_steps", &self.recent_steps, "must cover at least one episode")?;
-        check(self.retrain_every > 0, "retrain_every", &self.retrain_every, "must be at least 1")?;
+        check(
+            !self.hidden.is_empty() && !self.hidden.contains(&0),
+            "hidden",
+            &format!("{:?}", self.hidden),
+            "needs at least one non-zero width",
+        )?;
+        check(
+            self.learning_rate.is_finite() && self.learning_rate > 0.0,
+            "learning_rate",
+            &self.learning_rate,
+            "must be > 0",
+        )?;
+        check(
+            self.batch_size > 0,
+            "batch_size",
+            &self.batch_size,
+            "must be at least 1",
+        )?;
+        check(
+            self.train_steps > 0,
+            "train_steps",
+            &self.train_steps,
+            "must be at least 1",
+        )?;
+        check(
+            self.recent_steps >= max_episode_steps,
+            "recent_steps",
+            &self.recent_steps,
+            "must cover at least one episode",
+        )?;
+        check(
+            self.retrain_every > 0,
+            "retrain_every",
+            &self.retrain_every,
+            "must be at least 1",
+        )?;
         check(
             self.validation_fraction > 0.0 && self.validation_fraction <= 0.5,
             "validation_fraction",
             &self.validation_fraction,
             "must be in (0, 0.5]",
         )?;
-        check(self.validation_pairs > 0, "validation_pairs", &self.validation_pairs, "must be at least 1")?;
-        check(self.candidates > 0, "candidates", &self.candidates, "must be at least 1")?;
+        check(
+            self.validation_pairs > 0,
+            "validation_pairs",
+            &self.validation_pairs,
+            "must be at least 1",
+        )?;
+        check(
+            self.candidates > 0,
+            "candidates",
+            &self.candidates,
+            "must be at least 1",
+        )?;
         if let TargetBin::Band { low, high } = self.target {
-            check(low <= high && high < self.bins, "target.band", &format!("{low}..={high}"), "needs low <= high < bins")?;
+            check(
+                low <= high && high < self.bins,
+                "target.band",
+                &format!("{low}..={high}"),
+                "needs low <= high < bins",
+            )?;
         }
         Ok(bins)
     }
@@ -184,8 +241,17 @@ pub struct DdfGoals {
 
 impl DdfGoals {
     /// `run_dir` receives one confusion-matrix table per retrain.
-    pub fn new(config: DdfConfig, bins: DistanceBins, observation_dim: usize, goal_dim: usize, run_dir: PathBuf) -> Self {
-        let stats = EpochStats { chosen_bins: vec![0; bins.count()], ..Default::default() };
+    pub fn new(
+        config: DdfConfig,
+        bins: DistanceBins,
+        observation_dim: usize,
+        goal_dim: usize,
+        run_dir: PathBuf,
+    ) -> Self {
+        let stats = EpochStats {
+            chosen_bins: vec![0; bins.count()],
+            ..Default::default()
+        };
         Self {
             next_retrain_at: config.retrain_every as u64,
             config,
@@ -202,7 +268,11 @@ impl DdfGoals {
             pair_seconds: Vec::new(),
             labels: Vec::new(),
             stats,
-            report: RetrainReport { validation_accuracy: f64::NAN, train_loss: f64::NAN, ..Default::default() },
+            report: RetrainReport {
+                validation_accuracy: f64::NAN,
+                train_loss: f64::NAN,
+                ..Default::default()
+            },
         }
     }
 
@@ -232,8 +302,10 @@ impl DdfGoals {
                 b += 1;
             }
             let (i, j) = (a.min(b), a.max(b));
-            self.pair_firsts.extend_from_slice(&episode.observation(i)[..dim]);
-            self.pair_seconds.extend_from_slice(&episode.observation(j)[..dim]);
+            self.pair_firsts
+                .extend_from_slice(&episode.observation(i)[..dim]);
+            self.pair_seconds
+                .extend_from_slice(&episode.observation(j)[..dim]);
             self.labels.push(self.bins.bin(j - i));
         }
     }
@@ -249,7 +321,8 @@ impl DdfGoals {
         }
         let mut order: Vec<usize> = (0..count).collect();
         order.shuffle(rng);
-        let validation_count = ((count as f64 * self.config.validation_fraction).round() as usize).clamp(1, count - 1);
+        let validation_count =
+            ((count as f64 * self.config.validation_fraction).round() as usize).clamp(1, count - 1);
         let (validation, training) = order.split_at(validation_count);
         let (validation, training) = (validation.to_vec(), training.to_vec());
 
@@ -297,7 +370,9 @@ impl DdfGoals {
 
     fn write_confusion(&self, env_steps: u64, confusion: &[u64]) {
         let k = self.bins.count();
-        let mut text = String::from("# rows: true bin, columns: predicted bin; counts of validation pairs\ntrue_bin,distances");
+        let mut text = String::from(
+            "# rows: true bin, columns: predicted bin; counts of validation pairs\ntrue_bin,distances",
+        );
         for predicted in 0..k {
             text.push_str(&format!(",predicted_{predicted}"));
         }
@@ -310,7 +385,9 @@ impl DdfGoals {
             }
             text.push('\n');
         }
-        let path = self.run_dir.join(format!("ddf_confusion_{env_steps:09}.csv"));
+        let path = self
+            .run_dir
+            .join(format!("ddf_confusion_{env_steps:09}.csv"));
         // Diagnostics only: a failed write must not stop training, but it is reported.
         if let Err(error) = std::fs::write(&path, text) {
             eprintln!("warning: cannot write {}: {error}", path.display());
@@ -319,21 +396,36 @@ impl DdfGoals {
 
     /// Picks a goal for `initial`: `(goal, chosen bin)`, or `None` before the first retrain or
     /// when no candidate is in the target band.
-    fn choose(&mut self, initial: &GoalObservation, context: &CurriculumContext<'_>, rng: &mut ChaCha8Rng) -> Option<(Vec<f64>, usize)> {
+    fn choose(
+        &mut self,
+        initial: &GoalObservation,
+        context: &CurriculumContext<'_>,
+        rng: &mut ChaCha8Rng,
+    ) -> Option<(Vec<f64>, usize)> {
         let classifier = self.classifier.as_mut()?;
         let count = self.config.candidates;
         let sampled = match self.config.candidate_source {
-            CandidateSource::Buffer => context.buffer.sample_states(count, rng, &mut self.candidates),
-            CandidateSource::Recent => {
-                context.buffer.recent_episodes(self.config.recent_steps).sample_states(count, rng, &mut self.candidates)
+            CandidateSource::Buffer => {
+                context
+                    .buffer
+                    .sample_states(count, rng, &mut self.candidates)
             }
+            CandidateSource::Recent => context
+                .buffer
+                .recent_episodes(self.config.recent_steps)
+                .sample_states(count, rng, &mut self.candidates),
         };
         sampled.ok()?;
         self.firsts.clear();
         for _ in 0..count {
-            self.firsts.extend(initial.observation.iter().map(|&v| v as f32));
+            self.firsts
+                .extend(initial.observation.iter().map(|&v| v as f32));
         }
-        classifier.predict(&self.firsts, &self.candidates.observations, &mut self.predicted);
+        classifier.predict(
+            &self.firsts,
+            &self.candidates.observations,
+            &mut self.predicted,
+        );
         select_candidates(&self.predicted, self.config.target, &mut self.chosen);
         if self.chosen.is_empty() {
             return None;
@@ -362,14 +454,20 @@ pub fn select_candidates(predicted_bins: &[usize], target: TargetBin, chosen: &m
 }
 
 impl GoalProposer for DdfGoals {
-    fn propose(&mut self, initial: &GoalObservation, context: &CurriculumContext<'_>, rng: &mut ChaCha8Rng) -> Option<Vec<f64>> {
+    fn propose(
+        &mut self,
+        initial: &GoalObservation,
+        context: &CurriculumContext<'_>,
+        rng: &mut ChaCha8Rng,
+    ) -> Option<Vec<f64>> {
         let start = Instant::now();
         let choice = self.choose(initial, context, rng);
         self.stats.propose_time_s += start.elapsed().as_secs_f64();
         let (goal, bin) = choice?;
         self.stats.proposals += 1;
         self.stats.chosen_bins[bin] += 1;
-        self.stats.goal_distance_sum += dynagoal_core::GoalReward::distance(&goal, &initial.achieved_goal);
+        self.stats.goal_distance_sum +=
+            dynagoal_core::GoalReward::distance(&goal, &initial.achieved_goal);
         Some(goal)
     }
 
@@ -387,29 +485,62 @@ impl GoalProposer for DdfGoals {
         self.stats.proposed_successes += u64::from(proposed && final_success);
     }
 
-    fn snapshot(&mut self, epoch: usize, initial: &GoalObservation, context: &CurriculumContext<'_>, rng: &mut ChaCha8Rng) -> Vec<Vec<f64>> {
-        let due = self.config.snapshot_every.is_some_and(|every| (epoch + 1) % every.get() == 0);
+    fn snapshot(
+        &mut self,
+        epoch: usize,
+        initial: &GoalObservation,
+        context: &CurriculumContext<'_>,
+        rng: &mut ChaCha8Rng,
+    ) -> Vec<Vec<f64>> {
+        let due = self
+            .config
+            .snapshot_every
+            .is_some_and(|every| (epoch + 1).is_multiple_of(every.get()));
         if !due {
             return Vec::new();
         }
-        (0..self.config.snapshot_goals).filter_map(|_| self.choose(initial, context, rng).map(|(goal, _)| goal)).collect()
+        (0..self.config.snapshot_goals)
+            .filter_map(|_| self.choose(initial, context, rng).map(|(goal, _)| goal))
+            .collect()
     }
 
     fn take_epoch_metrics(&mut self) -> Vec<(String, f64)> {
         let stats = std::mem::replace(
             &mut self.stats,
-            EpochStats { chosen_bins: vec![0; self.bins.count()], ..Default::default() },
+            EpochStats {
+                chosen_bins: vec![0; self.bins.count()],
+                ..Default::default()
+            },
         );
-        let ratio = |a: u64, b: u64| if b == 0 { f64::NAN } else { a as f64 / b as f64 };
+        let ratio = |a: u64, b: u64| {
+            if b == 0 {
+                f64::NAN
+            } else {
+                a as f64 / b as f64
+            }
+        };
         let mut metrics = vec![
-            ("ddf_val_accuracy".to_string(), self.report.validation_accuracy),
+            (
+                "ddf_val_accuracy".to_string(),
+                self.report.validation_accuracy,
+            ),
             ("ddf_train_loss".to_string(), self.report.train_loss),
             ("ddf_retrains".to_string(), self.report.retrains as f64),
-            ("ddf_proposed_fraction".to_string(), ratio(stats.proposals, stats.episodes)),
-            ("ddf_proposed_success".to_string(), ratio(stats.proposed_successes, stats.proposals)),
+            (
+                "ddf_proposed_fraction".to_string(),
+                ratio(stats.proposals, stats.episodes),
+            ),
+            (
+                "ddf_proposed_success".to_string(),
+                ratio(stats.proposed_successes, stats.proposals),
+            ),
             (
                 "ddf_goal_distance".to_string(),
-                if stats.proposals == 0 { f64::NAN } else { stats.goal_distance_sum / stats.proposals as f64 },
+                if stats.proposals == 0 {
+                    f64::NAN
+                } else {
+                    stats.goal_distance_sum / stats.proposals as f64
+                },
             ),
             ("ddf_train_time_s".to_string(), stats.train_time_s),
             ("ddf_propose_time_s".to_string(), stats.propose_time_s),

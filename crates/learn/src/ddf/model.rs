@@ -54,7 +54,9 @@ impl DistanceClassifier {
     fn write_input(&mut self, firsts: &[f32], seconds: &[f32]) {
         let width = 2 * self.observation_dim;
         self.input.resize(firsts.len() * 2, 0.0);
-        self.normalizer.normalize_into_columns(firsts, &mut self.input, width, 0).expect("obs width");
+        self.normalizer
+            .normalize_into_columns(firsts, &mut self.input, width, 0)
+            .expect("obs width");
         self.normalizer
             .normalize_into_columns(seconds, &mut self.input, width, self.observation_dim)
             .expect("obs width");
@@ -67,8 +69,14 @@ impl DistanceClassifier {
         let logits = self.network.forward(&self.input, &mut self.workspace);
         self.output_gradient.resize(labels.len() * self.bins, 0.0);
         let loss = softmax_cross_entropy(logits, labels, self.bins, &mut self.output_gradient);
-        self.network.backward(&mut self.workspace, &self.output_gradient, Some(&mut self.gradient), None);
-        self.optimizer.step(self.network.parameters_mut(), &self.gradient);
+        self.network.backward(
+            &mut self.workspace,
+            &self.output_gradient,
+            Some(&mut self.gradient),
+            None,
+        );
+        self.optimizer
+            .step(self.network.parameters_mut(), &self.gradient);
         loss
     }
 
@@ -78,7 +86,12 @@ impl DistanceClassifier {
         let logits = self.network.forward(&self.input, &mut self.workspace);
         bins_out.clear();
         bins_out.extend(logits.chunks_exact(self.bins).map(|row| {
-            row.iter().enumerate().fold((0, f32::NEG_INFINITY), |best, (k, &z)| if z > best.1 { (k, z) } else { best }).0
+            row.iter()
+                .enumerate()
+                .fold((0, f32::NEG_INFINITY), |best, (k, &z)| {
+                    if z > best.1 { (k, z) } else { best }
+                })
+                .0
         }));
     }
 
@@ -89,10 +102,19 @@ impl DistanceClassifier {
 
 /// Mean softmax cross-entropy of `logits` (`batch x bins`) against `labels`, and its gradient
 /// with respect to the logits, `(softmax - onehot) / batch`, into `gradient`.
-pub fn softmax_cross_entropy(logits: &[f32], labels: &[usize], bins: usize, gradient: &mut [f32]) -> f32 {
+pub fn softmax_cross_entropy(
+    logits: &[f32],
+    labels: &[usize],
+    bins: usize,
+    gradient: &mut [f32],
+) -> f32 {
     let scale = 1.0 / labels.len() as f32;
     let mut loss = 0.0f64;
-    for ((row, gradient), &label) in logits.chunks_exact(bins).zip(gradient.chunks_exact_mut(bins)).zip(labels) {
+    for ((row, gradient), &label) in logits
+        .chunks_exact(bins)
+        .zip(gradient.chunks_exact_mut(bins))
+        .zip(labels)
+    {
         // Shift by the row maximum so exp never overflows.
         let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
         let mut total = 0.0f32;
@@ -124,10 +146,15 @@ mod tests {
         let expected = logits
             .chunks_exact(3)
             .zip(labels)
-            .map(|(row, label)| row.iter().map(|&z| f64::from(z).exp()).sum::<f64>().ln() - f64::from(row[label]))
+            .map(|(row, label)| {
+                row.iter().map(|&z| f64::from(z).exp()).sum::<f64>().ln() - f64::from(row[label])
+            })
             .sum::<f64>()
             / 3.0;
-        assert!((f64::from(loss) - expected).abs() < 1e-6, "loss {loss} vs {expected}");
+        assert!(
+            (f64::from(loss) - expected).abs() < 1e-6,
+            "loss {loss} vs {expected}"
+        );
         let mut scratch = [0.0f32; 9];
         for i in 0..9 {
             let step = 1e-2f32;
@@ -137,17 +164,25 @@ mod tests {
             let numeric = (softmax_cross_entropy(&plus, &labels, 3, &mut scratch)
                 - softmax_cross_entropy(&minus, &labels, 3, &mut scratch))
                 / (2.0 * step);
-            assert!((numeric - gradient[i]).abs() < 1e-3, "logit {i}: numeric {numeric} analytic {}", gradient[i]);
+            assert!(
+                (numeric - gradient[i]).abs() < 1e-3,
+                "logit {i}: numeric {numeric} analytic {}",
+                gradient[i]
+            );
         }
         for row in gradient.chunks_exact(3) {
-            assert!(row.iter().sum::<f32>().abs() < 1e-6, "softmax minus one-hot sums to zero");
+            assert!(
+                row.iter().sum::<f32>().abs() < 1e-6,
+                "softmax minus one-hot sums to zero"
+            );
         }
     }
 
     #[test]
     fn training_fits_a_fixed_batch() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        let mut classifier = DistanceClassifier::new(3, 4, &[16], 1e-2, Normalizer::new(3), &mut rng);
+        let mut classifier =
+            DistanceClassifier::new(3, 4, &[16], 1e-2, Normalizer::new(3), &mut rng);
         let firsts: Vec<f32> = (0..24).map(|i| (i % 5) as f32 * 0.3).collect();
         let seconds: Vec<f32> = (0..24).map(|i| (i % 7) as f32 * 0.2).collect();
         let labels = [0, 1, 2, 3, 1, 2, 0, 3];
@@ -156,7 +191,10 @@ mod tests {
         for _ in 0..200 {
             loss = classifier.train_step(&firsts, &seconds, &labels);
         }
-        assert!(first_loss > 1.0 && loss < 0.1, "loss {first_loss} -> {loss}");
+        assert!(
+            first_loss > 1.0 && loss < 0.1,
+            "loss {first_loss} -> {loss}"
+        );
         let mut predicted = Vec::new();
         classifier.predict(&firsts, &seconds, &mut predicted);
         assert_eq!(predicted, labels);

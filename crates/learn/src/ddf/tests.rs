@@ -11,7 +11,11 @@ const T: usize = 50;
 /// A buffer of chain episodes: the state moves by one unit per step from a random start, so the
 /// step distance between two states of an episode is their difference in units.
 fn chain_buffer(episodes: usize, rng: &mut ChaCha8Rng) -> ReplayBuffer {
-    let dims = EpisodeDims { observation_dim: 2, goal_dim: 1, action_dim: 1 };
+    let dims = EpisodeDims {
+        observation_dim: 2,
+        goal_dim: 1,
+        action_dim: 1,
+    };
     let mut buffer = ReplayBuffer::new(dims, T, episodes * T).unwrap();
     let mut episode = Episode::new(dims);
     for _ in 0..episodes {
@@ -19,9 +23,13 @@ fn chain_buffer(episodes: usize, rng: &mut ChaCha8Rng) -> ReplayBuffer {
         let position = |t: usize| start + t as f32 * 0.04;
         // A second, constant feature per episode the DDF must learn to ignore.
         let noise: f32 = rng.random_range(-1.0..1.0);
-        episode.begin(&[position(0), noise], &[position(0)], &[0.0]).unwrap();
+        episode
+            .begin(&[position(0), noise], &[position(0)], &[0.0])
+            .unwrap();
         for t in 1..=T {
-            episode.push_step(&[0.0], &[position(t), noise], &[position(t)], &[0.0], false).unwrap();
+            episode
+                .push_step(&[0.0], &[position(t), noise], &[position(t)], &[0.0], false)
+                .unwrap();
         }
         buffer.store(&episode).unwrap();
     }
@@ -29,9 +37,17 @@ fn chain_buffer(episodes: usize, rng: &mut ChaCha8Rng) -> ReplayBuffer {
 }
 
 fn small_policy(observation_dim: usize, goal_dim: usize, rng: &mut ChaCha8Rng) -> Policy {
-    let config = DdpgConfig { hidden: vec![4], ..DdpgConfig::default() };
+    let config = DdpgConfig {
+        hidden: vec![4],
+        ..DdpgConfig::default()
+    };
     let ddpg = Ddpg::new(&config, observation_dim + goal_dim, 1, rng).unwrap();
-    Policy::from_ddpg(&ddpg, observation_dim, goal_dim, &[observation_dim + goal_dim, 4, 1])
+    Policy::from_ddpg(
+        &ddpg,
+        observation_dim,
+        goal_dim,
+        &[observation_dim + goal_dim, 4, 1],
+    )
 }
 
 fn metric(metrics: &[(String, f64)], name: &str) -> f64 {
@@ -55,7 +71,12 @@ fn ddf_learns_step_distances_on_a_chain() {
     let run_dir = std::env::temp_dir().join(format!("dynagoal-ddf-chain-{}", std::process::id()));
     std::fs::create_dir_all(&run_dir).unwrap();
     let mut goals = DdfGoals::new(config, bins, 2, 1, run_dir.clone());
-    let context = CurriculumContext { buffer: &buffer, policy: &policy, env_steps: (200 * T) as u64, epoch: 0 };
+    let context = CurriculumContext {
+        buffer: &buffer,
+        policy: &policy,
+        env_steps: (200 * T) as u64,
+        epoch: 0,
+    };
     goals.after_cycle(&context, &mut rng);
     let metrics = goals.take_epoch_metrics();
     let accuracy = metric(&metrics, "ddf_val_accuracy");
@@ -63,16 +84,23 @@ fn ddf_learns_step_distances_on_a_chain() {
     // leaves room for those and fails clearly for a DDF that learnt nothing (~0.35 by chance).
     assert!(accuracy >= 0.9, "validation accuracy {accuracy}");
     assert_eq!(metric(&metrics, "ddf_retrains"), 1.0);
-    let confusion = std::fs::read_to_string(run_dir.join(format!("ddf_confusion_{:09}.csv", 200 * T))).unwrap();
+    let confusion =
+        std::fs::read_to_string(run_dir.join(format!("ddf_confusion_{:09}.csv", 200 * T))).unwrap();
     assert_eq!(confusion.lines().count(), 2 + 5, "{confusion}");
 
     // From the first state of a chain, the furthest predicted bin is the last one, and the
     // proposed goal is a state at least 20 steps away (its achieved goal is its position).
     let start = [-0.5f64, 0.3];
-    let initial = GoalObservation { observation: start.to_vec(), achieved_goal: vec![start[0]], desired_goal: vec![0.0] };
+    let initial = GoalObservation {
+        observation: start.to_vec(),
+        achieved_goal: vec![start[0]],
+        desired_goal: vec![0.0],
+    };
     let mut far = 0;
     for _ in 0..20 {
-        let goal = goals.propose(&initial, &context, &mut rng).expect("trained DDF proposes");
+        let goal = goals
+            .propose(&initial, &context, &mut rng)
+            .expect("trained DDF proposes");
         far += usize::from(goal[0] - start[0] >= 19.0 * 0.04);
     }
     let metrics = goals.take_epoch_metrics();
@@ -88,7 +116,11 @@ fn generator_takes_the_furthest_bin_present_or_the_band() {
     assert_eq!(chosen, vec![1, 3]);
     select_candidates(&[0, 1, 1, 0], TargetBin::Furthest, &mut chosen);
     assert_eq!(chosen, vec![1, 2]);
-    select_candidates(&[0, 3, 1, 3, 2], TargetBin::Band { low: 1, high: 2 }, &mut chosen);
+    select_candidates(
+        &[0, 3, 1, 3, 2],
+        TargetBin::Band { low: 1, high: 2 },
+        &mut chosen,
+    );
     assert_eq!(chosen, vec![2, 4]);
     select_candidates(&[0, 0], TargetBin::Band { low: 3, high: 4 }, &mut chosen);
     assert!(chosen.is_empty());
@@ -101,16 +133,50 @@ fn no_goal_before_the_first_retrain_and_config_errors_name_the_field() {
     let mut rng = ChaCha8Rng::seed_from_u64(6);
     let buffer = chain_buffer(4, &mut rng);
     let policy = small_policy(2, 1, &mut rng);
-    let config = DdfConfig { retrain_every: 1_000_000, ..DdfConfig::default() };
+    let config = DdfConfig {
+        retrain_every: 1_000_000,
+        ..DdfConfig::default()
+    };
     let bins = config.validate(T).unwrap();
     let mut goals = DdfGoals::new(config, bins, 2, 1, std::env::temp_dir());
-    let context = CurriculumContext { buffer: &buffer, policy: &policy, env_steps: 200, epoch: 0 };
+    let context = CurriculumContext {
+        buffer: &buffer,
+        policy: &policy,
+        env_steps: 200,
+        epoch: 0,
+    };
     goals.after_cycle(&context, &mut rng);
-    let initial = GoalObservation { observation: vec![0.0, 0.0], achieved_goal: vec![0.0], desired_goal: vec![0.0] };
+    let initial = GoalObservation {
+        observation: vec![0.0, 0.0],
+        achieved_goal: vec![0.0],
+        desired_goal: vec![0.0],
+    };
     assert_eq!(goals.propose(&initial, &context, &mut rng), None);
 
-    assert!(matches!(DdfConfig { bins: 0, ..DdfConfig::default() }.validate(T), Err(DdfConfigError::Bins(_))));
-    assert!(matches!(DdfConfig { bins: 51, ..DdfConfig::default() }.validate(T), Err(DdfConfigError::Bins(_))));
-    let band = DdfConfig { target: TargetBin::Band { low: 3, high: 7 }, ..DdfConfig::default() };
-    assert!(band.validate(T).unwrap_err().to_string().contains("ddf.target.band"));
+    assert!(matches!(
+        DdfConfig {
+            bins: 0,
+            ..DdfConfig::default()
+        }
+        .validate(T),
+        Err(DdfConfigError::Bins(_))
+    ));
+    assert!(matches!(
+        DdfConfig {
+            bins: 51,
+            ..DdfConfig::default()
+        }
+        .validate(T),
+        Err(DdfConfigError::Bins(_))
+    ));
+    let band = DdfConfig {
+        target: TargetBin::Band { low: 3, high: 7 },
+        ..DdfConfig::default()
+    };
+    assert!(
+        band.validate(T)
+            .unwrap_err()
+            .to_string()
+            .contains("ddf.target.band")
+    );
 }

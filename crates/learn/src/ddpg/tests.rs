@@ -612,12 +612,17 @@ fn learns_the_best_action_of_a_bandit() {
 fn parallel_and_sequential_updates_are_bit_identical() {
     let run = |parallel_update: bool| {
         let mut rng = ChaCha8Rng::seed_from_u64(21);
-        let config = DdpgConfig { parallel_update, ..small_config() };
+        let config = DdpgConfig {
+            parallel_update,
+            ..small_config()
+        };
         let mut agent = Ddpg::new(&config, INPUT_DIM, ACTION_DIM, &mut rng).expect("valid config");
         let mut stats = Vec::new();
         for _ in 0..5 {
             let batch = OwnedBatch::random(&mut rng, 32, config.max_action);
-            let update = agent.update(&batch.view(), 0.9, (-10.0, 0.0)).expect("finite");
+            let update = agent
+                .update(&batch.view(), 0.9, (-10.0, 0.0))
+                .expect("finite");
             stats.push((update.critic_loss, update.actor_loss, update.mean_q));
             agent.update_target();
         }
