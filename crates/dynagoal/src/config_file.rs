@@ -17,6 +17,13 @@ const PRESETS: &[(&str, &str)] = &[
     ("point_reach", include_str!("../../../configs/point_reach.toml")),
 ];
 
+/// Overlays that `--preset NAME` applies on top of the task config, in `configs/presets/`.
+const OVERLAYS: &[(&str, &str)] = &[
+    ("her_1_worker", include_str!("../../../configs/presets/her_1_worker.toml")),
+    ("her_19_workers", include_str!("../../../configs/presets/her_19_workers.toml")),
+    ("paper_ddf", include_str!("../../../configs/presets/paper_ddf.toml")),
+];
+
 /// `FetchPickAndPlaceDense-v4` -> `fetch_pick_and_place`.
 pub fn preset_name(env_id: &str) -> String {
     let stem = env_id.split('-').next().unwrap_or(env_id);
@@ -40,8 +47,49 @@ fn preset_text(env_id: &str) -> Option<&'static str> {
     PRESETS.iter().find(|(preset, _)| *preset == name).map(|(_, text)| *text)
 }
 
+/// Deep-merges `overlay` into `base`: tables merge key by key, other values replace.
+fn merge(base: &mut toml::Table, overlay: toml::Table) {
+    for (key, value) in overlay {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(base_table)), toml::Value::Table(overlay_table)) => merge(base_table, overlay_table),
+            (_, value) => {
+                base.insert(key, value);
+            }
+        }
+    }
+}
+
+/// Reads the config for `env_id` (the task preset or `file`), applies the `presets` overlays and
+/// the `--set` overrides in that order, and deserialises it (not yet validated).
+pub fn load_with_presets(
+    env_id: &str,
+    file: Option<&Path>,
+    presets: &[String],
+    overrides: &[String],
+) -> anyhow::Result<TrainConfig> {
+    let mut all_overrides = Vec::new();
+    for name in presets {
+        let Some((_, text)) = OVERLAYS.iter().find(|(preset, _)| preset == name) else {
+            let names: Vec<&str> = OVERLAYS.iter().map(|(preset, _)| *preset).collect();
+            bail!("unknown preset {name:?}; presets: {}", names.join(", "));
+        };
+        all_overrides.push(Layer::Table(toml::from_str(text).expect("bundled presets are valid TOML")));
+    }
+    all_overrides.extend(overrides.iter().map(|assignment| Layer::Assignment(assignment.clone())));
+    load_layers(env_id, file, all_overrides)
+}
+
+enum Layer {
+    Table(toml::Table),
+    Assignment(String),
+}
+
 /// Reads the config for `env_id`, applies overrides and deserialises it (not yet validated).
 pub fn load(env_id: &str, file: Option<&Path>, overrides: &[String]) -> anyhow::Result<TrainConfig> {
+    load_layers(env_id, file, overrides.iter().map(|assignment| Layer::Assignment(assignment.clone())).collect())
+}
+
+fn load_layers(env_id: &str, file: Option<&Path>, layers: Vec<Layer>) -> anyhow::Result<TrainConfig> {
     let (text, origin) = match file {
         Some(path) => (
             std::fs::read_to_string(path).with_context(|| format!("cannot read config {}", path.display()))?,
@@ -53,8 +101,11 @@ pub fn load(env_id: &str, file: Option<&Path>, overrides: &[String]) -> anyhow::
         },
     };
     let mut table: toml::Table = toml::from_str(&text).with_context(|| format!("{origin} is not valid TOML"))?;
-    for assignment in overrides {
-        apply_override(&mut table, assignment)?;
+    for layer in layers {
+        match layer {
+            Layer::Table(overlay) => merge(&mut table, overlay),
+            Layer::Assignment(assignment) => apply_override(&mut table, &assignment)?,
+        }
     }
     let config: TrainConfig = toml::Value::Table(table)
         .try_into()
@@ -92,6 +143,19 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> anyhow::Resu
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn presets_overlay_the_task_config_and_set_wins() {
+        let config = load_with_presets("FetchPush-v4", None, &["her_19_workers".into()], &["agent.batch_size=1000".into()]).unwrap();
+        assert_eq!(config.schedule.episodes_per_cycle, 38);
+        assert_eq!(config.schedule.epochs, 50, "the task config is kept under the overlay");
+        assert_eq!(config.agent.batch_size, 1000);
+        for (name, _) in OVERLAYS {
+            load_with_presets("FetchReach-v4", None, &[name.to_string()], &[]).unwrap();
+        }
+        let error = load_with_presets("FetchPush-v4", None, &["her_20_workers".into()], &[]).unwrap_err().to_string();
+        assert!(error.contains("her_19_workers"), "{error}");
+    }
 
     #[test]
     fn preset_names_follow_the_env_id() {

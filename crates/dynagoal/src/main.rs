@@ -21,6 +21,8 @@ enum Command {
     Train(commands::train::TrainArgs),
     /// Success rate of a run directory's saved policy on the env's own goals.
     Eval(commands::train::EvalArgs),
+    /// Train a grid of envs x goal sources x seeds, one process per cell.
+    Sweep(commands::sweep::SweepArgs),
     /// Inspect and cross-check environments.
     Env {
         #[command(subcommand)]
@@ -48,6 +50,7 @@ fn try_main() -> anyhow::Result<()> {
     match cli.command {
         Command::Train(args) => commands::train::run_train(args),
         Command::Eval(args) => commands::train::run_eval(args),
+        Command::Sweep(args) => commands::sweep::run(args),
         Command::Env { command } => commands::env::run(command),
         Command::Bench { command } => commands::bench::run(command),
     }

@@ -154,3 +154,29 @@ fn ddf_run_on_fetch_reach_writes_diagnostics_and_goal_snapshots() {
     assert!(confusions.count() >= 3);
     std::fs::remove_dir_all(&run_dir).unwrap();
 }
+
+#[test]
+fn sweep_runs_every_cell_once_and_restarts_unfinished_ones() {
+    let out = temp_dir("sweep");
+    let out_text = out.to_str().unwrap();
+    let args = ["sweep", "--envs", "PointReach-v0", "--goals", "env,ddf", "--seeds", "0-1", "--epochs", "1", "--out", out_text, "--jobs", "2"];
+    let first = dynagoal(&args, None);
+    assert!(first.status.success(), "{}", stderr(&first));
+    let stdout = String::from_utf8_lossy(&first.stdout).into_owned();
+    assert_eq!(stdout.matches("done ").count(), 4, "{stdout}");
+    for cell in ["PointReach-v0__env__seed0", "PointReach-v0__env__seed1", "PointReach-v0__ddf__seed0", "PointReach-v0__ddf__seed1"] {
+        assert!(out.join(cell).join("summary.json").is_file(), "{cell} did not finish");
+    }
+    let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["cells"].as_array().unwrap().len(), 4);
+
+    // Make one cell look interrupted: it must be restarted, the others skipped.
+    std::fs::remove_file(out.join("PointReach-v0__ddf__seed1").join("summary.json")).unwrap();
+    let second = dynagoal(&args, None);
+    assert!(second.status.success(), "{}", stderr(&second));
+    let stdout = String::from_utf8_lossy(&second.stdout).into_owned();
+    assert_eq!(stdout.matches("skip ").count(), 3, "{stdout}");
+    assert!(stdout.contains("restart  PointReach-v0__ddf__seed1"), "{stdout}");
+    assert!(out.join("PointReach-v0__ddf__seed1").join("summary.json").is_file());
+    std::fs::remove_dir_all(&out).unwrap();
+}

@@ -15,6 +15,8 @@ use std::path::{Path, PathBuf};
 
 pub const CONFIG_FILE: &str = "config.toml";
 pub const METRICS_FILE: &str = "metrics.csv";
+/// Written when a run finishes; its presence marks a finished run (the sweep skips those).
+pub const SUMMARY_FILE: &str = "summary.json";
 
 #[derive(Args)]
 pub struct TrainArgs {
@@ -29,6 +31,10 @@ pub struct TrainArgs {
     /// TOML config; default: the task's preset from configs/.
     #[arg(long)]
     config: Option<PathBuf>,
+    /// Overlay a bundled preset from configs/presets/ (her_1_worker, her_19_workers,
+    /// paper_ddf); repeatable, applied before --set.
+    #[arg(long = "preset", value_name = "NAME")]
+    presets: Vec<String>,
     /// Shorthand for --set schedule.epochs=N.
     #[arg(long)]
     epochs: Option<usize>,
@@ -136,7 +142,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(epochs) = args.epochs {
         overrides.push(format!("schedule.epochs={epochs}"));
     }
-    let config = config_file::load(&args.env, args.config.as_deref(), &overrides)?;
+    let config = config_file::load_with_presets(&args.env, args.config.as_deref(), &args.presets, &overrides)?;
     let probe = dynagoal_envs::make(&args.env, &assets)?;
     let resolved = config.resolve(probe.spec(), goals, args.seed).context("invalid config")?;
     let threads = resolved.config.schedule.rollout_threads.min(resolved.config.schedule.episodes_per_cycle);
@@ -180,6 +186,14 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
     sinks.push(Box::new(ProgressSink { bar: bar.clone(), cycles_per_epoch: schedule.cycles_per_epoch }));
     let summary = train(&resolved, envs, proposer.as_mut(), &mut sinks, &run_dir)?;
     bar.finish_and_clear();
+    let summary_json = serde_json::json!({
+        "epochs": summary.epochs,
+        "env_steps": summary.env_steps,
+        "final_test_success": summary.final_test_success,
+        "wall_time_s": summary.wall_time_s,
+    });
+    write_atomically(&run_dir.join(SUMMARY_FILE), summary_json.to_string().as_bytes())
+        .with_context(|| format!("cannot write {SUMMARY_FILE}"))?;
     if !args.quiet {
         println!(
             "done: {} epochs, {} env steps in {:.0} s, final test success {:.3}; run directory {}",
