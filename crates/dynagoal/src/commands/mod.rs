@@ -3,3 +3,4 @@ pub mod env;
 pub mod train;
 pub mod plot;
 pub mod report;
+pub mod sweep;

@@ -79,9 +79,6 @@ struct MethodRow {
 
 impl MethodRow {
     fn of(seeds: &[RunInfo], thresholds: [f64; 2]) -> anyhow::Result<Self> {
-        let column = |run: &RunInfo, name: &str| {
-            run.metrics.column(name).with_context(|| format!("{}", run.dir.join(runs::METRICS_FILE).display()))
-        };
         let (common, longest) = runs::common_epochs(seeds);
         let epochs =
             if common == longest { common.to_string() } else { format!("{common} (runs: {common}–{longest})") };
@@ -119,6 +116,11 @@ impl MethodRow {
     }
 }
 
+/// A column of a run's metrics; the error names the file.
+fn column<'a>(run: &'a RunInfo, name: &str) -> anyhow::Result<&'a [f64]> {
+    run.metrics.column(name).with_context(|| format!("{}", run.dir.join(runs::METRICS_FILE).display()))
+}
+
 /// 0.5 -> "50%", 0.875 -> "87.5%".
 fn percent(threshold: f64) -> String {
     let text = format!("{:.2}", threshold * 100.0);
@@ -152,5 +154,43 @@ mod tests {
         assert_eq!(group_thousands(0.0), "0");
         assert_eq!(group_thousands(999.6), "1,000");
         assert_eq!(group_thousands(1_234_567.0), "1,234,567");
+    }
+}
+
+#[cfg(test)]
+#[path = "../../tests/plot_report/fixture.rs"]
+mod fixture;
+
+#[cfg(test)]
+mod fixture_tests {
+    use super::*;
+
+    use super::fixture;
+
+    #[test]
+    fn report_rows_equal_the_hand_computed_ones() {
+        let root = fixture::temp_dir("unit-report");
+        fixture::write_runs(&root);
+        let report = render(&[root.clone()], [0.5, 0.9]).unwrap();
+        let push = report.find("## FetchPush-v4").unwrap();
+        let reach = report.find("## FetchReach-v4").unwrap();
+        assert!(push < reach && !report.contains("Hidden-v0"), "{report}");
+        let (push_section, reach_section) = (&report[push..reach], &report[reach..]);
+        for section in [push_section, reach_section] {
+            assert!(section.contains(fixture::REPORT_HEADER), "{section}");
+            assert!(section.contains("*Final test success*: mean ± std"), "{section}");
+        }
+        for row in fixture::REPORT_PUSH_ROWS {
+            assert!(push_section.lines().any(|line| line == row), "missing {row:?} in\n{push_section}");
+        }
+        for row in fixture::REPORT_REACH_ROWS {
+            assert!(reach_section.lines().any(|line| line == row), "missing {row:?} in\n{reach_section}");
+        }
+        assert!(report.contains("8 runs from"), "{report}");
+
+        let strict = render(&[root.join("reach")], [0.95, 1.0]).unwrap();
+        assert!(strict.contains("| env steps to 95% | env steps to 100% |"), "{strict}");
+        assert!(strict.contains("| env | 2 | 5 | 0.950 ± 0.050 | 5,000 (1/2 seeds) | 5,000 (1/2 seeds) | 5.5 min |"), "{strict}");
+        assert!(render(&[root], [0.5, 90.0]).unwrap_err().to_string().contains("threshold 90"));
     }
 }

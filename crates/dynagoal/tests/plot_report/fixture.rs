@@ -128,3 +128,22 @@ pub fn write_goals_csv(dir: &Path, three_d: bool) {
     }
     std::fs::write(dir.join("goals.csv"), text).unwrap();
 }
+
+/// The pixel size of a PNG file, decoding the whole image (so a truncated file fails).
+pub fn png_size(path: &Path) -> (u32, u32) {
+    let file = std::fs::File::open(path).unwrap_or_else(|error| panic!("{}: {error}", path.display()));
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file)).read_info().unwrap();
+    let mut pixels = vec![0; reader.output_buffer_size()];
+    let frame = reader.next_frame(&mut pixels).unwrap();
+    (frame.width, frame.height)
+}
+
+/// The trimmed contents of the `<text>` elements of an SVG written by plotters.
+pub fn svg_texts(svg: &str) -> Vec<String> {
+    svg.split("<text").skip(1).filter_map(|element| {
+        let (_, rest) = element.split_once('>')?;
+        let (content, _) = rest.split_once("</text>")?;
+        Some(content.trim().to_string())
+    })
+    .collect()
+}

@@ -71,13 +71,15 @@ fn panels(groups: &Groups, notes: &mut Vec<String>) -> anyhow::Result<Vec<Panel>
         let mut curves = Vec::new();
         for (method, seeds) in by_method {
             let (common, longest) = runs::common_epochs(seeds);
-            let mut label = format!("{method} ({} seed{})", seeds.len(), if seeds.len() == 1 { "" } else { "s" });
+            let plural = if seeds.len() == 1 { "" } else { "s" };
+            let mut label = format!("{method} ({} seed{plural}", seeds.len());
             if common < longest {
                 notes.push(format!(
                     "{env_id} / {method}: seeds ran {common}–{longest} epochs; the curve shows the first {common}, which all have"
                 ));
                 label += &format!(", first {common} epochs");
             }
+            label += ")";
             curves.push(Curve { label, colour: colour_of(method), points: curve_points(seeds, common)? });
         }
         panels.push(Panel { env_id: env_id.clone(), curves });

@@ -51,6 +51,7 @@ struct GoalRow {
 }
 
 /// The rows of a `goals.csv`, all of one dimension (2 or 3).
+#[derive(Debug)]
 struct GoalSnapshots {
     rows: Vec<GoalRow>,
     dimension: usize,
