@@ -1,9 +1,14 @@
 #!/usr/bin/env python3
-"""Records golden trajectories of the real Gymnasium-Robotics Fetch envs for the Rust port's tests.
+"""Records golden trajectories of the real Gymnasium-Robotics Fetch and AntMaze envs for the Rust
+port's tests.
 
 Run with the reference venv's python (see scripts/reference_venv.sh):
 
-    "$(scripts/reference_venv.sh)" scripts/record_golden.py
+    "$(scripts/reference_venv.sh)" scripts/record_golden.py            # every fixture
+    "$(scripts/reference_venv.sh)" scripts/record_golden.py antmaze    # only the AntMaze ones
+    "$(scripts/reference_venv.sh)" scripts/record_golden.py FetchPush-v4__push   # only some
+
+AntMaze fixtures go to crates/envs/tests/golden/antmaze/ (see record_maze below for how).
 
 Writes one JSON file per (env, scenario) into crates/envs/tests/golden/<EnvId>__<scenario>.json
 (see crates/envs/tests/golden/README.md for the format). Every fixture goes through the same path,
@@ -59,6 +64,7 @@ gym.register_envs(gymnasium_robotics)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 OUT_DIR = os.path.join(ROOT, "crates", "envs", "tests", "golden")
+MAZE_OUT_DIR = os.path.join(OUT_DIR, "antmaze")
 N_STEPS = 50
 
 # One reset seed per env id (also seeds the random-action generator of the "random" scenario).
@@ -413,20 +419,191 @@ def summary(fx):
     return f"success steps {n_success:2d}/50 (first at step {first}), final distance {d_end:.3f}{extra}"
 
 
+# --- AntMaze -----------------------------------------------------------------------------------
+# Each fixture goes through the path the Rust side reproduces as "reset with an explicit start xy
+# and goal":
+#
+#     env = gym.make(env_id); env.reset(seed=SEED); u = env.unwrapped
+#     u.goal = goal; u.update_target_site_pos()
+#     u.reset_pos = start_xy; u.ant_env.init_qpos[:2] = start_xy
+#     ant_obs, _ = u.ant_env.reset(seed=SEED)   # mj_resetData, qpos = init_qpos, qvel = 0, mj_forward
+#     reset observation = u._get_obs(ant_obs)
+#     then n_steps env.step(action) calls through the wrapped env.
+#
+# That is exactly the tail of AntMazeEnv.reset with the goal and start replaced (the Ant's reset
+# noise scale is 0). For "random" the override writes back what the env sampled, and the reset
+# observation is checked to be unchanged. Actions are NOT clipped here: the env passes them to
+# MuJoCo, which clamps ctrl to the motors' ctrlrange; the "gait" ones overshoot [-1, 1] on purpose.
+
+MAZE_SEEDS = {
+    "AntMaze_UMaze-v5": 21,
+    "AntMaze_UMazeDense-v5": 22,
+    "AntMaze_UMaze-v4": 23,
+    "AntMaze_Medium-v5": 24,
+}
+
+
+def maze_action(a):
+    a = np.asarray(a, dtype=np.float32)
+    assert a.shape == (8,)
+    return a
+
+
+class MazeRandomPolicy:
+    def __init__(self, seed):
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, obs, t):
+        return self.rng.uniform(-1.0, 1.0, size=8).astype(np.float32)
+
+
+class GaitPolicy:
+    """Open-loop sinusoid per motor (hips and ankles out of phase), amplitude 1.3: it walks the
+    ant about, pushes it against walls, and sends values outside [-1, 1] (clamped by MuJoCo)."""
+
+    def __init__(self, period=16.0, amplitude=1.3):
+        self.period = period
+        self.amplitude = amplitude
+        self.phase = np.array([0.0, 0.5, 0.5, 1.0, 1.0, 1.5, 1.5, 0.0]) * np.pi
+
+    def __call__(self, obs, t):
+        return self.amplitude * np.sin(2.0 * np.pi * t / self.period + self.phase)
+
+
+def keep_maze(u, start_xy, goal):
+    return start_xy, goal
+
+
+def umaze_wall_choose(u, start_xy, goal):
+    # Cell (1, 1) of U_MAZE is centred at (-4, 4); the wall row above starts at y = 6. The start is
+    # inside Python's own reset range (centre +- 1) and close enough to the wall for the legs to hit
+    # it; the goal is 0.39 away, so is_success starts true and flips as the ant moves.
+    start = np.array([-4.6, 5.0])
+    return start, start + np.array([0.3, -0.25])
+
+
+def medium_corner_choose(u, start_xy, goal):
+    # MEDIUM_MAZE cell (1, 1) is centred at (-12, 12), walls at x < -14 and y > 14: start in its
+    # corner (the edge of Python's reset range), goal in cell (1, 2).
+    return np.array([-12.95, 12.95]), np.array([-8.0, 12.0])
+
+
+# (env_id, scenario, n_steps, choose(u, sampled_start_xy, sampled_goal) -> (start_xy, goal), policy)
+MAZE_SCENARIOS = [
+    ("AntMaze_UMaze-v5", "random", 100, keep_maze, lambda s: MazeRandomPolicy(s)),
+    ("AntMaze_UMaze-v5", "gait_wall", 100, umaze_wall_choose, lambda s: GaitPolicy()),
+    ("AntMaze_UMazeDense-v5", "random", 30, keep_maze, lambda s: MazeRandomPolicy(s)),
+    ("AntMaze_UMaze-v4", "gait_wall", 30, umaze_wall_choose, lambda s: GaitPolicy()),
+    ("AntMaze_Medium-v5", "random", 100, keep_maze, lambda s: MazeRandomPolicy(s)),
+    ("AntMaze_Medium-v5", "gait_corner", 100, medium_corner_choose, lambda s: GaitPolicy(period=12.0)),
+]
+
+
+def maze_step_record(obs, reward, is_success, terminated, truncated):
+    """As step_record, without qpos / qvel: for the Ant they are achieved_goal ++ observation[:13]
+    and observation[13:27] (checked while recording)."""
+    return {
+        "observation": floats(obs["observation"]),
+        "achieved_goal": floats(obs["achieved_goal"]),
+        "desired_goal": floats(obs["desired_goal"]),
+        "reward": None if reward is None else float(reward),
+        "is_success": None if is_success is None else bool(is_success),
+        "terminated": None if terminated is None else bool(terminated),
+        "truncated": None if truncated is None else bool(truncated),
+    }
+
+
+def record_maze(env_id, scenario, n_steps, choose, make_policy):
+    seed = MAZE_SEEDS[env_id]
+    env = gym.make(env_id)
+    reset_obs, _ = env.reset(seed=seed)
+    u = env.unwrapped
+    assert u.continuing_task and not u.reset_target  # the registered defaults
+
+    start_xy, goal = choose(u, u.reset_pos.copy(), u.goal.copy())
+    start_xy = np.array(start_xy, dtype=np.float64)
+    goal = np.array(goal, dtype=np.float64)
+    assert start_xy.shape == (2,) and goal.shape == (2,)
+
+    # The override, identical for every scenario.
+    u.goal = goal.copy()
+    u.update_target_site_pos()
+    u.reset_pos = start_xy.copy()
+    u.ant_env.init_qpos[:2] = start_xy
+    ant_obs, _ = u.ant_env.reset(seed=seed)
+    obs = u._get_obs(ant_obs)
+
+    if choose is keep_maze:  # sanity: re-applying the sampled values must not change anything
+        for k in obs:
+            assert np.array_equal(obs[k], reset_obs[k]), (env_id, k)
+
+    walls = {i for i in range(u.model.ngeom) if u.model.geom(i).name.startswith("block_")}
+    policy = make_policy(seed)
+    steps = [maze_step_record(obs, None, None, None, None)]
+    actions = []
+    wall_contact_steps = 0
+    for t in range(n_steps):
+        a = maze_action(policy(obs, t))
+        actions.append([float(v) for v in a])
+        obs, reward, terminated, truncated, info = env.step(a)
+        steps.append(maze_step_record(obs, reward, info["success"], terminated, truncated))
+        # The qpos / qvel the fixture leaves out are parts of the observation.
+        assert np.array_equal(u.data.qpos, np.concatenate([obs["achieved_goal"], obs["observation"][:13]]))
+        assert np.array_equal(u.data.qvel, obs["observation"][13:27])
+        contacts = u.data.contact[: u.data.ncon]
+        wall_contact_steps += any(int(g) in walls for g in np.concatenate([contacts.geom1, contacts.geom2]))
+    env.close()
+    print(f"  {env_id} {scenario}: {wall_contact_steps} steps touching a wall")
+
+    assert not any(s["terminated"] or s["truncated"] for s in steps[1:])
+    return {
+        "env_id": env_id,
+        "scenario": scenario,
+        "reset_seed": seed,
+        "start_xy": floats(start_xy),
+        "goal": floats(goal),
+        "actions": actions,
+        "steps": steps,
+    }
+
+
+def maze_summary(fx):
+    steps = fx["steps"]
+    n_success = sum(1 for s in steps[1:] if s["is_success"])
+    xy = np.array([s["achieved_goal"] for s in steps])
+    travel = np.linalg.norm(xy[-1] - xy[0])
+    z = [s["observation"][0] for s in steps]
+    contacts = sum(1 for s in steps if any(v != 0.0 for v in s["observation"][27:]))
+    return (
+        f"success steps {n_success:3d}/{len(steps) - 1}, travel {travel:.2f} m, torso z "
+        f"{min(z):.2f}..{max(z):.2f}, steps with contact forces {contacts}"
+    )
+
+
 def main(argv):
+    # Arguments: fixture names, or the groups "fetch" / "antmaze"; none records everything.
     only = set(argv[1:])
     os.makedirs(OUT_DIR, exist_ok=True)
+    os.makedirs(MAZE_OUT_DIR, exist_ok=True)
     total = 0
     print(f"mujoco {mujoco.__version__}, gymnasium {gym.__version__}, numpy {np.__version__}")
     for env_id, scenario, choose, make_policy in SCENARIOS:
         name = f"{env_id}__{scenario}"
-        if only and name not in only:
+        if only and name not in only and "fetch" not in only:
             continue
         fx = record(env_id, scenario, choose, make_policy)
         path = os.path.join(OUT_DIR, name + ".json")
         size = dump(fx, path)
         total += size
         print(f"{name}.json  {size / 1024:6.1f} KiB  {summary(fx)}")
+    for env_id, scenario, n_steps, choose, make_policy in MAZE_SCENARIOS:
+        name = f"{env_id}__{scenario}"
+        if only and name not in only and "antmaze" not in only:
+            continue
+        fx = record_maze(env_id, scenario, n_steps, choose, make_policy)
+        size = dump(fx, os.path.join(MAZE_OUT_DIR, name + ".json"))
+        total += size
+        print(f"antmaze/{name}.json  {size / 1024:6.1f} KiB  {maze_summary(fx)}")
     print(f"total {total / 1024:.1f} KiB")
 
 

@@ -39,7 +39,8 @@ pub struct RunConfig {
 impl RunConfig {
     pub fn read(dir: &Path) -> anyhow::Result<Self> {
         let path = dir.join(CONFIG_FILE);
-        let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
         toml::from_str(&text).with_context(|| format!("{}: not a run config", path.display()))
     }
 }
@@ -48,7 +49,13 @@ impl RunInfo {
     pub fn read(dir: &Path) -> anyhow::Result<Self> {
         let config = RunConfig::read(dir)?;
         let metrics = Metrics::read(&dir.join(METRICS_FILE))?;
-        Ok(Self { dir: dir.to_path_buf(), env_id: config.env_id, goals: config.goals, seed: config.seed, metrics })
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            env_id: config.env_id,
+            goals: config.goals,
+            seed: config.seed,
+            metrics,
+        })
     }
 }
 
@@ -63,25 +70,35 @@ pub struct Metrics {
 impl Metrics {
     /// Reads a metrics file. An empty file (a run whose first epoch has not ended) has no rows.
     pub fn read(path: &Path) -> anyhow::Result<Self> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
         Self::parse(&text).with_context(|| format!("{}: malformed metrics", path.display()))
     }
 
     pub fn parse(text: &str) -> anyhow::Result<Self> {
         let Some(table) = CsvTable::parse(text)? else {
-            return Ok(Self { names: Vec::new(), columns: Vec::new() });
+            return Ok(Self {
+                names: Vec::new(),
+                columns: Vec::new(),
+            });
         };
         let mut columns = vec![Vec::with_capacity(table.rows.len()); table.header.len()];
         for row in &table.rows {
             for ((column, field), name) in columns.iter_mut().zip(&row.fields).zip(&table.header) {
                 // Rust's f64 parser accepts "NaN", "inf" and the like, as the writer prints them.
-                let value = field
-                    .parse::<f64>()
-                    .map_err(|_| anyhow::anyhow!("line {}, column {name}: {field:?} is not a number", row.line))?;
+                let value = field.parse::<f64>().map_err(|_| {
+                    anyhow::anyhow!(
+                        "line {}, column {name}: {field:?} is not a number",
+                        row.line
+                    )
+                })?;
                 column.push(value);
             }
         }
-        Ok(Self { names: table.header.iter().map(|name| name.to_string()).collect(), columns })
+        Ok(Self {
+            names: table.header.iter().map(|name| name.to_string()).collect(),
+            columns,
+        })
     }
 
     pub fn rows(&self) -> usize {
@@ -113,8 +130,12 @@ pub struct CsvRow<'a> {
 impl<'a> CsvTable<'a> {
     /// `None` for a text without a header line (an empty file).
     pub fn parse(text: &'a str) -> anyhow::Result<Option<Self>> {
-        let mut lines = text.lines().enumerate().map(|(index, line)| (index + 1, line.trim_end_matches('\r')));
-        let Some((_, header_line)) = lines.by_ref().find(|(_, line)| !line.trim().is_empty()) else {
+        let mut lines = text
+            .lines()
+            .enumerate()
+            .map(|(index, line)| (index + 1, line.trim_end_matches('\r')));
+        let Some((_, header_line)) = lines.by_ref().find(|(_, line)| !line.trim().is_empty())
+        else {
             return Ok(None);
         };
         let header: Vec<&str> = header_line.split(',').map(str::trim).collect();
@@ -122,7 +143,11 @@ impl<'a> CsvTable<'a> {
         for (line, text) in lines.filter(|(_, line)| !line.trim().is_empty()) {
             let fields: Vec<&str> = text.split(',').map(str::trim).collect();
             if fields.len() != header.len() {
-                bail!("line {line}: expected {} fields (as the header), got {}", header.len(), fields.len());
+                bail!(
+                    "line {line}: expected {} fields (as the header), got {}",
+                    header.len(),
+                    fields.len()
+                );
             }
             rows.push(CsvRow { line, fields });
         }
@@ -171,7 +196,9 @@ pub fn find_run_dirs(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
 fn search(dir: &Path, depth: usize, found: &mut Vec<PathBuf>) -> anyhow::Result<()> {
     let mut children = Vec::new();
     for entry in std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))? {
-        let path = entry.with_context(|| format!("cannot list {}", dir.display()))?.path();
+        let path = entry
+            .with_context(|| format!("cannot list {}", dir.display()))?
+            .path();
         if path.is_dir() {
             children.push(path);
         }
@@ -197,10 +224,18 @@ pub fn read_groups(inputs: &[PathBuf]) -> anyhow::Result<Groups> {
     for dir in find_run_dirs(inputs)? {
         let run = RunInfo::read(&dir)?;
         if run.metrics.rows() == 0 {
-            eprintln!("note: {}: no finished epoch yet, left out", dir.join(METRICS_FILE).display());
+            eprintln!(
+                "note: {}: no finished epoch yet, left out",
+                dir.join(METRICS_FILE).display()
+            );
             continue;
         }
-        groups.entry(run.env_id.clone()).or_default().entry(run.goals.clone()).or_default().push(run);
+        groups
+            .entry(run.env_id.clone())
+            .or_default()
+            .entry(run.goals.clone())
+            .or_default()
+            .push(run);
     }
     if groups.is_empty() {
         bail!("no run directory has a finished epoch in {METRICS_FILE}");
@@ -233,7 +268,11 @@ pub fn common_epochs(runs: &[RunInfo]) -> (usize, usize) {
 pub fn mean_std(values: &[f64]) -> (f64, f64) {
     let count = values.len() as f64;
     let mean = values.iter().sum::<f64>() / count;
-    let variance = values.iter().map(|value| (value - mean).powi(2)).sum::<f64>() / count;
+    let variance = values
+        .iter()
+        .map(|value| (value - mean).powi(2))
+        .sum::<f64>()
+        / count;
     (mean, variance.sqrt())
 }
 
@@ -248,14 +287,24 @@ mod tests {
         assert_eq!(metrics.column("test_success").unwrap(), &[0.5, 1.0]);
         assert!(metrics.column("ddf_loss").unwrap()[0].is_nan());
         let error = metrics.column("wall_time_s").unwrap_err().to_string();
-        assert!(error.contains("wall_time_s") && error.contains("epoch,test_success,ddf_loss"), "{error}");
+        assert!(
+            error.contains("wall_time_s") && error.contains("epoch,test_success,ddf_loss"),
+            "{error}"
+        );
     }
 
     #[test]
     fn metrics_errors_name_the_line_and_column() {
-        let error = Metrics::parse("epoch,test_success\n0,0.5\n1,oops\n").unwrap_err().to_string();
-        assert!(error.contains("line 3, column test_success") && error.contains("oops"), "{error}");
-        let error = Metrics::parse("epoch,test_success\n0\n").unwrap_err().to_string();
+        let error = Metrics::parse("epoch,test_success\n0,0.5\n1,oops\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            error.contains("line 3, column test_success") && error.contains("oops"),
+            "{error}"
+        );
+        let error = Metrics::parse("epoch,test_success\n0\n")
+            .unwrap_err()
+            .to_string();
         assert!(error.contains("line 2: expected 2 fields"), "{error}");
         assert_eq!(Metrics::parse("").unwrap().rows(), 0);
     }

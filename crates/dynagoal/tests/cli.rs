@@ -180,3 +180,124 @@ fn sweep_runs_every_cell_once_and_restarts_unfinished_ones() {
     assert!(out.join("PointReach-v0__ddf__seed1").join("summary.json").is_file());
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+/// metrics.csv without the wall-clock columns, which legitimately differ between runs.
+fn metrics_without_wall_clock(run_dir: &std::path::Path) -> Vec<String> {
+    let text = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let wall_clock = |name: &str| name == "wall_time_s" || name == "env_steps_per_s" || name.ends_with("_time_s");
+    lines
+        .map(|line| {
+            line.split(',').zip(&header).filter(|(_, name)| !wall_clock(name)).map(|(value, _)| value).collect::<Vec<_>>().join(",")
+        })
+        .collect()
+}
+
+const RESUME_ARGS: [&str; 10] = [
+    "train", "--env", "FetchReach-v4", "--goals", "ddf", "--seed", "4", "--epochs", "6", "--quiet",
+];
+const RESUME_SETTINGS: [&str; 6] = [
+    "schedule.cycles_per_epoch=3",
+    "schedule.eval_episodes=4",
+    "agent.updates_per_cycle=10",
+    "ddf.retrain_every=250",
+    "ddf.train_steps=10",
+    "ddf.snapshot_every=1",
+];
+
+fn resume_test_run(run_dir: &std::path::Path) -> std::process::Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_dynagoal"));
+    command.args(RESUME_ARGS).arg("--run-dir").arg(run_dir);
+    for setting in RESUME_SETTINGS {
+        command.args(["--set", setting]);
+    }
+    command.stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped());
+    command
+}
+
+#[test]
+fn same_seed_gives_the_same_metrics_and_a_killed_run_resumes_exactly() {
+    let reference = temp_dir("resume-reference");
+    let again = temp_dir("resume-again");
+    let killed = temp_dir("resume-killed");
+    assert!(resume_test_run(&reference).status().unwrap().success());
+    assert!(resume_test_run(&again).status().unwrap().success());
+    let expected = metrics_without_wall_clock(&reference);
+    assert_eq!(expected.len(), 6);
+    assert_eq!(expected, metrics_without_wall_clock(&again), "same seed and config must give the same metrics.csv");
+
+    // SIGKILL once the checkpoint after epoch 2 exists, before the run finishes.
+    let mut child = resume_test_run(&killed).spawn().unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    loop {
+        let rows = std::fs::read_to_string(killed.join("metrics.csv")).map_or(0, |text| text.lines().count());
+        if rows >= 1 + 3 && killed.join("checkpoint.safetensors").exists() {
+            break;
+        }
+        assert!(std::time::Instant::now() < deadline, "run made no progress");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!killed.join("summary.json").exists(), "the run finished before it was killed; the test proves nothing");
+
+    let output = dynagoal(&["train", "--resume", killed.to_str().unwrap(), "--quiet"], None);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert_eq!(metrics_without_wall_clock(&killed), expected, "resumed run differs from the uninterrupted one");
+    let goals = |dir: &std::path::Path| std::fs::read_to_string(dir.join("goals.csv")).unwrap();
+    assert_eq!(goals(&killed), goals(&reference), "goal snapshots differ after resume");
+    for dir in [reference, again, killed] {
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+}
+
+#[test]
+fn corrupt_or_mismatched_checkpoints_are_refused_with_a_clear_error() {
+    let run_dir = temp_dir("corrupt");
+    let run = run_dir.to_str().unwrap();
+    let output = dynagoal(&["train", "--env", "PointReach-v0", "--epochs", "2", "--run-dir", run, "--quiet"], None);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let checkpoint = run_dir.join("checkpoint.safetensors");
+    let bytes = std::fs::read(&checkpoint).unwrap();
+
+    std::fs::write(&checkpoint, &bytes[..bytes.len() / 2]).unwrap();
+    let output = dynagoal(&["train", "--resume", run, "--quiet"], None);
+    assert!(!output.status.success() && stderr(&output).contains("corrupt or truncated"), "{}", stderr(&output));
+
+    std::fs::write(&checkpoint, &bytes).unwrap();
+    let config = std::fs::read_to_string(run_dir.join("config.toml")).unwrap();
+    std::fs::write(run_dir.join("config.toml"), config.replace("seed = 0", "seed = 1")).unwrap();
+    let output = dynagoal(&["train", "--resume", run, "--quiet"], None);
+    assert!(!output.status.success() && stderr(&output).contains("another config"), "{}", stderr(&output));
+
+    std::fs::remove_file(&checkpoint).unwrap();
+    let output = dynagoal(&["train", "--resume", run, "--quiet"], None);
+    assert!(!output.status.success() && stderr(&output).contains("has no checkpoint"), "{}", stderr(&output));
+    std::fs::remove_dir_all(&run_dir).unwrap();
+}
+
+#[test]
+fn sigterm_checkpoints_mid_epoch_and_says_how_to_resume() {
+    let reference = temp_dir("sigterm-reference");
+    let stopped = temp_dir("sigterm-stopped");
+    assert!(resume_test_run(&reference).status().unwrap().success());
+    let mut child = resume_test_run(&stopped).spawn().unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while std::fs::read_to_string(stopped.join("metrics.csv")).map_or(0, |text| text.lines().count()) < 1 + 2 {
+        assert!(std::time::Instant::now() < deadline, "run made no progress");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    let status = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    assert!(status.success());
+    let output = child.wait_with_output().unwrap();
+    assert_eq!(output.status.code(), Some(130), "{}", stderr(&output));
+    assert!(stderr(&output).contains("dynagoal train --resume"), "{}", stderr(&output));
+    assert!(!stopped.join("summary.json").exists());
+    let output = dynagoal(&["train", "--resume", stopped.to_str().unwrap(), "--quiet"], None);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert_eq!(metrics_without_wall_clock(&stopped), metrics_without_wall_clock(&reference));
+    for dir in [reference, stopped] {
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+}

@@ -42,4 +42,18 @@ impl AssetDir {
             ))
         }
     }
+
+    /// Gymnasium's Ant model (`gymnasium/envs/mujoco/assets/ant.xml`), the AntMaze robot.
+    pub fn ant_model(&self) -> Result<PathBuf, String> {
+        let path = self.root.join("ant").join("ant.xml");
+        if path.is_file() {
+            Ok(path)
+        } else {
+            Err(format!(
+                "the Ant model {} is missing; run {SETUP_COMMAND} (or any ./dynagoal command) to fetch it \
+                 from the gymnasium 1.4.0 wheel, or point DYNAGOAL_ASSETS_DIR at the assets",
+                path.display()
+            ))
+        }
+    }
 }

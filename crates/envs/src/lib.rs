@@ -1,14 +1,19 @@
-//! MuJoCo-backed goal environments: the Gymnasium-Robotics Fetch tasks (v4).
+//! MuJoCo-backed goal environments: the Gymnasium-Robotics Fetch tasks (v4) and AntMaze tasks
+//! (v5, and v4's observation).
 //!
 //! Boundaries: this crate knows nothing of learning; it is the only crate that links MuJoCo, and
 //! [`sim`] is its only module with `unsafe`. Environments are built by Gymnasium id with [`make`].
 
+pub mod ant_maze;
 pub mod assets;
 pub mod fetch;
+pub mod maze;
 mod sim;
 
+pub use ant_maze::{AntMazeEnv, AntMazeOptions, AntMazeVersion, MazeRewardType};
 pub use assets::AssetDir;
 pub use fetch::{FetchEnv, FetchRewardType, FetchTask};
+pub use maze::MazeMap;
 pub use sim::SimError;
 
 use dynagoal_core::GoalEnv;
@@ -23,6 +28,11 @@ pub enum MakeError {
         id: String,
         source: fetch::FetchError,
     },
+    #[error("could not build {id}: {source}")]
+    AntMaze {
+        id: String,
+        source: ant_maze::AntMazeError,
+    },
 }
 
 /// Every id [`make`] accepts.
@@ -36,8 +46,30 @@ pub fn valid_ids() -> Vec<String> {
             ]
         })
         .collect();
+    ids.extend(
+        ant_maze_configurations().map(|(map, options)| options.id(map)),
+    );
     ids.push(POINT_REACH_ID.to_string());
     ids
+}
+
+/// Every registered AntMaze (map, options): each map, sparse and dense, v5 and v4, with the
+/// registered defaults otherwise.
+fn ant_maze_configurations() -> impl Iterator<Item = (&'static MazeMap, AntMazeOptions)> {
+    let versions = [AntMazeVersion::V5, AntMazeVersion::V4];
+    let rewards = [MazeRewardType::Sparse, MazeRewardType::Dense];
+    versions.into_iter().flat_map(move |version| {
+        maze::MAPS.into_iter().flat_map(move |map| {
+            rewards.into_iter().map(move |reward_type| {
+                let options = AntMazeOptions {
+                    reward_type,
+                    version,
+                    ..AntMazeOptions::default()
+                };
+                (map, options)
+            })
+        })
+    })
 }
 
 /// Builds an environment from its Gymnasium id, e.g. `FetchPush-v4` or `FetchReachDense-v4`.
@@ -45,7 +77,22 @@ pub fn make(id: &str, assets: &AssetDir) -> Result<Box<dyn GoalEnv>, MakeError> 
     if id == POINT_REACH_ID {
         return Ok(Box::new(PointReach::new()));
     }
+    if id.starts_with("AntMaze_") {
+        return Ok(Box::new(make_ant_maze(id, assets)?));
+    }
     Ok(Box::new(make_fetch(id, assets)?))
+}
+
+/// Builds an AntMaze environment as its concrete type, e.g. `AntMaze_UMaze-v5`,
+/// `AntMaze_Medium_Diverse_GDense-v5` or `AntMaze_Large-v4` (27-value observation).
+pub fn make_ant_maze(id: &str, assets: &AssetDir) -> Result<AntMazeEnv, MakeError> {
+    let (map, options) = ant_maze_configurations()
+        .find(|(map, options)| options.id(map) == id)
+        .ok_or_else(|| MakeError::UnknownId { id: id.to_string() })?;
+    AntMazeEnv::new(map, options, assets).map_err(|source| MakeError::AntMaze {
+        id: id.to_string(),
+        source,
+    })
 }
 
 /// Builds a Fetch environment as its concrete type (tests and benchmarks read its MuJoCo state).

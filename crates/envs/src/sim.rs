@@ -82,22 +82,85 @@ fn install_silent_warning_handler() {
 const ERROR_BUFFER_LEN: usize = 1000;
 const WARNING_COUNT: usize = 7;
 
+/// An owned MuJoCo virtual file system, deleted on drop. Boxed so that the `mjVFS` MuJoCo
+/// initialised never moves while in use.
+struct Vfs(Box<ffi::mjVFS>);
+
+impl Vfs {
+    fn new() -> Self {
+        let mut vfs = Box::new(ffi::mjVFS {
+            impl_: std::ptr::null_mut(),
+        });
+        // SAFETY: `vfs` is writable memory the size of mjVFS; mj_defaultVFS allocates its
+        // implementation, which `Drop` frees with mj_deleteVFS.
+        unsafe { ffi::mj_defaultVFS(&mut *vfs) };
+        Self(vfs)
+    }
+
+    /// Adds an in-memory file; MuJoCo copies the bytes.
+    fn add_buffer(&mut self, name: &CStr, bytes: &[u8]) -> Result<(), String> {
+        let size = i32::try_from(bytes.len()).map_err(|_| "file is over 2 GiB".to_string())?;
+        // SAFETY: the VFS is initialised; `name` is NUL-terminated; `bytes` holds `size` bytes,
+        // copied by MuJoCo before it returns.
+        let status = unsafe {
+            ffi::mj_addBufferVFS(&mut *self.0, name.as_ptr(), bytes.as_ptr().cast(), size)
+        };
+        match status {
+            0 => Ok(()),
+            status => Err(format!("mj_addBufferVFS failed with status {status}")),
+        }
+    }
+
+    fn as_ptr(&self) -> *const ffi::mjVFS {
+        &*self.0
+    }
+}
+
+impl Drop for Vfs {
+    fn drop(&mut self) {
+        // SAFETY: initialised by mj_defaultVFS in `new` and deleted exactly once, here.
+        unsafe { ffi::mj_deleteVFS(&mut *self.0) }
+    }
+}
+
 impl Sim {
     /// Loads an MJCF file; included files and meshes resolve relative to it.
     pub fn load_xml(path: &Path) -> Result<Self, SimError> {
-        install_silent_warning_handler();
+        let label = path.display().to_string();
+        let c_path = CString::new(path.as_os_str().as_encoded_bytes()).map_err(|_| {
+            SimError::Load {
+                path: label.clone(),
+                message: "path contains a NUL byte".into(),
+            }
+        })?;
+        Self::load_with(&label, &c_path, None)
+    }
+
+    /// Loads an MJCF model held in memory (a generated maze): the text is put in a MuJoCo
+    /// virtual file system under `name` and loaded from there, so nothing touches the disk. The
+    /// model may not include other files or meshes.
+    pub fn load_xml_string(name: &str, xml: &str) -> Result<Self, SimError> {
         let load_error = |message: String| SimError::Load {
-            path: path.display().to_string(),
+            path: name.to_string(),
             message,
         };
-        let c_path = CString::new(path.as_os_str().as_encoded_bytes())
-            .map_err(|_| load_error("path contains a NUL byte".into()))?;
+        let c_name =
+            CString::new(name).map_err(|_| load_error("name contains a NUL byte".into()))?;
+        let mut vfs = Vfs::new();
+        vfs.add_buffer(&c_name, xml.as_bytes()).map_err(load_error)?;
+        Self::load_with(name, &c_name, Some(&vfs))
+    }
+
+    fn load_with(label: &str, file: &CStr, vfs: Option<&Vfs>) -> Result<Self, SimError> {
+        install_silent_warning_handler();
         let mut error = [0 as c_char; ERROR_BUFFER_LEN];
-        // SAFETY: c_path is NUL-terminated; the error buffer's length is passed.
+        let vfs_ptr = vfs.map_or(std::ptr::null(), Vfs::as_ptr);
+        // SAFETY: `file` is NUL-terminated; `vfs_ptr` is null or an initialised VFS that outlives
+        // the call; the error buffer's length is passed.
         let model = unsafe {
             ffi::mj_loadXML(
-                c_path.as_ptr(),
-                std::ptr::null(),
+                file.as_ptr(),
+                vfs_ptr,
                 error.as_mut_ptr(),
                 ERROR_BUFFER_LEN as i32,
             )
@@ -107,7 +170,10 @@ impl Sim {
             let message = unsafe { CStr::from_ptr(error.as_ptr()) }
                 .to_string_lossy()
                 .into_owned();
-            return Err(load_error(message));
+            return Err(SimError::Load {
+                path: label.to_string(),
+                message,
+            });
         }
         // SAFETY: model is a valid, freshly loaded model.
         let data = unsafe { ffi::mj_makeData(model) };
@@ -172,6 +238,9 @@ impl Sim {
     }
     pub fn nmocap(&self) -> usize {
         self.m().nmocap as usize
+    }
+    pub fn nbody(&self) -> usize {
+        self.m().nbody as usize
     }
 
     fn model_slice<T>(&self, ptr: *const T, len: usize) -> &[T] {
@@ -285,6 +354,12 @@ impl Sim {
         all[9 * site..9 * site + 9].try_into().expect("9 values")
     }
 
+    /// External forces on every body's centre of mass (`cfrc_ext`, nbody x 6, torque then force),
+    /// as last computed by [`Sim::rne_post_constraint`]; `mj_step` alone leaves it stale.
+    pub fn cfrc_ext(&self) -> &[f64] {
+        self.data_slice(self.d().cfrc_ext, 6 * self.nbody())
+    }
+
     /// Site Jacobians (3 x nv each, row-major) into caller buffers.
     pub fn jac_site(&self, site: usize, jacp: &mut [f64], jacr: &mut [f64]) {
         let nv = self.nv();
@@ -307,6 +382,11 @@ impl Sim {
     pub fn step(&mut self) {
         // SAFETY: valid model and data.
         unsafe { ffi::mj_step(self.model, self.data) }
+    }
+    /// `mj_rnePostConstraint`: fills `cacc`, `cfrc_int` and `cfrc_ext` from the current state.
+    pub fn rne_post_constraint(&mut self) {
+        // SAFETY: valid model and data.
+        unsafe { ffi::mj_rnePostConstraint(self.model, self.data) }
     }
     pub fn forward(&mut self) {
         // SAFETY: valid model and data.

@@ -86,6 +86,8 @@ pub struct ScheduleConfig {
     pub eval_episodes: usize,
     /// Threads that step environments; results do not depend on it.
     pub rollout_threads: usize,
+    /// Write a checkpoint every this many epochs (and at the end); none when absent.
+    pub checkpoint_every: Option<std::num::NonZeroUsize>,
 }
 
 impl Default for ScheduleConfig {
@@ -96,6 +98,7 @@ impl Default for ScheduleConfig {
             episodes_per_cycle: 2,
             eval_episodes: 10,
             rollout_threads: 2,
+            checkpoint_every: std::num::NonZeroUsize::new(1),
         }
     }
 }

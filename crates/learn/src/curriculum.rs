@@ -2,6 +2,7 @@
 //! env's goal. The HER baseline ([`EnvGoals`]) never does; the DDF generator (paper section 3.2)
 //! and later MEGA plug in here. Evaluation never consults a proposer.
 
+use crate::checkpoint::ProposerState;
 use crate::policy::Policy;
 use crate::replay::ReplayBuffer;
 use dynagoal_core::GoalObservation;
@@ -49,6 +50,16 @@ pub trait GoalProposer {
         Vec::new()
     }
 
+    /// Everything needed to continue exactly after a checkpoint.
+    fn save_state(&self) -> ProposerState {
+        ProposerState::default()
+    }
+
+    /// Restores what [`GoalProposer::save_state`] wrote.
+    fn load_state(&mut self, _state: ProposerState) -> Result<(), String> {
+        Ok(())
+    }
+
     /// Extra per-epoch metrics (`ddf_*` columns, always the same names in the same order),
     /// reset by the call.
     fn take_epoch_metrics(&mut self) -> Vec<(String, f64)> {
@@ -82,6 +93,17 @@ pub struct GoalSnapshots {
 impl GoalSnapshots {
     pub fn new(path: PathBuf) -> Self {
         Self { path, file: None }
+    }
+
+    /// Continues a resumed run's `goals.csv`, dropping snapshots from `next_epoch` on.
+    pub fn resume(path: PathBuf, next_epoch: usize) -> std::io::Result<Self> {
+        let Ok(text) = std::fs::read_to_string(&path) else {
+            return Ok(Self::new(path));
+        };
+        let kept = crate::metrics::keep_rows_before_epoch(&text, next_epoch);
+        crate::policy::write_atomically(&path, kept.as_bytes())?;
+        let file = std::fs::OpenOptions::new().append(true).open(&path)?;
+        Ok(Self { path, file: Some(file) })
     }
 
     pub fn append(

@@ -4,6 +4,7 @@
 //! Boundary: this crate sees environments only through `dynagoal_core` (specs, the pure goal
 //! reward, the `GoalEnv` trait). It never links MuJoCo.
 
+pub mod checkpoint;
 pub mod config;
 pub mod curriculum;
 pub mod ddf;

@@ -76,6 +76,29 @@ impl CsvSink {
             header_written: false,
         })
     }
+
+    /// Continues a resumed run's `metrics.csv`: keeps the header and the rows of epochs before
+    /// `next_epoch` (later rows were written after the checkpoint and will be written again).
+    pub fn resume(path: &Path, next_epoch: usize) -> std::io::Result<Self> {
+        let text = std::fs::read_to_string(path).unwrap_or_default();
+        let kept = keep_rows_before_epoch(&text, next_epoch);
+        crate::policy::write_atomically(path, kept.as_bytes())?;
+        let file = std::fs::OpenOptions::new().append(true).open(path)?;
+        Ok(Self { file, header_written: !kept.is_empty() })
+    }
+}
+
+/// The header and the rows whose first column (the epoch) is below `next_epoch`.
+pub fn keep_rows_before_epoch(text: &str, next_epoch: usize) -> String {
+    let mut kept = String::new();
+    for (index, line) in text.lines().enumerate() {
+        let epoch = line.split(',').next().and_then(|field| field.parse::<usize>().ok());
+        if index == 0 || epoch.is_some_and(|epoch| epoch < next_epoch) {
+            kept.push_str(line);
+            kept.push('\n');
+        }
+    }
+    kept
 }
 
 impl MetricSink for CsvSink {

@@ -12,6 +12,7 @@
 //! do not depend on `rollout_threads` or on thread timing.
 
 use crate::config::ResolvedConfig;
+use crate::checkpoint::{CHECKPOINT_FILE, CheckpointError, Mean, Progress, TrainState};
 use crate::curriculum::{CurriculumContext, GOALS_FILE, GoalProposer, GoalSnapshots};
 use crate::ddpg::{Ddpg, DdpgError, TransitionBatch, UpdateStats};
 use crate::metrics::{EpochMetrics, MetricSink};
@@ -22,6 +23,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// The file a run directory keeps its latest policy in.
@@ -49,6 +51,12 @@ pub enum TrainError {
     Snapshots(std::io::Error),
     #[error("the envs do not match: {0}")]
     Envs(String),
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    #[error("cannot resume: {0}")]
+    Resume(String),
+    #[error("stopped at epoch {epoch}, cycle {cycle}; a checkpoint was written")]
+    Interrupted { epoch: usize, cycle: usize },
 }
 
 /// What a finished run reports.
@@ -263,40 +271,27 @@ fn update_normalizers(
     Ok(())
 }
 
-#[derive(Default)]
-struct Mean {
-    sum: f64,
-    count: usize,
+/// How a run starts and when it stops early.
+pub struct RunControl<'a> {
+    /// Continue from this checkpoint instead of starting fresh.
+    pub resume: Option<TrainState>,
+    /// The resolved config as saved in the run directory; checkpoints are tied to it.
+    pub config_toml: &'a str,
+    /// Set (by a signal handler) to stop at the next cycle boundary with a checkpoint.
+    pub stop: &'a AtomicBool,
 }
 
-impl Mean {
-    fn add(&mut self, value: f64) {
-        self.sum += value;
-        self.count += 1;
-    }
-    fn get(&self) -> f64 {
-        if self.count == 0 {
-            f64::NAN
-        } else {
-            self.sum / self.count as f64
-        }
-    }
-}
-
-/// Trains on `envs` (one per rollout thread, all the same task) and writes the policy and
-/// metrics into `run_dir`.
+/// Trains on `envs` (one per rollout thread, all the same task) and writes the policy,
+/// checkpoints and metrics into `run_dir`.
 pub fn train(
     config: &ResolvedConfig,
     envs: Vec<Box<dyn GoalEnv>>,
     proposer: &mut dyn GoalProposer,
     sink: &mut dyn MetricSink,
     run_dir: &Path,
+    control: RunControl<'_>,
 ) -> Result<TrainSummary, TrainError> {
-    let spec = envs
-        .first()
-        .ok_or_else(|| TrainError::Envs("no environments".into()))?
-        .spec()
-        .clone();
+    let spec = envs.first().ok_or_else(|| TrainError::Envs("no environments".into()))?.spec().clone();
     if envs.iter().any(|env| env.spec() != &spec) {
         return Err(TrainError::Envs("rollout envs have different specs".into()));
     }
@@ -305,18 +300,43 @@ pub fn train(
     let seeds = SeedTree::new(config.seed);
     let input_dim = spec.observation_dim + spec.goal_dim;
 
-    let mut ddpg = Ddpg::new(
-        &config.config.ddpg,
-        input_dim,
-        spec.action_dim,
-        &mut seeds.rng("init"),
-    )
-    .map_err(TrainError::Setup)?;
+    let mut ddpg = Ddpg::new(&config.config.ddpg, input_dim, spec.action_dim, &mut seeds.rng("init"))
+        .map_err(TrainError::Setup)?;
     let mut actor_layers = vec![input_dim];
     actor_layers.extend(&config.config.ddpg.hidden);
     actor_layers.push(spec.action_dim);
     let mut policy = Policy::from_ddpg(&ddpg, spec.observation_dim, spec.goal_dim, &actor_layers);
     let mut buffer = ReplayBuffer::for_spec(&spec, config.config.replay.capacity_transitions)?;
+    let mut replay_rng = seeds.rng("replay");
+    let mut curriculum_rng = seeds.rng("curriculum");
+    let mut progress = Progress {
+        epoch: 0,
+        cycle: 0,
+        env_steps: 0,
+        episode_index: 0,
+        wall_time_s: 0.0,
+        epoch_wall_time_s: 0.0,
+        epoch_start_steps: 0,
+        train_success: Mean::default(),
+        critic_loss: Mean::default(),
+        actor_loss: Mean::default(),
+        mean_q: Mean::default(),
+        sim_warnings: 0,
+        test_success: None,
+        last_saved_epoch: None,
+    };
+    if let Some(state) = control.resume {
+        ddpg.restore(&state.ddpg).map_err(TrainError::Setup)?;
+        policy.sync_actor(&ddpg);
+        let invalid = |what: &str, message: String| TrainError::Resume(format!("{what}: {message}"));
+        policy.observation_normalizer.restore(state.observation_normalizer).map_err(|e| invalid("observation normaliser", e.to_string()))?;
+        policy.goal_normalizer.restore(state.goal_normalizer).map_err(|e| invalid("goal normaliser", e.to_string()))?;
+        buffer = ReplayBuffer::from_state(state.replay).map_err(|e| invalid("replay buffer", e.to_string()))?;
+        proposer.load_state(state.proposer).map_err(|e| invalid("goal proposer", e))?;
+        replay_rng = state.replay_rng;
+        curriculum_rng = state.curriculum_rng;
+        progress = state.progress;
+    }
     let mut workers: Vec<Worker> = envs
         .into_iter()
         .map(|env| Worker {
@@ -333,122 +353,108 @@ pub fn train(
     };
     let discount = derived.discount as f32;
     let target_clip = (
-        derived
-            .target_clip_low
-            .map_or(f32::NEG_INFINITY, |v| v as f32),
+        derived.target_clip_low.map_or(f32::NEG_INFINITY, |v| v as f32),
         derived.target_clip_high.map_or(f32::INFINITY, |v| v as f32),
     );
-    let mut episodes: Vec<Episode> = (0..schedule.episodes_per_cycle)
-        .map(|_| Episode::for_spec(&spec))
-        .collect();
+    let mut episodes: Vec<Episode> = (0..schedule.episodes_per_cycle).map(|_| Episode::for_spec(&spec)).collect();
     let mut batch = TrainingBatch::new();
     let mut normalizer_sample = TransitionSample::default();
-    let mut replay_rng = seeds.rng("replay");
-    let mut curriculum_rng = seeds.rng("curriculum");
     let policy_path: PathBuf = run_dir.join(POLICY_FILE);
-    let mut snapshots = GoalSnapshots::new(run_dir.join(GOALS_FILE));
+    let checkpoint_path: PathBuf = run_dir.join(CHECKPOINT_FILE);
+    let mut snapshots = if progress.epoch > 0 || progress.cycle > 0 {
+        GoalSnapshots::resume(run_dir.join(GOALS_FILE), progress.epoch).map_err(TrainError::Snapshots)?
+    } else {
+        GoalSnapshots::new(run_dir.join(GOALS_FILE))
+    };
     let snapshot_seed = seeds.derive_seed("snapshot/reset");
+    let last_saved = |progress: &Progress| progress.last_saved_epoch.map_or("none yet".to_string(), |e| e.to_string());
 
-    let start = Instant::now();
-    let mut env_steps: u64 = 0;
-    let mut episode_index: u64 = 0;
-    let mut last_saved = "none yet".to_string();
-    let mut test_success = f64::NAN;
-    for epoch in 0..schedule.epochs {
-        let epoch_start = Instant::now();
-        let epoch_start_steps = env_steps;
-        let (mut train_success, mut critic_loss, mut actor_loss, mut mean_q) = (
-            Mean::default(),
-            Mean::default(),
-            Mean::default(),
-            Mean::default(),
-        );
-        let mut sim_warnings = 0;
-        for cycle in 0..schedule.cycles_per_epoch {
+    // Wall time is the only state that is not restored exactly: it restarts from here.
+    let session_start = Instant::now();
+    let session_wall_offset = progress.wall_time_s;
+    let mut epoch_start = Instant::now() - std::time::Duration::from_secs_f64(progress.epoch_wall_time_s);
+    let checkpoint = |progress: &mut Progress,
+                          epoch_start: &Instant,
+                          ddpg: &Ddpg,
+                          policy: &Policy,
+                          buffer: &ReplayBuffer,
+                          replay_rng: &ChaCha8Rng,
+                          curriculum_rng: &ChaCha8Rng,
+                          proposer: &dyn GoalProposer|
+     -> Result<(), TrainError> {
+        progress.wall_time_s = session_wall_offset + session_start.elapsed().as_secs_f64();
+        progress.epoch_wall_time_s = epoch_start.elapsed().as_secs_f64();
+        let state = TrainState {
+            env_id: spec.id.clone(),
+            config_toml: control.config_toml.to_string(),
+            progress: progress.clone(),
+            ddpg: ddpg.snapshot(),
+            observation_normalizer: policy.observation_normalizer.state().clone(),
+            goal_normalizer: policy.goal_normalizer.state().clone(),
+            replay: buffer.state().clone(),
+            replay_rng: replay_rng.clone(),
+            curriculum_rng: curriculum_rng.clone(),
+            proposer: proposer.save_state(),
+        };
+        state.save(&checkpoint_path).map_err(TrainError::Checkpoint)
+    };
+
+    while progress.epoch < schedule.epochs {
+        let epoch = progress.epoch;
+        while progress.cycle < schedule.cycles_per_epoch {
+            if control.stop.load(Ordering::Relaxed) {
+                checkpoint(&mut progress, &epoch_start, &ddpg, &policy, &buffer, &replay_rng, &curriculum_rng, proposer)?;
+                return Err(TrainError::Interrupted { epoch, cycle: progress.cycle });
+            }
             // 1. Collect: waves of one episode per worker. Resets and goal proposals happen here,
             // in episode order, so they are deterministic; the episodes then run in parallel.
             for wave in episodes.chunks_mut(workers.len()) {
                 let mut jobs = Vec::with_capacity(wave.len());
                 let mut proposed = Vec::with_capacity(wave.len());
                 for (worker, episode) in workers.iter_mut().zip(wave.iter_mut()) {
+                    let episode_index = progress.episode_index;
                     let reset_seed = seeds.derive_seed(&format!("train/reset/{episode_index}"));
-                    worker.env.reset(
-                        &ResetOptions {
-                            seed: Some(reset_seed),
-                            ..Default::default()
-                        },
-                        &mut worker.observation,
-                    )?;
-                    let context = CurriculumContext {
-                        buffer: &buffer,
-                        policy: &policy,
-                        env_steps,
-                        epoch,
-                    };
-                    let proposal =
-                        proposer.propose(&worker.observation, &context, &mut curriculum_rng);
+                    worker.env.reset(&ResetOptions { seed: Some(reset_seed), ..Default::default() }, &mut worker.observation)?;
+                    let context = CurriculumContext { buffer: &buffer, policy: &policy, env_steps: progress.env_steps, epoch };
+                    let proposal = proposer.propose(&worker.observation, &context, &mut curriculum_rng);
                     if let Some(goal) = &proposal {
                         worker.env.set_goal(goal, &mut worker.observation)?;
                     }
                     proposed.push(proposal.is_some());
-                    jobs.push((
-                        episode,
-                        seeds.rng(&format!("train/exploration/{episode_index}")),
-                    ));
-                    episode_index += 1;
+                    jobs.push((episode, seeds.rng(&format!("train/exploration/{episode_index}"))));
+                    progress.episode_index += 1;
                 }
                 let outcomes = run_wave(&mut workers, jobs, |worker, (episode, mut rng)| {
-                    run_episode(
-                        worker,
-                        &policy,
-                        Some((exploration, &mut rng)),
-                        Some(episode),
-                    )
+                    run_episode(worker, &policy, Some((exploration, &mut rng)), Some(episode))
                 })?;
-                for (outcome, proposed) in outcomes.into_iter().zip(proposed.drain(..)) {
-                    train_success.add(f64::from(u8::from(outcome.final_success)));
-                    sim_warnings += outcome.sim_warnings;
+                for (outcome, proposed) in outcomes.into_iter().zip(proposed) {
+                    progress.train_success.add(f64::from(u8::from(outcome.final_success)));
+                    progress.sim_warnings += outcome.sim_warnings;
                     proposer.record_outcome(proposed, outcome.final_success);
                 }
             }
             // 2. Store, and update the normalisers from HER samples of the new episodes.
             for episode in &episodes {
                 buffer.store(episode)?;
-                env_steps += episode.len() as u64;
+                progress.env_steps += episode.len() as u64;
             }
-            update_normalizers(
-                &mut policy,
-                &episodes,
-                config,
-                &spec,
-                &mut normalizer_sample,
-                &mut replay_rng,
-            )?;
+            update_normalizers(&mut policy, &episodes, config, &spec, &mut normalizer_sample, &mut replay_rng)?;
             // 3. Update: DDPG on HER batches from the whole buffer, then the target networks.
             for _ in 0..agent.updates_per_cycle {
-                let training_batch =
-                    batch.sample(&buffer, config, &spec, &policy, &mut replay_rng)?;
+                let training_batch = batch.sample(&buffer, config, &spec, &policy, &mut replay_rng)?;
                 let stats: UpdateStats = ddpg
                     .update(&training_batch, discount, target_clip)
-                    .map_err(|source| TrainError::Diverged {
-                        epoch,
-                        last_saved: last_saved.clone(),
-                        source,
-                    })?;
-                critic_loss.add(f64::from(stats.critic_loss));
-                actor_loss.add(f64::from(stats.actor_loss));
-                mean_q.add(f64::from(stats.mean_q));
+                    .map_err(|source| TrainError::Diverged { epoch, last_saved: last_saved(&progress), source })?;
+                progress.critic_loss.add(f64::from(stats.critic_loss));
+                progress.actor_loss.add(f64::from(stats.actor_loss));
+                progress.mean_q.add(f64::from(stats.mean_q));
             }
             ddpg.update_target();
             policy.sync_actor(&ddpg);
-            let context = CurriculumContext {
-                buffer: &buffer,
-                policy: &policy,
-                env_steps,
-                epoch,
-            };
+            let context = CurriculumContext { buffer: &buffer, policy: &policy, env_steps: progress.env_steps, epoch };
             proposer.after_cycle(&context, &mut curriculum_rng);
-            sink.cycle(epoch, cycle);
+            progress.cycle += 1;
+            sink.cycle(epoch, progress.cycle - 1);
         }
 
         // 4. Evaluate the deterministic policy on the env's own goals.
@@ -458,80 +464,63 @@ pub fn train(
             let wave = workers.len().min(schedule.eval_episodes - eval_index);
             for worker in &mut workers[..wave] {
                 let reset_seed = seeds.derive_seed(&format!("eval/reset/{epoch}/{eval_index}"));
-                worker.env.reset(
-                    &ResetOptions {
-                        seed: Some(reset_seed),
-                        ..Default::default()
-                    },
-                    &mut worker.observation,
-                )?;
+                worker.env.reset(&ResetOptions { seed: Some(reset_seed), ..Default::default() }, &mut worker.observation)?;
                 eval_index += 1;
             }
-            let outcomes = run_wave(&mut workers[..wave], vec![(); wave], |worker, ()| {
-                run_episode(worker, &policy, None, None)
-            })?;
+            let outcomes = run_wave(&mut workers[..wave], vec![(); wave], |worker, ()| run_episode(worker, &policy, None, None))?;
             for outcome in outcomes {
                 test.add(f64::from(u8::from(outcome.final_success)));
-                sim_warnings += outcome.sim_warnings;
+                progress.sim_warnings += outcome.sim_warnings;
             }
         }
-        test_success = test.get();
+        let test_success = test.get();
+        progress.test_success = test_success.is_finite().then_some(test_success);
 
         // 5. Goal snapshot (the paper's Figures 4-5): goals proposed from one fixed initial state.
         let worker = &mut workers[0];
-        worker.env.reset(
-            &ResetOptions {
-                seed: Some(snapshot_seed),
-                ..Default::default()
-            },
-            &mut worker.observation,
-        )?;
-        let context = CurriculumContext {
-            buffer: &buffer,
-            policy: &policy,
-            env_steps,
-            epoch,
-        };
-        let goals = proposer.snapshot(
-            epoch,
-            &worker.observation,
-            &context,
-            &mut seeds.rng(&format!("snapshot/{epoch}")),
-        );
+        worker.env.reset(&ResetOptions { seed: Some(snapshot_seed), ..Default::default() }, &mut worker.observation)?;
+        let context = CurriculumContext { buffer: &buffer, policy: &policy, env_steps: progress.env_steps, epoch };
+        let goals = proposer.snapshot(epoch, &worker.observation, &context, &mut seeds.rng(&format!("snapshot/{epoch}")));
         if !goals.is_empty() {
-            snapshots.append(
-                epoch,
-                env_steps,
-                &worker.observation,
-                spec.effector_position.clone(),
-                &goals,
-            )?;
+            snapshots.append(epoch, progress.env_steps, &worker.observation, spec.effector_position.clone(), &goals)?;
         }
 
-        // 6. Save and log.
+        // 6. Save, log, and checkpoint.
         policy.save(&policy_path, &spec.id)?;
-        last_saved = epoch.to_string();
+        progress.last_saved_epoch = Some(epoch);
         let metrics = EpochMetrics {
             epoch,
-            env_steps,
-            wall_time_s: start.elapsed().as_secs_f64(),
-            train_success: train_success.get(),
+            env_steps: progress.env_steps,
+            wall_time_s: session_wall_offset + session_start.elapsed().as_secs_f64(),
+            train_success: progress.train_success.get(),
             test_success,
-            critic_loss: critic_loss.get(),
-            actor_loss: actor_loss.get(),
-            mean_q: mean_q.get(),
-            env_steps_per_s: (env_steps - epoch_start_steps) as f64
-                / epoch_start.elapsed().as_secs_f64(),
-            sim_warnings,
+            critic_loss: progress.critic_loss.get(),
+            actor_loss: progress.actor_loss.get(),
+            mean_q: progress.mean_q.get(),
+            env_steps_per_s: (progress.env_steps - progress.epoch_start_steps) as f64 / epoch_start.elapsed().as_secs_f64(),
+            sim_warnings: progress.sim_warnings,
             extra: proposer.take_epoch_metrics(),
         };
         sink.epoch(&metrics).map_err(TrainError::Metrics)?;
+        progress.epoch += 1;
+        progress.cycle = 0;
+        progress.epoch_start_steps = progress.env_steps;
+        progress.train_success = Mean::default();
+        progress.critic_loss = Mean::default();
+        progress.actor_loss = Mean::default();
+        progress.mean_q = Mean::default();
+        progress.sim_warnings = 0;
+        epoch_start = Instant::now();
+        let due = schedule.checkpoint_every.is_some_and(|every| progress.epoch.is_multiple_of(every.get()));
+        if due || progress.epoch == schedule.epochs {
+            checkpoint(&mut progress, &epoch_start, &ddpg, &policy, &buffer, &replay_rng, &curriculum_rng, proposer)?;
+        }
     }
     Ok(TrainSummary {
         epochs: schedule.epochs,
-        env_steps,
-        final_test_success: test_success,
-        wall_time_s: start.elapsed().as_secs_f64(),
+        env_steps: progress.env_steps,
+        final_test_success: progress.test_success.unwrap_or(f64::NAN),
+        wall_time_s: session_wall_offset + session_start.elapsed().as_secs_f64(),
     })
 }
 

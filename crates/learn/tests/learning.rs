@@ -7,7 +7,8 @@ use dynagoal_learn::config::{GoalSource, TrainConfig};
 use dynagoal_learn::curriculum::EnvGoals;
 use dynagoal_learn::metrics::{EpochMetrics, MetricSink};
 use dynagoal_learn::replay::Relabel;
-use dynagoal_learn::train::train;
+use dynagoal_learn::train::{RunControl, train};
+use std::sync::atomic::AtomicBool;
 
 /// Keeps every row in memory.
 #[derive(Default)]
@@ -37,7 +38,9 @@ fn run(config: TrainConfig, threads: usize, seed: u64, label: &str) -> Vec<Epoch
     ));
     std::fs::create_dir_all(&run_dir).unwrap();
     let mut rows = Rows::default();
-    let summary = train(&resolved, envs, &mut EnvGoals, &mut rows, &run_dir).unwrap();
+    let stop = AtomicBool::new(false);
+    let control = RunControl { resume: None, config_toml: "", stop: &stop };
+    let summary = train(&resolved, envs, &mut EnvGoals, &mut rows, &run_dir, control).unwrap();
     assert!(run_dir.join("policy.safetensors").is_file());
     std::fs::remove_dir_all(&run_dir).unwrap();
     assert_eq!(rows.0.len(), resolved.config.schedule.epochs);

@@ -161,7 +161,17 @@ fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
         threads
     );
     let mut rates = Rates(Vec::new());
-    let result = dynagoal_learn::train::train(&resolved, envs, &mut dynagoal_learn::curriculum::EnvGoals, &mut rates, &run_dir);
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let config_toml = String::new();
+    let control = dynagoal_learn::train::RunControl { resume: None, config_toml: &config_toml, stop: &stop };
+    let result = dynagoal_learn::train::train(
+        &resolved,
+        envs,
+        &mut dynagoal_learn::curriculum::EnvGoals,
+        &mut rates,
+        &run_dir,
+        control,
+    );
     std::fs::remove_dir_all(&run_dir).ok();
     result?;
     let mut timed = rates.0[1..].to_vec();

@@ -8,6 +8,7 @@
 
 mod curves;
 mod goals;
+mod raster;
 mod style;
 
 use clap::{Args, Subcommand};
@@ -48,7 +49,11 @@ pub fn run(command: PlotCommand) -> anyhow::Result<()> {
             for note in &written.notes {
                 eprintln!("note: {note}");
             }
-            println!("wrote {} and {}", written.png.display(), written.svg.display());
+            println!(
+                "wrote {} and {}",
+                written.png.display(),
+                written.svg.display()
+            );
         }
         PlotCommand::Goals(args) => {
             let png = plot_goals(&args.run_dir)?;
@@ -76,7 +81,8 @@ mod tests {
     }
 
     fn plot(args: &[&std::ffi::OsStr]) -> anyhow::Result<()> {
-        let cli = Cli::try_parse_from(std::iter::once("plot".as_ref()).chain(args.iter().copied()))?;
+        let cli =
+            Cli::try_parse_from(std::iter::once("plot".as_ref()).chain(args.iter().copied()))?;
         run(cli.command)
     }
 
@@ -85,21 +91,48 @@ mod tests {
         let root = fixture::temp_dir("unit-curves");
         fixture::write_runs(&root);
         plot(&["curves".as_ref(), root.as_os_str()]).unwrap();
-        assert_eq!(fixture::png_size(&root.join("curves.png")), (curves::CURVES_WIDTH, curves::CURVES_ROW_HEIGHT));
+        assert_eq!(
+            fixture::png_size(&root.join("curves.png")),
+            (curves::CURVES_WIDTH, curves::CURVES_ROW_HEIGHT)
+        );
         let svg = std::fs::read_to_string(root.join("curves.svg")).unwrap();
         let texts = fixture::svg_texts(&svg);
-        for text in ["FetchPush-v4", "FetchReach-v4", "env steps", "test success", "env (2 seeds)"] {
-            assert!(texts.iter().any(|candidate| candidate == text), "no text {text:?} in {texts:?}");
+        for text in [
+            "FetchPush-v4",
+            "FetchReach-v4",
+            "env steps",
+            "test success",
+            "env (2 seeds)",
+        ] {
+            assert!(
+                texts.iter().any(|candidate| candidate == text),
+                "no text {text:?} in {texts:?}"
+            );
         }
-        assert!(texts.iter().any(|text| text == "ddf (2 seeds, first 4 epochs)"), "the cut group says so: {texts:?}");
-        assert!(!svg.contains("Hidden-v0"), "runs below the search depth are not read");
+        assert!(
+            texts
+                .iter()
+                .any(|text| text == "ddf (2 seeds, first 4 epochs)"),
+            "the cut group says so: {texts:?}"
+        );
+        assert!(
+            !svg.contains("Hidden-v0"),
+            "runs below the search depth are not read"
+        );
 
         let written = plot_curves(&[root.join("reach")], Some(&root.join("figures"))).unwrap();
-        assert_eq!(fixture::png_size(&written.png), (curves::CURVES_WIDTH, curves::CURVES_ROW_HEIGHT));
+        assert_eq!(
+            fixture::png_size(&written.png),
+            (curves::CURVES_WIDTH, curves::CURVES_ROW_HEIGHT)
+        );
         assert!(written.notes.is_empty());
         let all = plot_curves(&[root.clone()], None).unwrap();
         assert_eq!(all.notes.len(), 1);
-        assert!(all.notes[0].contains("FetchPush-v4 / ddf: seeds ran 4–5 epochs"), "{}", all.notes[0]);
+        assert!(
+            all.notes[0].contains("FetchPush-v4 / ddf: seeds ran 4–5 epochs"),
+            "{}",
+            all.notes[0]
+        );
     }
 
     #[test]
@@ -110,9 +143,15 @@ mod tests {
         fixture::write_goals_csv(&three_d, true);
         fixture::write_goals_csv(&two_d, false);
         plot(&["goals".as_ref(), three_d.as_os_str()]).unwrap();
-        assert_eq!(fixture::png_size(&three_d.join("goals.png")), goals::GOALS_SIZE_3D);
+        assert_eq!(
+            fixture::png_size(&three_d.join("goals.png")),
+            goals::GOALS_SIZE_3D
+        );
         plot(&["goals".as_ref(), two_d.as_os_str()]).unwrap();
-        assert_eq!(fixture::png_size(&two_d.join("goals.png")), goals::GOALS_SIZE_2D);
+        assert_eq!(
+            fixture::png_size(&two_d.join("goals.png")),
+            goals::GOALS_SIZE_2D
+        );
     }
 
     #[test]
@@ -120,20 +159,55 @@ mod tests {
         let root = fixture::temp_dir("unit-errors");
         let empty = root.join("empty");
         std::fs::create_dir_all(&empty).unwrap();
-        let error = format!("{:#}", plot(&["curves".as_ref(), empty.as_os_str()]).unwrap_err());
-        assert!(error.contains(&empty.display().to_string()) && error.contains("no run directories"), "{error}");
+        let error = format!(
+            "{:#}",
+            plot(&["curves".as_ref(), empty.as_os_str()]).unwrap_err()
+        );
+        assert!(
+            error.contains(&empty.display().to_string()) && error.contains("no run directories"),
+            "{error}"
+        );
 
-        let error = format!("{:#}", plot(&["goals".as_ref(), empty.as_os_str()]).unwrap_err());
-        assert!(error.contains(&empty.join("goals.csv").display().to_string()) && error.contains("--goals ddf"), "{error}");
+        let error = format!(
+            "{:#}",
+            plot(&["goals".as_ref(), empty.as_os_str()]).unwrap_err()
+        );
+        assert!(
+            error.contains(&empty.join("goals.csv").display().to_string())
+                && error.contains("--goals ddf"),
+            "{error}"
+        );
 
         let run = root.join("run");
         fixture::write_run(&run, &fixture::RUNS[0]);
-        std::fs::write(run.join("metrics.csv"), "epoch,env_steps,test_success\n0,1000,0.5\n1,2000\n").unwrap();
-        let error = format!("{:#}", plot(&["curves".as_ref(), run.as_os_str()]).unwrap_err());
-        assert!(error.contains(&run.join("metrics.csv").display().to_string()) && error.contains("line 3"), "{error}");
+        std::fs::write(
+            run.join("metrics.csv"),
+            "epoch,env_steps,test_success\n0,1000,0.5\n1,2000\n",
+        )
+        .unwrap();
+        let error = format!(
+            "{:#}",
+            plot(&["curves".as_ref(), run.as_os_str()]).unwrap_err()
+        );
+        assert!(
+            error.contains(&run.join("metrics.csv").display().to_string())
+                && error.contains("line 3"),
+            "{error}"
+        );
 
-        std::fs::write(run.join("goals.csv"), "epoch,env_steps,kind,x,y,z\n0,1,proposed_goal,1,oops,2\n").unwrap();
-        let error = format!("{:#}", plot(&["goals".as_ref(), run.as_os_str()]).unwrap_err());
-        assert!(error.contains(&run.join("goals.csv").display().to_string()) && error.contains("line 2, column y"), "{error}");
+        std::fs::write(
+            run.join("goals.csv"),
+            "epoch,env_steps,kind,x,y,z\n0,1,proposed_goal,1,oops,2\n",
+        )
+        .unwrap();
+        let error = format!(
+            "{:#}",
+            plot(&["goals".as_ref(), run.as_os_str()]).unwrap_err()
+        );
+        assert!(
+            error.contains(&run.join("goals.csv").display().to_string())
+                && error.contains("line 2, column y"),
+            "{error}"
+        );
     }
 }

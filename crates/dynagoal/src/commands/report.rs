@@ -22,22 +22,39 @@ pub struct ReportArgs {
 }
 
 pub fn run(args: ReportArgs) -> anyhow::Result<()> {
-    print!("{}", render(&args.dirs, [args.threshold_low, args.threshold_high])?);
+    print!(
+        "{}",
+        render(&args.dirs, [args.threshold_low, args.threshold_high])?
+    );
     Ok(())
 }
 
 /// The report for the runs under `inputs`, with env steps to each of `thresholds`.
 pub fn render(inputs: &[PathBuf], thresholds: [f64; 2]) -> anyhow::Result<String> {
     for threshold in thresholds {
-        ensure!((0.0..=1.0).contains(&threshold), "threshold {threshold} is not a success rate in [0, 1]");
+        ensure!(
+            (0.0..=1.0).contains(&threshold),
+            "threshold {threshold} is not a success rate in [0, 1]"
+        );
     }
     let groups = runs::read_groups(inputs)?;
-    let count: usize = groups.values().flat_map(|methods| methods.values()).map(Vec::len).sum();
-    let sources: Vec<String> = inputs.iter().map(|input| input.display().to_string()).collect();
+    let count: usize = groups
+        .values()
+        .flat_map(|methods| methods.values())
+        .map(Vec::len)
+        .sum();
+    let sources: Vec<String> = inputs
+        .iter()
+        .map(|input| input.display().to_string())
+        .collect();
     let [low, high] = thresholds.map(percent);
 
     let mut out = String::new();
-    writeln!(out, "# Training report\n\n{count} runs from {}.", sources.join(", "))?;
+    writeln!(
+        out,
+        "# Training report\n\n{count} runs from {}.",
+        sources.join(", ")
+    )?;
     for (env_id, methods) in &groups {
         writeln!(out, "\n## {env_id}\n")?;
         writeln!(
@@ -80,10 +97,16 @@ struct MethodRow {
 impl MethodRow {
     fn of(seeds: &[RunInfo], thresholds: [f64; 2]) -> anyhow::Result<Self> {
         let (common, longest) = runs::common_epochs(seeds);
-        let epochs =
-            if common == longest { common.to_string() } else { format!("{common} (runs: {common}–{longest})") };
+        let epochs = if common == longest {
+            common.to_string()
+        } else {
+            format!("{common} (runs: {common}–{longest})")
+        };
 
-        let finals = seeds.iter().map(|run| Ok(column(run, "test_success")?[common - 1])).collect::<anyhow::Result<Vec<f64>>>()?;
+        let finals = seeds
+            .iter()
+            .map(|run| Ok(column(run, "test_success")?[common - 1]))
+            .collect::<anyhow::Result<Vec<f64>>>()?;
         let (mean, std) = runs::mean_std(&finals);
         let final_success = format!("{mean:.3} ± {std:.3}");
 
@@ -112,13 +135,20 @@ impl MethodRow {
             .map(|run| Ok(*column(run, "wall_time_s")?.last().context("no rows")?))
             .collect::<anyhow::Result<Vec<f64>>>()?;
         let wall_time = format!("{:.1} min", runs::mean_std(&wall_times).0 / 60.0);
-        Ok(Self { epochs, final_success, steps_to, wall_time })
+        Ok(Self {
+            epochs,
+            final_success,
+            steps_to,
+            wall_time,
+        })
     }
 }
 
 /// A column of a run's metrics; the error names the file.
 fn column<'a>(run: &'a RunInfo, name: &str) -> anyhow::Result<&'a [f64]> {
-    run.metrics.column(name).with_context(|| format!("{}", run.dir.join(runs::METRICS_FILE).display()))
+    run.metrics
+        .column(name)
+        .with_context(|| format!("{}", run.dir.join(runs::METRICS_FILE).display()))
 }
 
 /// 0.5 -> "50%", 0.875 -> "87.5%".
@@ -140,7 +170,11 @@ fn group_thousands(value: f64) -> String {
         }
         grouped.push(digit);
     }
-    if value < 0.0 { format!("-{grouped}") } else { grouped }
+    if value < 0.0 {
+        format!("-{grouped}")
+    } else {
+        grouped
+    }
 }
 
 #[cfg(test)]
@@ -178,19 +212,41 @@ mod fixture_tests {
         let (push_section, reach_section) = (&report[push..reach], &report[reach..]);
         for section in [push_section, reach_section] {
             assert!(section.contains(fixture::REPORT_HEADER), "{section}");
-            assert!(section.contains("*Final test success*: mean ± std"), "{section}");
+            assert!(
+                section.contains("*Final test success*: mean ± std"),
+                "{section}"
+            );
         }
         for row in fixture::REPORT_PUSH_ROWS {
-            assert!(push_section.lines().any(|line| line == row), "missing {row:?} in\n{push_section}");
+            assert!(
+                push_section.lines().any(|line| line == row),
+                "missing {row:?} in\n{push_section}"
+            );
         }
         for row in fixture::REPORT_REACH_ROWS {
-            assert!(reach_section.lines().any(|line| line == row), "missing {row:?} in\n{reach_section}");
+            assert!(
+                reach_section.lines().any(|line| line == row),
+                "missing {row:?} in\n{reach_section}"
+            );
         }
         assert!(report.contains("8 runs from"), "{report}");
 
         let strict = render(&[root.join("reach")], [0.95, 1.0]).unwrap();
-        assert!(strict.contains("| env steps to 95% | env steps to 100% |"), "{strict}");
-        assert!(strict.contains("| env | 2 | 5 | 0.950 ± 0.050 | 5,000 (1/2 seeds) | 5,000 (1/2 seeds) | 5.5 min |"), "{strict}");
-        assert!(render(&[root], [0.5, 90.0]).unwrap_err().to_string().contains("threshold 90"));
+        assert!(
+            strict.contains("| env steps to 95% | env steps to 100% |"),
+            "{strict}"
+        );
+        assert!(
+            strict.contains(
+                "| env | 2 | 5 | 0.950 ± 0.050 | 5,000 (1/2 seeds) | 5,000 (1/2 seeds) | 5.5 min |"
+            ),
+            "{strict}"
+        );
+        assert!(
+            render(&[root], [0.5, 90.0])
+                .unwrap_err()
+                .to_string()
+                .contains("threshold 90")
+        );
     }
 }

@@ -9,7 +9,10 @@ use dynagoal_learn::curriculum::{EnvGoals, GoalProposer};
 use dynagoal_learn::ddf::DdfGoals;
 use dynagoal_learn::metrics::{CsvSink, EpochMetrics, MetricSink};
 use dynagoal_learn::policy::{Policy, write_atomically};
-use dynagoal_learn::train::{POLICY_FILE, evaluate, train};
+use dynagoal_learn::checkpoint::{CHECKPOINT_FILE, TrainState};
+use dynagoal_learn::train::{POLICY_FILE, RunControl, TrainError, evaluate, train};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 
@@ -21,8 +24,12 @@ pub const SUMMARY_FILE: &str = "summary.json";
 #[derive(Args)]
 pub struct TrainArgs {
     /// Gymnasium id, e.g. FetchPush-v4.
-    #[arg(long)]
-    env: String,
+    #[arg(long, required_unless_present = "resume")]
+    env: Option<String>,
+    /// Continue the run in RUN_DIR from its last checkpoint (other options come from its
+    /// config.toml).
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["env", "config", "presets", "overrides", "epochs", "run_dir"])]
+    resume: Option<PathBuf>,
     /// Where training goals come from.
     #[arg(long, value_enum, default_value = "env")]
     goals: GoalsArg,
@@ -135,31 +142,57 @@ impl MetricSink for ProgressSink {
     }
 }
 
+/// Reads a run directory's resolved config, returning it with its exact text.
+fn read_resolved(run_dir: &Path) -> anyhow::Result<(ResolvedConfig, String)> {
+    let path = run_dir.join(CONFIG_FILE);
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("{} is not a run directory (no {CONFIG_FILE})", run_dir.display()))?;
+    let resolved = toml::from_str(&text).with_context(|| format!("{} is not a valid resolved config", path.display()))?;
+    Ok((resolved, text))
+}
+
 pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
     let assets = AssetDir::locate();
-    let goals = GoalSource::from(args.goals);
-    let mut overrides = args.overrides.clone();
-    if let Some(epochs) = args.epochs {
-        overrides.push(format!("schedule.epochs={epochs}"));
-    }
-    let config = config_file::load_with_presets(&args.env, args.config.as_deref(), &args.presets, &overrides)?;
-    let probe = dynagoal_envs::make(&args.env, &assets)?;
-    let resolved = config.resolve(probe.spec(), goals, args.seed).context("invalid config")?;
-    let threads = resolved.config.schedule.rollout_threads.min(resolved.config.schedule.episodes_per_cycle);
-    let mut envs = vec![probe];
-    for _ in 1..threads {
-        envs.push(dynagoal_envs::make(&args.env, &assets)?);
-    }
+    let (resolved, resolved_text, run_dir, resume) = match &args.resume {
+        Some(run_dir) => {
+            let (resolved, text) = read_resolved(run_dir)?;
+            let checkpoint_path = run_dir.join(CHECKPOINT_FILE);
+            if !checkpoint_path.exists() {
+                bail!(
+                    "{} has no checkpoint (it stopped before its first one); start the run again with a new --run-dir",
+                    run_dir.display()
+                );
+            }
+            let state = TrainState::load(&checkpoint_path, &resolved.env_id, &text)?;
+            (resolved, text, run_dir.clone(), Some(state))
+        }
+        None => {
+            let env_id = args.env.clone().context("--env is required (or --resume RUN_DIR)")?;
+            let goals = GoalSource::from(args.goals);
+            let mut overrides = args.overrides.clone();
+            if let Some(epochs) = args.epochs {
+                overrides.push(format!("schedule.epochs={epochs}"));
+            }
+            let config = config_file::load_with_presets(&env_id, args.config.as_deref(), &args.presets, &overrides)?;
+            let probe = dynagoal_envs::make(&env_id, &assets)?;
+            let resolved = config.resolve(probe.spec(), goals, args.seed).context("invalid config")?;
+            let run_dir = args.run_dir.clone().unwrap_or_else(|| {
+                PathBuf::from("runs").join(format!("{env_id}__{}__seed{}__{}", goals.name(), args.seed, utc_timestamp()))
+            });
+            prepare_run_dir(&run_dir)?;
+            let text = toml::to_string_pretty(&resolved).context("cannot serialise the resolved config")?;
+            write_atomically(&run_dir.join(CONFIG_FILE), text.as_bytes())
+                .with_context(|| format!("run directory {} is not writable", run_dir.display()))?;
+            (resolved, text, run_dir, None)
+        }
+    };
+    let schedule = &resolved.config.schedule;
+    let threads = schedule.rollout_threads.min(schedule.episodes_per_cycle);
+    let envs = (0..threads)
+        .map(|_| dynagoal_envs::make(&resolved.env_id, &assets))
+        .collect::<Result<Vec<_>, _>>()?;
 
-    let run_dir = args.run_dir.unwrap_or_else(|| {
-        PathBuf::from("runs").join(format!("{}__{}__seed{}__{}", args.env, goals.name(), args.seed, utc_timestamp()))
-    });
-    prepare_run_dir(&run_dir)?;
-    let resolved_text = toml::to_string_pretty(&resolved).context("cannot serialise the resolved config")?;
-    write_atomically(&run_dir.join(CONFIG_FILE), resolved_text.as_bytes())
-        .with_context(|| format!("run directory {} is not writable", run_dir.display()))?;
-
-    let mut proposer: Box<dyn GoalProposer> = match (goals, resolved.derived.ddf_bins.clone()) {
+    let mut proposer: Box<dyn GoalProposer> = match (resolved.goals, resolved.derived.ddf_bins.clone()) {
         (GoalSource::Ddf, Some(bins)) => Box::new(DdfGoals::new(
             resolved.config.ddf.clone(),
             bins,
@@ -169,8 +202,12 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         )),
         _ => Box::new(EnvGoals),
     };
-    let schedule = &resolved.config.schedule;
-    let mut sinks: Vec<Box<dyn MetricSink>> = vec![Box::new(CsvSink::create(&run_dir.join(METRICS_FILE))?)];
+    let metrics_path = run_dir.join(METRICS_FILE);
+    let csv = match &resume {
+        Some(state) => CsvSink::resume(&metrics_path, state.progress.epoch)?,
+        None => CsvSink::create(&metrics_path)?,
+    };
+    let mut sinks: Vec<Box<dyn MetricSink>> = vec![Box::new(csv)];
     let bar = if args.quiet {
         ProgressBar::hidden()
     } else {
@@ -180,12 +217,37 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
                 .expect("static template")
                 .progress_chars("=> "),
         );
-        bar.println(format!("training {} ({} goals, seed {}) -> {}", resolved.env_id, goals.name(), args.seed, run_dir.display()));
+        let verb = if resume.is_some() { "resuming" } else { "training" };
+        bar.println(format!(
+            "{verb} {} ({} goals, seed {}) -> {}",
+            resolved.env_id,
+            resolved.goals.name(),
+            resolved.seed,
+            run_dir.display()
+        ));
         bar
     };
     sinks.push(Box::new(ProgressSink { bar: bar.clone(), cycles_per_epoch: schedule.cycles_per_epoch }));
-    let summary = train(&resolved, envs, proposer.as_mut(), &mut sinks, &run_dir)?;
+
+    // Ctrl-C and SIGTERM finish the current cycle, write a checkpoint and stop.
+    let stop = Arc::new(AtomicBool::new(false));
+    let handler_stop = Arc::clone(&stop);
+    // Only one handler per process; a second `train` in the same process keeps the first.
+    let _ = ctrlc::set_handler(move || handler_stop.store(true, Ordering::Relaxed));
+    let control = RunControl { resume, config_toml: &resolved_text, stop: &stop };
+    let result = train(&resolved, envs, proposer.as_mut(), &mut sinks, &run_dir, control);
     bar.finish_and_clear();
+    let summary = match result {
+        Ok(summary) => summary,
+        Err(TrainError::Interrupted { epoch, cycle }) => {
+            eprintln!(
+                "interrupted at epoch {epoch}, cycle {cycle}; checkpoint written. Resume with: dynagoal train --resume {}",
+                run_dir.display()
+            );
+            std::process::exit(130);
+        }
+        Err(error) => return Err(error.into()),
+    };
     let summary_json = serde_json::json!({
         "epochs": summary.epochs,
         "env_steps": summary.env_steps,
@@ -197,17 +259,18 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
     if !args.quiet {
         println!(
             "done: {} epochs, {} env steps in {:.0} s, final test success {:.3}; run directory {}",
-            summary.epochs, summary.env_steps, summary.wall_time_s, summary.final_test_success, run_dir.display()
+            summary.epochs,
+            summary.env_steps,
+            summary.wall_time_s,
+            summary.final_test_success,
+            run_dir.display()
         );
     }
     Ok(())
 }
 
 pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
-    let config_path = args.run_dir.join(CONFIG_FILE);
-    let text = std::fs::read_to_string(&config_path)
-        .with_context(|| format!("{} is not a run directory (no {CONFIG_FILE})", args.run_dir.display()))?;
-    let resolved: ResolvedConfig = toml::from_str(&text).with_context(|| format!("{} is not a valid resolved config", config_path.display()))?;
+    let (resolved, _) = read_resolved(&args.run_dir)?;
     let policy = Policy::load(&args.run_dir.join(POLICY_FILE), &resolved.env_id)?;
     let mut env = dynagoal_envs::make(&resolved.env_id, &AssetDir::locate())?;
     let success = evaluate(&policy, env.as_mut(), args.episodes, args.seed)?;

@@ -24,15 +24,87 @@ pub struct FixtureRun {
 }
 
 pub const RUNS: [FixtureRun; 9] = [
-    run("reach/FetchReach-v4__env__seed0", "FetchReach-v4", "env", 0, 1000, 60.0, &[0.2, 0.5, 0.8, 0.9, 1.0]),
-    run("reach/FetchReach-v4__env__seed1", "FetchReach-v4", "env", 1, 1000, 60.0, &[0.1, 0.4, 0.6, 0.8, 0.9]),
-    run("reach/FetchReach-v4__ddf__seed0", "FetchReach-v4", "ddf", 0, 1000, 72.0, &[0.3, 0.6, 0.9, 1.0, 1.0]),
-    run("reach/FetchReach-v4__ddf__seed1", "FetchReach-v4", "ddf", 1, 1000, 72.0, &[0.5, 0.7, 0.9, 0.9, 1.0]),
-    run("FetchPush-v4__env__seed0", "FetchPush-v4", "env", 0, 5000, 120.0, &[0.0, 0.1, 0.2, 0.4, 0.6]),
-    run("FetchPush-v4__env__seed1", "FetchPush-v4", "env", 1, 5000, 120.0, &[0.0, 0.0, 0.1, 0.3, 0.4]),
-    run("push/ddf/FetchPush-v4__ddf__seed0", "FetchPush-v4", "ddf", 0, 5000, 120.0, &[0.1, 0.3, 0.5, 0.7, 0.9]),
-    run("push/ddf/FetchPush-v4__ddf__seed1", "FetchPush-v4", "ddf", 1, 5000, 120.0, &[0.2, 0.4, 0.6, 0.8]),
-    run("too/deep/for/Hidden-v0__env__seed0", "Hidden-v0", "env", 0, 10, 1.0, &[1.0]),
+    run(
+        "reach/FetchReach-v4__env__seed0",
+        "FetchReach-v4",
+        "env",
+        0,
+        1000,
+        60.0,
+        &[0.2, 0.5, 0.8, 0.9, 1.0],
+    ),
+    run(
+        "reach/FetchReach-v4__env__seed1",
+        "FetchReach-v4",
+        "env",
+        1,
+        1000,
+        60.0,
+        &[0.1, 0.4, 0.6, 0.8, 0.9],
+    ),
+    run(
+        "reach/FetchReach-v4__ddf__seed0",
+        "FetchReach-v4",
+        "ddf",
+        0,
+        1000,
+        72.0,
+        &[0.3, 0.6, 0.9, 1.0, 1.0],
+    ),
+    run(
+        "reach/FetchReach-v4__ddf__seed1",
+        "FetchReach-v4",
+        "ddf",
+        1,
+        1000,
+        72.0,
+        &[0.5, 0.7, 0.9, 0.9, 1.0],
+    ),
+    run(
+        "FetchPush-v4__env__seed0",
+        "FetchPush-v4",
+        "env",
+        0,
+        5000,
+        120.0,
+        &[0.0, 0.1, 0.2, 0.4, 0.6],
+    ),
+    run(
+        "FetchPush-v4__env__seed1",
+        "FetchPush-v4",
+        "env",
+        1,
+        5000,
+        120.0,
+        &[0.0, 0.0, 0.1, 0.3, 0.4],
+    ),
+    run(
+        "push/ddf/FetchPush-v4__ddf__seed0",
+        "FetchPush-v4",
+        "ddf",
+        0,
+        5000,
+        120.0,
+        &[0.1, 0.3, 0.5, 0.7, 0.9],
+    ),
+    run(
+        "push/ddf/FetchPush-v4__ddf__seed1",
+        "FetchPush-v4",
+        "ddf",
+        1,
+        5000,
+        120.0,
+        &[0.2, 0.4, 0.6, 0.8],
+    ),
+    run(
+        "too/deep/for/Hidden-v0__env__seed0",
+        "Hidden-v0",
+        "env",
+        0,
+        10,
+        1.0,
+        &[1.0],
+    ),
 ];
 
 const fn run(
@@ -44,7 +116,15 @@ const fn run(
     epoch_seconds: f64,
     test_success: &'static [f64],
 ) -> FixtureRun {
-    FixtureRun { subdir, env_id, goals, seed, env_steps_per_epoch, epoch_seconds, test_success }
+    FixtureRun {
+        subdir,
+        env_id,
+        goals,
+        seed,
+        env_steps_per_epoch,
+        epoch_seconds,
+        test_success,
+    }
 }
 
 /// The report's table rows for the runs above, computed by hand:
@@ -54,8 +134,7 @@ const fn run(
 ///   only seed 0, at row 4: 25000 (1/2). Steps to 90%: Push/ddf only seed 0 (row 4, 25000).
 /// - wall time: Push/ddf 5 * 120 = 600 s and 4 * 120 * 1.2 = 576 s, mean 588 s = 9.8 min;
 ///   Reach/ddf 5 * 72 = 360 and 432, mean 396 s = 6.6 min.
-pub const REPORT_HEADER: &str =
-    "| method | seeds | epochs | final test success | env steps to 50% | env steps to 90% | wall time |";
+pub const REPORT_HEADER: &str = "| method | seeds | epochs | final test success | env steps to 50% | env steps to 90% | wall time |";
 pub const REPORT_PUSH_ROWS: [&str; 2] = [
     "| ddf | 2 | 4 (runs: 4–5) | 0.750 ± 0.050 | 15,000 (2/2 seeds) | 25,000 (1/2 seeds) | 9.8 min |",
     "| env | 2 | 5 | 0.500 ± 0.100 | 25,000 (1/2 seeds) | — | 11.0 min |",
@@ -67,7 +146,10 @@ pub const REPORT_REACH_ROWS: [&str; 2] = [
 
 /// A fresh, empty directory under the system temp dir.
 pub fn temp_dir(label: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("dynagoal-plot-report-{label}-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!(
+        "dynagoal-plot-report-{label}-{}",
+        std::process::id()
+    ));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
@@ -99,11 +181,16 @@ pub fn write_run(dir: &Path, fixture: &FixtureRun) {
     };
     for (epoch, success) in fixture.test_success.iter().enumerate() {
         let env_steps = (epoch as u64 + 1) * fixture.env_steps_per_epoch;
-        let wall_time_s = (epoch as f64 + 1.0) * fixture.epoch_seconds * (1.0 + 0.2 * fixture.seed as f64);
+        let wall_time_s =
+            (epoch as f64 + 1.0) * fixture.epoch_seconds * (1.0 + 0.2 * fixture.seed as f64);
         if ddf {
-            metrics += &format!("{epoch},{env_steps},{wall_time_s:.3},0.5,0.01,0.3,-1.5,500.0,0,NaN,{success},64\n");
+            metrics += &format!(
+                "{epoch},{env_steps},{wall_time_s:.3},0.5,0.01,0.3,-1.5,500.0,0,NaN,{success},64\n"
+            );
         } else {
-            metrics += &format!("{epoch},{env_steps},{wall_time_s:.3},0.5,{success},0.01,0.3,-1.5,500.0,0\n");
+            metrics += &format!(
+                "{epoch},{env_steps},{wall_time_s:.3},0.5,{success},0.01,0.3,-1.5,500.0,0\n"
+            );
         }
     }
     std::fs::write(dir.join("metrics.csv"), metrics).unwrap();
@@ -114,16 +201,31 @@ pub fn write_run(dir: &Path, fixture: &FixtureRun) {
 pub fn write_goals_csv(dir: &Path, three_d: bool) {
     std::fs::create_dir_all(dir).unwrap();
     let mut text = "epoch,env_steps,kind,x,y,z\n".to_string();
-    let z = |value: f64| if three_d { format!("{value}") } else { String::new() };
+    let z = |value: f64| {
+        if three_d {
+            format!("{value}")
+        } else {
+            String::new()
+        }
+    };
     for (snapshot, epoch) in [0u64, 10, 20].into_iter().enumerate() {
         let env_steps = (epoch + 1) * 5000;
-        text += &format!("{epoch},{env_steps},initial_gripper,1.34,0.75,{}\n", z(0.53));
-        text += &format!("{epoch},{env_steps},initial_achieved_goal,1.3,0.8,{}\n", z(0.42));
+        text += &format!(
+            "{epoch},{env_steps},initial_gripper,1.34,0.75,{}\n",
+            z(0.53)
+        );
+        text += &format!(
+            "{epoch},{env_steps},initial_achieved_goal,1.3,0.8,{}\n",
+            z(0.42)
+        );
         for goal in 0..5 {
             let spread = 0.02 * (snapshot as f64 + 1.0);
             let x = 1.3 + spread * (goal as f64 - 2.0);
             let y = 0.8 + spread * ((goal % 2) as f64 - 0.5);
-            text += &format!("{epoch},{env_steps},proposed_goal,{x:.4},{y:.4},{}\n", z(0.42 + 0.01 * goal as f64));
+            text += &format!(
+                "{epoch},{env_steps},proposed_goal,{x:.4},{y:.4},{}\n",
+                z(0.42 + 0.01 * goal as f64)
+            );
         }
     }
     std::fs::write(dir.join("goals.csv"), text).unwrap();
@@ -131,8 +233,11 @@ pub fn write_goals_csv(dir: &Path, three_d: bool) {
 
 /// The pixel size of a PNG file, decoding the whole image (so a truncated file fails).
 pub fn png_size(path: &Path) -> (u32, u32) {
-    let file = std::fs::File::open(path).unwrap_or_else(|error| panic!("{}: {error}", path.display()));
-    let mut reader = png::Decoder::new(std::io::BufReader::new(file)).read_info().unwrap();
+    let file =
+        std::fs::File::open(path).unwrap_or_else(|error| panic!("{}: {error}", path.display()));
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .unwrap();
     let mut pixels = vec![0; reader.output_buffer_size()];
     let frame = reader.next_frame(&mut pixels).unwrap();
     (frame.width, frame.height)
@@ -140,10 +245,12 @@ pub fn png_size(path: &Path) -> (u32, u32) {
 
 /// The trimmed contents of the `<text>` elements of an SVG written by plotters.
 pub fn svg_texts(svg: &str) -> Vec<String> {
-    svg.split("<text").skip(1).filter_map(|element| {
-        let (_, rest) = element.split_once('>')?;
-        let (content, _) = rest.split_once("</text>")?;
-        Some(content.trim().to_string())
-    })
-    .collect()
+    svg.split("<text")
+        .skip(1)
+        .filter_map(|element| {
+            let (_, rest) = element.split_once('>')?;
+            let (content, _) = rest.split_once("</text>")?;
+            Some(content.trim().to_string())
+        })
+        .collect()
 }

@@ -12,7 +12,9 @@ mod model;
 pub use bins::{BinsError, DistanceBins};
 pub use model::{DistanceClassifier, softmax_cross_entropy};
 
+use crate::checkpoint::ProposerState;
 use crate::curriculum::{CurriculumContext, GoalProposer};
+use crate::normalizer::NormalizerState;
 use crate::replay::{EpisodeSource, StateSample};
 use dynagoal_core::GoalObservation;
 use rand::Rng;
@@ -200,7 +202,7 @@ impl DdfConfig {
 }
 
 /// Counters behind the `ddf_*` columns of one epoch.
-#[derive(Default)]
+#[derive(Default, Serialize, Deserialize)]
 struct EpochStats {
     episodes: u64,
     proposals: u64,
@@ -211,13 +213,28 @@ struct EpochStats {
     propose_time_s: f64,
 }
 
-/// The result of the last retrain.
-#[derive(Clone, Debug, Default)]
+/// The result of the last retrain (`None` before the first, or when undefined).
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 struct RetrainReport {
     retrains: u64,
-    validation_accuracy: f64,
-    train_loss: f64,
+    validation_accuracy: Option<f64>,
+    train_loss: Option<f64>,
 }
+
+/// The checkpointed part of [`DdfGoals`] besides the classifier's tensors.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SavedState {
+    next_retrain_at: u64,
+    report: RetrainReport,
+    stats: EpochStats,
+    /// Adam step and normaliser of the classifier, when one has been trained.
+    classifier: Option<(u64, NormalizerState)>,
+}
+
+const CLASSIFIER_PARAMETERS: &str = "classifier.parameters";
+const CLASSIFIER_FIRST_MOMENT: &str = "classifier.adam.first_moment";
+const CLASSIFIER_SECOND_MOMENT: &str = "classifier.adam.second_moment";
 
 /// The DDF goal generator behind `--goals ddf`.
 pub struct DdfGoals {
@@ -268,11 +285,7 @@ impl DdfGoals {
             pair_seconds: Vec::new(),
             labels: Vec::new(),
             stats,
-            report: RetrainReport {
-                validation_accuracy: f64::NAN,
-                train_loss: f64::NAN,
-                ..Default::default()
-            },
+            report: RetrainReport::default(),
         }
     }
 
@@ -357,12 +370,12 @@ impl DdfGoals {
         }
         let correct: u64 = (0..k).map(|b| confusion[b * k + b]).sum();
         self.report.retrains += 1;
-        self.report.validation_accuracy = correct as f64 / self.labels.len() as f64;
-        self.report.train_loss = f64::from(loss);
+        self.report.validation_accuracy = Some(correct as f64 / self.labels.len() as f64);
+        self.report.train_loss = Some(f64::from(loss)).filter(|l| l.is_finite());
         if !classifier.parameters_are_finite() {
             // A diverged DDF must not steer the curriculum; fall back to env goals until the next retrain.
             self.classifier = None;
-            self.report.validation_accuracy = f64::NAN;
+            self.report.validation_accuracy = None;
         }
         self.write_confusion(context.env_steps, &confusion);
         self.stats.train_time_s += start.elapsed().as_secs_f64();
@@ -504,6 +517,83 @@ impl GoalProposer for DdfGoals {
             .collect()
     }
 
+    fn save_state(&self) -> ProposerState {
+        let saved = SavedState {
+            next_retrain_at: self.next_retrain_at,
+            report: self.report.clone(),
+            stats: EpochStats {
+                episodes: self.stats.episodes,
+                proposals: self.stats.proposals,
+                proposed_successes: self.stats.proposed_successes,
+                chosen_bins: self.stats.chosen_bins.clone(),
+                goal_distance_sum: self.stats.goal_distance_sum,
+                train_time_s: self.stats.train_time_s,
+                propose_time_s: self.stats.propose_time_s,
+            },
+            classifier: self
+                .classifier
+                .as_ref()
+                .map(|c| (c.optimizer_state().step, c.normalizer_state().clone())),
+        };
+        let tensors = self
+            .classifier
+            .as_ref()
+            .map(|c| {
+                vec![
+                    (CLASSIFIER_PARAMETERS.to_string(), c.parameters().to_vec()),
+                    (CLASSIFIER_FIRST_MOMENT.to_string(), c.optimizer_state().first_moment.clone()),
+                    (CLASSIFIER_SECOND_MOMENT.to_string(), c.optimizer_state().second_moment.clone()),
+                ]
+            })
+            .unwrap_or_default();
+        ProposerState { meta: serde_json::to_value(saved).expect("plain data"), tensors }
+    }
+
+    fn load_state(&mut self, state: ProposerState) -> Result<(), String> {
+        let saved: SavedState = serde_json::from_value(state.meta).map_err(|e| format!("DDF state: {e}"))?;
+        if saved.stats.chosen_bins.len() != self.bins.count() {
+            return Err(format!(
+                "DDF state has {} bins, the config {}",
+                saved.stats.chosen_bins.len(),
+                self.bins.count()
+            ));
+        }
+        let tensor = |name: &str| {
+            state
+                .tensors
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, v)| v.clone())
+                .ok_or_else(|| format!("DDF state has no {name}"))
+        };
+        self.classifier = match saved.classifier {
+            None => None,
+            Some((step, normalizer)) => {
+                // The initial weights are overwritten by the restore below.
+                let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+                let mut classifier = DistanceClassifier::new(
+                    self.observation_dim,
+                    self.bins.count(),
+                    &self.config.hidden,
+                    self.config.learning_rate,
+                    crate::normalizer::Normalizer::new(self.observation_dim),
+                    &mut rng,
+                );
+                let optimizer = crate::nn::AdamState {
+                    step,
+                    first_moment: tensor(CLASSIFIER_FIRST_MOMENT)?,
+                    second_moment: tensor(CLASSIFIER_SECOND_MOMENT)?,
+                };
+                classifier.restore(&tensor(CLASSIFIER_PARAMETERS)?, optimizer, normalizer)?;
+                Some(classifier)
+            }
+        };
+        self.next_retrain_at = saved.next_retrain_at;
+        self.report = saved.report;
+        self.stats = saved.stats;
+        Ok(())
+    }
+
     fn take_epoch_metrics(&mut self) -> Vec<(String, f64)> {
         let stats = std::mem::replace(
             &mut self.stats,
@@ -522,9 +612,9 @@ impl GoalProposer for DdfGoals {
         let mut metrics = vec![
             (
                 "ddf_val_accuracy".to_string(),
-                self.report.validation_accuracy,
+                self.report.validation_accuracy.unwrap_or(f64::NAN),
             ),
-            ("ddf_train_loss".to_string(), self.report.train_loss),
+            ("ddf_train_loss".to_string(), self.report.train_loss.unwrap_or(f64::NAN)),
             ("ddf_retrains".to_string(), self.report.retrains as f64),
             (
                 "ddf_proposed_fraction".to_string(),

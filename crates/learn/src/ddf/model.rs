@@ -2,8 +2,8 @@
 //! with a frozen copy of the agent's observation normaliser) giving one logit per distance bin,
 //! trained with softmax cross-entropy (paper, section 3.2 and appendix A.1).
 
-use crate::nn::{Adam, Mlp, MlpWorkspace, OutputActivation};
-use crate::normalizer::Normalizer;
+use crate::nn::{Adam, AdamState, Mlp, MlpWorkspace, OutputActivation};
+use crate::normalizer::{Normalizer, NormalizerState};
 use rand::Rng;
 
 pub struct DistanceClassifier {
@@ -93,6 +93,25 @@ impl DistanceClassifier {
                 })
                 .0
         }));
+    }
+
+    pub fn parameters(&self) -> &[f32] {
+        self.network.parameters()
+    }
+
+    pub fn optimizer_state(&self) -> &AdamState {
+        self.optimizer.state()
+    }
+
+    pub fn normalizer_state(&self) -> &NormalizerState {
+        self.normalizer.state()
+    }
+
+    /// Restores weights, optimiser and normaliser from a checkpoint.
+    pub fn restore(&mut self, parameters: &[f32], optimizer: AdamState, normalizer: NormalizerState) -> Result<(), String> {
+        self.network.set_parameters(parameters).map_err(|e| e.to_string())?;
+        self.optimizer.set_state(optimizer).map_err(|e| e.to_string())?;
+        self.normalizer.restore(normalizer).map_err(|e| e.to_string())
     }
 
     pub fn parameters_are_finite(&self) -> bool {

@@ -4,6 +4,7 @@
 //! index (row of `metrics.csv`). A group whose seeds ran different numbers of epochs is cut to
 //! the epochs all of them have; the cut is reported as a note and in the legend.
 
+use super::raster::PngBackend;
 use super::style::{FONT, METHOD_COLOURS, format_steps_axis, register_fonts};
 use crate::runs::{self, Groups, RunInfo};
 use anyhow::Context;
@@ -31,17 +32,28 @@ pub fn plot_curves(inputs: &[PathBuf], out: Option<&Path>) -> anyhow::Result<Cur
     let mut notes = Vec::new();
     let panels = panels(&groups, &mut notes)?;
 
-    let out_dir = out.or(inputs.first().map(PathBuf::as_path)).context("no input directory")?;
-    std::fs::create_dir_all(out_dir).with_context(|| format!("cannot create {}", out_dir.display()))?;
+    let out_dir = out
+        .or(inputs.first().map(PathBuf::as_path))
+        .context("no input directory")?;
+    std::fs::create_dir_all(out_dir)
+        .with_context(|| format!("cannot create {}", out_dir.display()))?;
     let (png, svg) = (out_dir.join("curves.png"), out_dir.join("curves.svg"));
     let (columns, rows) = grid(panels.len());
     let size = (CURVES_WIDTH, CURVES_ROW_HEIGHT * rows as u32);
 
     register_fonts()?;
-    draw(BitMapBackend::new(&png, size).into_drawing_area(), &panels, (rows, columns))
-        .with_context(|| format!("cannot draw {}", png.display()))?;
-    draw(SVGBackend::new(&svg, size).into_drawing_area(), &panels, (rows, columns))
-        .with_context(|| format!("cannot draw {}", svg.display()))?;
+    draw(
+        PngBackend::new(&png, size)?.into_drawing_area(),
+        &panels,
+        (rows, columns),
+    )
+    .with_context(|| format!("cannot draw {}", png.display()))?;
+    draw(
+        SVGBackend::new(&svg, size).into_drawing_area(),
+        &panels,
+        (rows, columns),
+    )
+    .with_context(|| format!("cannot draw {}", svg.display()))?;
     Ok(CurvesWritten { png, svg, notes })
 }
 
@@ -62,7 +74,10 @@ fn panels(groups: &Groups, notes: &mut Vec<String>) -> anyhow::Result<Vec<Panel>
     methods.sort();
     methods.dedup();
     let colour_of = |method: &String| {
-        let index = methods.iter().position(|candidate| *candidate == method).unwrap_or(0);
+        let index = methods
+            .iter()
+            .position(|candidate| *candidate == method)
+            .unwrap_or(0);
         METHOD_COLOURS[index % METHOD_COLOURS.len()]
     };
 
@@ -80,9 +95,16 @@ fn panels(groups: &Groups, notes: &mut Vec<String>) -> anyhow::Result<Vec<Panel>
                 label += &format!(", first {common} epochs");
             }
             label += ")";
-            curves.push(Curve { label, colour: colour_of(method), points: curve_points(seeds, common)? });
+            curves.push(Curve {
+                label,
+                colour: colour_of(method),
+                points: curve_points(seeds, common)?,
+            });
         }
-        panels.push(Panel { env_id: env_id.clone(), curves });
+        panels.push(Panel {
+            env_id: env_id.clone(),
+            curves,
+        });
     }
     Ok(panels)
 }
@@ -101,8 +123,14 @@ fn curve_points(seeds: &[RunInfo], epochs: usize) -> anyhow::Result<Vec<(f64, f6
     let (steps, success) = (columns("env_steps")?, columns("test_success")?);
     let mut points = Vec::with_capacity(epochs);
     for epoch in 0..epochs {
-        let (env_steps, _) = runs::mean_std(&steps.iter().map(|column| column[epoch]).collect::<Vec<_>>());
-        let (mean, std) = runs::mean_std(&success.iter().map(|column| column[epoch]).collect::<Vec<_>>());
+        let (env_steps, _) =
+            runs::mean_std(&steps.iter().map(|column| column[epoch]).collect::<Vec<_>>());
+        let (mean, std) = runs::mean_std(
+            &success
+                .iter()
+                .map(|column| column[epoch])
+                .collect::<Vec<_>>(),
+        );
         if env_steps.is_finite() && mean.is_finite() {
             points.push((env_steps, mean, std));
         }
@@ -120,13 +148,21 @@ fn grid(panels: usize) -> (usize, usize) {
     (columns, panels.max(1).div_ceil(columns))
 }
 
-fn draw<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, panels: &[Panel], grid: (usize, usize)) -> anyhow::Result<()>
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    panels: &[Panel],
+    grid: (usize, usize),
+) -> anyhow::Result<()>
 where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE)?;
     for (panel, area) in panels.iter().zip(root.split_evenly(grid)) {
-        let x_max = panel.curves.iter().flat_map(|curve| curve.points.iter().map(|point| point.0)).fold(1.0, f64::max);
+        let x_max = panel
+            .curves
+            .iter()
+            .flat_map(|curve| curve.points.iter().map(|point| point.0))
+            .fold(1.0, f64::max);
         let mut chart = ChartBuilder::on(&area)
             .caption(&panel.env_id, (FONT, 24))
             .margin(14)
@@ -143,22 +179,37 @@ where
             .y_label_formatter(&|success| format!("{success:.1}"))
             .label_style((FONT, 15))
             .axis_desc_style((FONT, 17))
-            .light_line_style(BLACK.mix(0.04))
+            .light_line_style(TRANSPARENT)
             .bold_line_style(BLACK.mix(0.12))
             .draw()?;
         // Bands first, so that no band covers another method's mean line.
         for curve in &panel.curves {
-            let upper = curve.points.iter().map(|&(x, mean, std)| (x, (mean + std).min(1.0)));
-            let lower = curve.points.iter().rev().map(|&(x, mean, std)| (x, (mean - std).max(0.0)));
+            let upper = curve
+                .points
+                .iter()
+                .map(|&(x, mean, std)| (x, (mean + std).min(1.0)));
+            let lower = curve
+                .points
+                .iter()
+                .rev()
+                .map(|&(x, mean, std)| (x, (mean - std).max(0.0)));
             let band: Vec<(f64, f64)> = upper.chain(lower).collect();
-            chart.draw_series(std::iter::once(Polygon::new(band, curve.colour.mix(0.2).filled())))?;
+            chart.draw_series(std::iter::once(Polygon::new(
+                band,
+                curve.colour.mix(0.2).filled(),
+            )))?;
         }
         for curve in &panel.curves {
             let colour = curve.colour;
             chart
-                .draw_series(LineSeries::new(curve.points.iter().map(|&(x, mean, _)| (x, mean)), colour.stroke_width(2)))?
+                .draw_series(LineSeries::new(
+                    curve.points.iter().map(|&(x, mean, _)| (x, mean)),
+                    colour.stroke_width(2),
+                ))?
                 .label(&curve.label)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(3)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(3))
+                });
             // A lone epoch has no line to draw: mark it.
             if let [(x, mean, _)] = curve.points[..] {
                 chart.draw_series(std::iter::once(Circle::new((x, mean), 4, colour.filled())))?;
@@ -166,7 +217,7 @@ where
         }
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
+            .position(legend_corner(&panel.curves, x_max))
             .label_font((FONT, 15))
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK.mix(0.3))
@@ -174,6 +225,32 @@ where
     }
     root.present()?;
     Ok(())
+}
+
+/// The emptier of the lower-right and upper-left corners (where rising curves leave room), by
+/// how many points of the curves and their bands, sampled along each segment, fall in it.
+fn legend_corner(curves: &[Curve], x_max: f64) -> SeriesLabelPosition {
+    const SAMPLES_PER_SEGMENT: usize = 16;
+    let (mut lower_right, mut upper_left) = (0, 0);
+    for curve in curves {
+        for pair in curve.points.windows(2) {
+            for sample in 0..SAMPLES_PER_SEGMENT {
+                let t = sample as f64 / SAMPLES_PER_SEGMENT as f64;
+                let x = (pair[0].0 + t * (pair[1].0 - pair[0].0)) / x_max;
+                for level in [-1.0, 0.0, 1.0] {
+                    let at = |point: &(f64, f64, f64)| point.1 + level * point.2;
+                    let y = at(&pair[0]) + t * (at(&pair[1]) - at(&pair[0]));
+                    lower_right += usize::from(x > 0.5 && y < 0.3);
+                    upper_left += usize::from(x < 0.5 && y > 0.7);
+                }
+            }
+        }
+    }
+    if lower_right <= upper_left {
+        SeriesLabelPosition::LowerRight
+    } else {
+        SeriesLabelPosition::UpperLeft
+    }
 }
 
 #[cfg(test)]

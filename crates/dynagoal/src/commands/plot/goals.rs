@@ -6,6 +6,7 @@
 //! 2-D goal spaces. The figure has a top view (x-y) and, for 3-D goals, a side view (x-z), with
 //! equal scales on both axes, the goals coloured from the first to the last snapshot's epoch.
 
+use super::raster::PngBackend;
 use super::style::{FONT, ramp, register_fonts};
 use crate::runs::{self, CsvTable, RunConfig};
 use anyhow::{Context, bail};
@@ -65,14 +66,17 @@ impl GoalSnapshots {
                 "{}: not found; only runs trained with --goals ddf write goal snapshots (run with --goals ddf)",
                 path.display()
             ),
-            Err(error) => return Err(error).with_context(|| format!("cannot read {}", path.display())),
+            Err(error) => {
+                return Err(error).with_context(|| format!("cannot read {}", path.display()));
+            }
         };
         Self::parse(&text).with_context(|| format!("{}: malformed goal snapshots", path.display()))
     }
 
     fn parse(text: &str) -> anyhow::Result<Self> {
         let table = CsvTable::parse(text)?.context("empty file")?;
-        let [epoch, kind, x, y, z] = ["epoch", "kind", "x", "y", "z"].map(|name| table.column(name));
+        let [epoch, kind, x, y, z] =
+            ["epoch", "kind", "x", "y", "z"].map(|name| table.column(name));
         let (epoch, kind, x, y, z) = (epoch?, kind?, x?, y?, z?);
         let mut rows = Vec::with_capacity(table.rows.len());
         let mut dimension = None;
@@ -80,7 +84,11 @@ impl GoalSnapshots {
             let number = |index: usize| -> anyhow::Result<f64> {
                 let field = row.fields[index];
                 field.parse().map_err(|_| {
-                    anyhow::anyhow!("line {}, column {}: {field:?} is not a number", row.line, table.header[index])
+                    anyhow::anyhow!(
+                        "line {}, column {}: {field:?} is not a number",
+                        row.line,
+                        table.header[index]
+                    )
                 })
             };
             let kind = GoalKind::parse(row.fields[kind]).with_context(|| {
@@ -96,23 +104,48 @@ impl GoalSnapshots {
             match dimension {
                 None => dimension = Some(position.len()),
                 Some(dimension) if dimension != position.len() => {
-                    bail!("line {}: z is given on some rows and empty on others", row.line)
+                    bail!(
+                        "line {}: z is given on some rows and empty on others",
+                        row.line
+                    )
                 }
                 Some(_) => {}
             }
-            let epoch = row.fields[epoch]
-                .parse()
-                .map_err(|_| anyhow::anyhow!("line {}, column epoch: {:?} is not an epoch", row.line, row.fields[epoch]))?;
-            rows.push(GoalRow { epoch, kind, position });
+            let epoch = row.fields[epoch].parse().map_err(|_| {
+                anyhow::anyhow!(
+                    "line {}, column epoch: {:?} is not an epoch",
+                    row.line,
+                    row.fields[epoch]
+                )
+            })?;
+            rows.push(GoalRow {
+                epoch,
+                kind,
+                position,
+            });
         }
         if !rows.iter().any(|row| row.kind == GoalKind::ProposedGoal) {
             bail!("no proposed_goal rows");
         }
-        Ok(Self { rows, dimension: dimension.unwrap_or(2) })
+        Ok(Self {
+            rows,
+            dimension: dimension.unwrap_or(2),
+        })
     }
 
     fn of_kind(&self, kind: GoalKind) -> impl Iterator<Item = &GoalRow> {
         self.rows.iter().filter(move |row| row.kind == kind)
+    }
+
+    /// The distinct positions of `kind`: every snapshot repeats the (fixed) initial state.
+    fn distinct_positions(&self, kind: GoalKind) -> Vec<&[f64]> {
+        let mut positions: Vec<&[f64]> = Vec::new();
+        for row in self.of_kind(kind) {
+            if !positions.contains(&row.position.as_slice()) {
+                positions.push(&row.position);
+            }
+        }
+        positions
     }
 }
 
@@ -124,8 +157,18 @@ struct View {
     vertical_label: &'static str,
 }
 
-const TOP_VIEW: View = View { title: "top view (x-y)", horizontal: 0, vertical: 1, vertical_label: "y (m)" };
-const SIDE_VIEW: View = View { title: "side view (x-z)", horizontal: 0, vertical: 2, vertical_label: "z (m)" };
+const TOP_VIEW: View = View {
+    title: "top view (x-y)",
+    horizontal: 0,
+    vertical: 1,
+    vertical_label: "y (m)",
+};
+const SIDE_VIEW: View = View {
+    title: "side view (x-z)",
+    horizontal: 0,
+    vertical: 2,
+    vertical_label: "z (m)",
+};
 
 /// Draws `goals.png` into `run_dir` from its `goals.csv`; returns the PNG's path.
 pub fn plot_goals(run_dir: &Path) -> anyhow::Result<PathBuf> {
@@ -136,13 +179,21 @@ pub fn plot_goals(run_dir: &Path) -> anyhow::Result<PathBuf> {
     };
     // The title only names the run; a run directory without a readable config still plots.
     let title = match RunConfig::read(run_dir) {
-        Ok(config) => format!("{}: goals proposed by the {} curriculum (seed {})", config.env_id, config.goals, config.seed),
+        Ok(config) => format!(
+            "{}: goals proposed by the {} curriculum (seed {})",
+            config.env_id, config.goals, config.seed
+        ),
         Err(_) => format!("{}: proposed goals", run_dir.display()),
     };
     let png = run_dir.join("goals.png");
     register_fonts()?;
-    draw(BitMapBackend::new(&png, size).into_drawing_area(), &snapshots, &views, &title)
-        .with_context(|| format!("cannot draw {}", png.display()))?;
+    draw(
+        PngBackend::new(&png, size)?.into_drawing_area(),
+        &snapshots,
+        &views,
+        &title,
+    )
+    .with_context(|| format!("cannot draw {}", png.display()))?;
     Ok(png)
 }
 
@@ -160,8 +211,14 @@ where
     let (body_width, _) = body.dim_in_pixel();
     let (plots, colour_bar) = body.split_horizontally(body_width.saturating_sub(COLOUR_BAR_WIDTH));
 
-    let epochs: Vec<u64> = snapshots.of_kind(GoalKind::ProposedGoal).map(|row| row.epoch).collect();
-    let (first, last) = (*epochs.iter().min().unwrap_or(&0), *epochs.iter().max().unwrap_or(&0));
+    let epochs: Vec<u64> = snapshots
+        .of_kind(GoalKind::ProposedGoal)
+        .map(|row| row.epoch)
+        .collect();
+    let (first, last) = (
+        *epochs.iter().min().unwrap_or(&0),
+        *epochs.iter().max().unwrap_or(&0),
+    );
     let colour_of = |epoch: u64| {
         let span = (last - first).max(1) as f64;
         ramp((epoch - first) as f64 / span)
@@ -171,8 +228,9 @@ where
     proposed.sort_by_key(|row| row.epoch);
 
     for (view, area) in views.iter().zip(plots.split_evenly((1, views.len()))) {
-        let point = |row: &GoalRow| (row.position[view.horizontal], row.position[view.vertical]);
-        let (x_range, y_range) = equal_scale_ranges(snapshots.rows.iter().map(point), area.dim_in_pixel());
+        let point = |position: &[f64]| (position[view.horizontal], position[view.vertical]);
+        let all_points = snapshots.rows.iter().map(|row| point(&row.position));
+        let (x_range, y_range) = equal_scale_ranges(all_points, area.dim_in_pixel());
         let mut chart = ChartBuilder::on(&area)
             .caption(view.title, (FONT, CAPTION_FONT_SIZE))
             .margin(CHART_MARGIN)
@@ -189,30 +247,46 @@ where
             .y_label_formatter(&|value| format!("{value:.2}"))
             .label_style((FONT, 14))
             .axis_desc_style((FONT, 16))
-            .light_line_style(BLACK.mix(0.04))
+            .light_line_style(TRANSPARENT)
             .bold_line_style(BLACK.mix(0.12))
             .draw()?;
         let middle = colour_of(first + (last - first) / 2);
         chart
-            .draw_series(proposed.iter().map(|row| Circle::new(point(row), 4, colour_of(row.epoch).mix(0.85).filled())))?
+            .draw_series(proposed.iter().map(|row| {
+                Circle::new(
+                    point(&row.position),
+                    4,
+                    colour_of(row.epoch).mix(0.85).filled(),
+                )
+            }))?
             .label(format!("proposed goals (epochs {first}–{last})"))
             .legend(move |(x, y)| Circle::new((x + 10, y), 4, middle.filled()));
         let gripper_style = BLACK.stroke_width(3);
         chart
-            .draw_series(snapshots.of_kind(GoalKind::InitialGripper).map(|row| {
-                EmptyElement::at(point(row))
-                    + Cross::new((0, 0), 7, gripper_style)
-                    + Text::new("gripper", (10, -18), (FONT, 14))
-            }))?
+            .draw_series(
+                snapshots
+                    .distinct_positions(GoalKind::InitialGripper)
+                    .into_iter()
+                    .map(|position| {
+                        EmptyElement::at(point(position))
+                            + Cross::new((0, 0), 7, gripper_style)
+                            + Text::new("gripper", (10, -18), (FONT, 14))
+                    }),
+            )?
             .label("initial gripper")
             .legend(move |(x, y)| Cross::new((x + 10, y), 6, gripper_style));
         let object_style = RGBColor(214, 39, 40).filled();
         chart
-            .draw_series(snapshots.of_kind(GoalKind::InitialAchievedGoal).map(|row| {
-                EmptyElement::at(point(row))
-                    + TriangleMarker::new((0, 0), 9, object_style)
-                    + Text::new("object", (10, 4), (FONT, 14))
-            }))?
+            .draw_series(
+                snapshots
+                    .distinct_positions(GoalKind::InitialAchievedGoal)
+                    .into_iter()
+                    .map(|position| {
+                        EmptyElement::at(point(position))
+                            + TriangleMarker::new((0, 0), 9, object_style)
+                            + Text::new("object", (10, 4), (FONT, 14))
+                    }),
+            )?
             .label("initial object (achieved goal)")
             .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 7, object_style));
         chart
@@ -230,7 +304,7 @@ where
         distinct.dedup();
         distinct
     };
-    draw_colour_bar(&colour_bar, first, last, &distinct_epochs, colour_of)?;
+    draw_colour_bar(&colour_bar, first, last, &distinct_epochs)?;
     root.present()?;
     Ok(())
 }
@@ -241,29 +315,39 @@ fn draw_colour_bar<DB: DrawingBackend>(
     first: u64,
     last: u64,
     snapshot_epochs: &[u64],
-    colour_of: impl Fn(u64) -> RGBColor,
 ) -> anyhow::Result<()>
 where
     DB::ErrorType: 'static,
 {
     let (_, height) = area.dim_in_pixel();
     let (left, right) = (14, 38);
-    let (top, bottom) = (CHART_MARGIN as i32 + 60, height as i32 - CHART_MARGIN as i32 - X_LABEL_AREA as i32);
+    let (top, bottom) = (
+        CHART_MARGIN as i32 + 60,
+        height as i32 - CHART_MARGIN as i32 - X_LABEL_AREA as i32,
+    );
     area.draw(&Text::new("epoch", (left - 4, top - 34), (FONT, 16)))?;
     let span = (bottom - top).max(1);
     for offset in 0..span {
-        let epoch_here = first as f64 + (last - first) as f64 * f64::from(span - 1 - offset) / f64::from(span - 1).max(1.0);
-        let colour = colour_of(epoch_here.round() as u64);
-        area.draw(&Rectangle::new([(left, top + offset), (right, top + offset + 1)], colour.filled()))?;
+        let t = f64::from(span - 1 - offset) / f64::from(span - 1).max(1.0);
+        area.draw(&Rectangle::new(
+            [(left, top + offset), (right, top + offset + 1)],
+            ramp(t).filled(),
+        ))?;
     }
-    area.draw(&Rectangle::new([(left, top), (right, bottom)], BLACK.mix(0.5)))?;
+    area.draw(&Rectangle::new(
+        [(left, top), (right, bottom)],
+        BLACK.mix(0.5),
+    ))?;
     let y_of = |epoch: u64| match last - first {
         0 => top,
         range => bottom - ((epoch - first) as f64 / range as f64 * f64::from(span)).round() as i32,
     };
     for &epoch in snapshot_epochs {
         let y = y_of(epoch);
-        area.draw(&PathElement::new(vec![(right, y), (right + 5, y)], BLACK.stroke_width(1)))?;
+        area.draw(&PathElement::new(
+            vec![(right, y), (right + 5, y)],
+            BLACK.stroke_width(1),
+        ))?;
     }
     let label = |epoch: u64| Text::new(epoch.to_string(), (right + 8, y_of(epoch) - 8), (FONT, 15));
     area.draw(&label(last))?;
@@ -293,13 +377,18 @@ fn equal_scale_ranges(
     let y_span = ((y_high - y_low) * (1.0 + 2.0 * PADDING)).max(MIN_SPAN);
     let caption_height = CAPTION_FONT_SIZE as f64 * 1.24 + CHART_MARGIN as f64;
     let width = f64::from(panel.0.saturating_sub(2 * CHART_MARGIN + Y_LABEL_AREA)).max(1.0);
-    let height = (f64::from(panel.1.saturating_sub(2 * CHART_MARGIN + X_LABEL_AREA)) - caption_height).max(1.0);
+    let height = (f64::from(panel.1.saturating_sub(2 * CHART_MARGIN + X_LABEL_AREA))
+        - caption_height)
+        .max(1.0);
     let metres_per_pixel = (x_span / width).max(y_span / height);
     let (x_span, y_span) = (metres_per_pixel * width, metres_per_pixel * height);
     let (x_centre, y_centre) = ((x_low + x_high) / 2.0, (y_low + y_high) / 2.0);
     // The legend sits in the upper left: leave the top quarter above the data.
     let y_centre = y_centre + 0.1 * y_span;
-    (x_centre - x_span / 2.0..x_centre + x_span / 2.0, y_centre - y_span / 2.0..y_centre + y_span / 2.0)
+    (
+        x_centre - x_span / 2.0..x_centre + x_span / 2.0,
+        y_centre - y_span / 2.0..y_centre + y_span / 2.0,
+    )
 }
 
 #[cfg(test)]
@@ -308,16 +397,35 @@ mod tests {
 
     #[test]
     fn goals_csv_parses_2d_and_3d_and_rejects_mixed_rows() {
-        let three_d = GoalSnapshots::parse("epoch,env_steps,kind,x,y,z\n0,10,initial_gripper,1,2,3\n0,10,proposed_goal,1,2,3\n").unwrap();
+        let three_d = GoalSnapshots::parse(
+            "epoch,env_steps,kind,x,y,z\n0,10,initial_gripper,1,2,3\n0,10,proposed_goal,1,2,3\n",
+        )
+        .unwrap();
         assert_eq!(three_d.dimension, 3);
-        let two_d = GoalSnapshots::parse("epoch,env_steps,kind,x,y,z\n5,10,proposed_goal,1,2,\n").unwrap();
+        let two_d =
+            GoalSnapshots::parse("epoch,env_steps,kind,x,y,z\n5,10,proposed_goal,1,2,\n").unwrap();
         assert_eq!((two_d.dimension, two_d.rows[0].epoch), (2, 5));
-        let mixed = GoalSnapshots::parse("epoch,env_steps,kind,x,y,z\n0,1,proposed_goal,1,2,3\n0,1,proposed_goal,1,2,\n");
-        assert!(mixed.unwrap_err().to_string().contains("line 3: z is given"));
-        let bad_kind = GoalSnapshots::parse("epoch,env_steps,kind,x,y,z\n0,1,goal,1,2,3\n").unwrap_err().to_string();
+        let mixed = GoalSnapshots::parse(
+            "epoch,env_steps,kind,x,y,z\n0,1,proposed_goal,1,2,3\n0,1,proposed_goal,1,2,\n",
+        );
+        assert!(
+            mixed
+                .unwrap_err()
+                .to_string()
+                .contains("line 3: z is given")
+        );
+        let bad_kind = GoalSnapshots::parse("epoch,env_steps,kind,x,y,z\n0,1,goal,1,2,3\n")
+            .unwrap_err()
+            .to_string();
         assert!(bad_kind.contains("line 2: kind \"goal\""), "{bad_kind}");
-        let no_goals = GoalSnapshots::parse("epoch,env_steps,kind,x,y,z\n0,1,initial_gripper,1,2,3\n");
-        assert!(no_goals.unwrap_err().to_string().contains("no proposed_goal rows"));
+        let no_goals =
+            GoalSnapshots::parse("epoch,env_steps,kind,x,y,z\n0,1,initial_gripper,1,2,3\n");
+        assert!(
+            no_goals
+                .unwrap_err()
+                .to_string()
+                .contains("no proposed_goal rows")
+        );
     }
 
     #[test]
@@ -326,7 +434,8 @@ mod tests {
         let (x, y) = equal_scale_ranges(points.into_iter(), (600, 500));
         assert!(x.start < 1.0 && x.end > 1.2 && y.start < 0.5 && y.end > 0.6);
         let width = f64::from(600 - 2 * CHART_MARGIN - Y_LABEL_AREA);
-        let height = f64::from(500 - 2 * CHART_MARGIN - X_LABEL_AREA) - (CAPTION_FONT_SIZE as f64 * 1.24 + CHART_MARGIN as f64);
+        let height = f64::from(500 - 2 * CHART_MARGIN - X_LABEL_AREA)
+            - (CAPTION_FONT_SIZE as f64 * 1.24 + CHART_MARGIN as f64);
         let scale_x = (x.end - x.start) / width;
         let scale_y = (y.end - y.start) / height;
         assert!((scale_x - scale_y).abs() < 1e-12 * scale_x);

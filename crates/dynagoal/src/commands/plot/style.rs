@@ -34,8 +34,13 @@ pub const METHOD_COLOURS: [RGBColor; 8] = [
 ];
 
 /// Viridis at five evenly spaced stops; [`ramp`] interpolates between them.
-const VIRIDIS: [(f64, f64, f64); 5] =
-    [(68.0, 1.0, 84.0), (59.0, 82.0, 139.0), (33.0, 145.0, 140.0), (94.0, 201.0, 98.0), (253.0, 231.0, 37.0)];
+const VIRIDIS: [(f64, f64, f64); 5] = [
+    (68.0, 1.0, 84.0),
+    (59.0, 82.0, 139.0),
+    (33.0, 145.0, 140.0),
+    (94.0, 201.0, 98.0),
+    (253.0, 231.0, 37.0),
+];
 
 /// The colour of `t` in [0, 1] (clamped) on a dark-purple-to-yellow ramp (early to late).
 pub fn ramp(t: f64) -> RGBColor {

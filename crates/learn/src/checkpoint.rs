@@ -1,0 +1,316 @@
+//! Checkpoints: everything the training loop needs to continue exactly where it stopped, in one
+//! safetensors file (`checkpoint.safetensors`) written atomically (temp file, fsync, rename), so
+//! a crash mid-write leaves the previous checkpoint valid.
+//!
+//! Large arrays (networks, Adam moments, normaliser sums, the replay buffer's used slots, the
+//! proposer's tensors) are tensors; everything else (counters, RNG states, the resolved config
+//! it was written for) is JSON in the header metadata. The format carries a version; a file of
+//! another version, another env or another config is refused with a message saying so.
+
+use crate::ddpg::DdpgSnapshot;
+use crate::normalizer::NormalizerState;
+use crate::nn::AdamState;
+use crate::policy::write_atomically;
+use crate::replay::{EpisodeDims, ReplayBufferState};
+use rand_chacha::ChaCha8Rng;
+use safetensors::tensor::{Dtype, TensorView};
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::path::Path;
+
+pub const CHECKPOINT_FILE: &str = "checkpoint.safetensors";
+pub const CHECKPOINT_FORMAT: &str = "dynagoal-checkpoint";
+pub const CHECKPOINT_FORMAT_VERSION: u32 = 1;
+
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("cannot write checkpoint {path}: {source}; the previous checkpoint is intact")]
+    Write { path: String, source: std::io::Error },
+    #[error("cannot read checkpoint {path}: {source}")]
+    Read { path: String, source: std::io::Error },
+    #[error("checkpoint {path} is corrupt or truncated ({reason}); start a new run or restore a backup")]
+    Corrupt { path: String, reason: String },
+    #[error(
+        "checkpoint {path} was written for another {what}; resume only with the config.toml of the run that wrote it"
+    )]
+    Mismatch { path: String, what: &'static str },
+}
+
+/// A running mean, kept as sum and count so it can be checkpointed exactly.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Mean {
+    pub sum: f64,
+    pub count: u64,
+}
+
+impl Mean {
+    pub fn add(&mut self, value: f64) {
+        self.sum += value;
+        self.count += 1;
+    }
+    pub fn get(&self) -> f64 {
+        if self.count == 0 { f64::NAN } else { self.sum / self.count as f64 }
+    }
+}
+
+/// Where the loop is, including the accumulators of a half-finished epoch.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Progress {
+    /// The epoch and cycle to run next.
+    pub epoch: usize,
+    pub cycle: usize,
+    pub env_steps: u64,
+    pub episode_index: u64,
+    /// Wall time spent before this checkpoint (cumulative over resumes).
+    pub wall_time_s: f64,
+    /// Wall time of the current epoch before this checkpoint.
+    pub epoch_wall_time_s: f64,
+    pub epoch_start_steps: u64,
+    pub train_success: Mean,
+    pub critic_loss: Mean,
+    pub actor_loss: Mean,
+    pub mean_q: Mean,
+    pub sim_warnings: u64,
+    /// The last epoch's test success (`None` before the first evaluation or when undefined).
+    pub test_success: Option<f64>,
+    /// The epoch whose policy was saved last, if any.
+    pub last_saved_epoch: Option<usize>,
+}
+
+/// A proposer's state: JSON for small values, named f32 tensors for large ones.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ProposerState {
+    pub meta: serde_json::Value,
+    pub tensors: Vec<(String, Vec<f32>)>,
+}
+
+/// Everything a checkpoint holds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainState {
+    pub env_id: String,
+    /// The resolved config (TOML) the run was started with.
+    pub config_toml: String,
+    pub progress: Progress,
+    pub ddpg: DdpgSnapshot,
+    pub observation_normalizer: NormalizerState,
+    pub goal_normalizer: NormalizerState,
+    pub replay: ReplayBufferState,
+    pub replay_rng: ChaCha8Rng,
+    pub curriculum_rng: ChaCha8Rng,
+    pub proposer: ProposerState,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ReplayMeta {
+    dims: EpisodeDims,
+    max_episode_steps: usize,
+    slot_count: usize,
+    /// Slots whose arrays are stored (the rest are zero).
+    used_slots: usize,
+    lengths: Vec<usize>,
+    terminated: Vec<bool>,
+    episodes_stored_total: u64,
+    env_steps_stored_total: u64,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Meta {
+    env_id: String,
+    config_toml: String,
+    progress: Progress,
+    replay: ReplayMeta,
+    replay_rng: ChaCha8Rng,
+    curriculum_rng: ChaCha8Rng,
+    actor_adam_step: u64,
+    critic_adam_step: u64,
+    observation_count: f64,
+    goal_count: f64,
+    proposer: serde_json::Value,
+    proposer_tensors: Vec<String>,
+}
+
+enum Bytes {
+    F32(Vec<u8>),
+    F64(Vec<u8>),
+}
+
+fn f32_bytes(values: &[f32]) -> Bytes {
+    Bytes::F32(values.iter().flat_map(|v| v.to_le_bytes()).collect())
+}
+fn f64_bytes(values: &[f64]) -> Bytes {
+    Bytes::F64(values.iter().flat_map(|v| v.to_le_bytes()).collect())
+}
+
+impl TrainState {
+    pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
+        let write_error = |source| CheckpointError::Write { path: path.display().to_string(), source };
+        let replay = &self.replay;
+        let used_slots = replay.episodes_stored_total.min(replay.slot_count as u64) as usize;
+        let (dims, steps) = (replay.dims, replay.max_episode_steps);
+        let mut tensors: Vec<(String, Bytes)> = vec![
+            ("ddpg.actor".into(), f32_bytes(&self.ddpg.actor)),
+            ("ddpg.critic".into(), f32_bytes(&self.ddpg.critic)),
+            ("ddpg.target_actor".into(), f32_bytes(&self.ddpg.target_actor)),
+            ("ddpg.target_critic".into(), f32_bytes(&self.ddpg.target_critic)),
+            ("ddpg.actor_adam.first_moment".into(), f32_bytes(&self.ddpg.actor_optimizer.first_moment)),
+            ("ddpg.actor_adam.second_moment".into(), f32_bytes(&self.ddpg.actor_optimizer.second_moment)),
+            ("ddpg.critic_adam.first_moment".into(), f32_bytes(&self.ddpg.critic_optimizer.first_moment)),
+            ("ddpg.critic_adam.second_moment".into(), f32_bytes(&self.ddpg.critic_optimizer.second_moment)),
+            ("normalizer.observation.sum".into(), f64_bytes(&self.observation_normalizer.sum)),
+            ("normalizer.observation.sum_squares".into(), f64_bytes(&self.observation_normalizer.sum_squares)),
+            ("normalizer.goal.sum".into(), f64_bytes(&self.goal_normalizer.sum)),
+            ("normalizer.goal.sum_squares".into(), f64_bytes(&self.goal_normalizer.sum_squares)),
+            ("replay.observations".into(), f32_bytes(&replay.observations[..used_slots * (steps + 1) * dims.observation_dim])),
+            ("replay.achieved_goals".into(), f32_bytes(&replay.achieved_goals[..used_slots * (steps + 1) * dims.goal_dim])),
+            ("replay.desired_goals".into(), f32_bytes(&replay.desired_goals[..used_slots * steps * dims.goal_dim])),
+            ("replay.actions".into(), f32_bytes(&replay.actions[..used_slots * steps * dims.action_dim])),
+        ];
+        for (name, values) in &self.proposer.tensors {
+            tensors.push((format!("proposer.{name}"), f32_bytes(values)));
+        }
+        let meta = Meta {
+            env_id: self.env_id.clone(),
+            config_toml: self.config_toml.clone(),
+            progress: self.progress.clone(),
+            replay: ReplayMeta {
+                dims,
+                max_episode_steps: steps,
+                slot_count: replay.slot_count,
+                used_slots,
+                lengths: replay.lengths.clone(),
+                terminated: replay.terminated.clone(),
+                episodes_stored_total: replay.episodes_stored_total,
+                env_steps_stored_total: replay.env_steps_stored_total,
+            },
+            replay_rng: self.replay_rng.clone(),
+            curriculum_rng: self.curriculum_rng.clone(),
+            actor_adam_step: self.ddpg.actor_optimizer.step,
+            critic_adam_step: self.ddpg.critic_optimizer.step,
+            observation_count: self.observation_normalizer.count,
+            goal_count: self.goal_normalizer.count,
+            proposer: self.proposer.meta.clone(),
+            proposer_tensors: self.proposer.tensors.iter().map(|(name, _)| name.clone()).collect(),
+        };
+        let views: Vec<(String, TensorView<'_>)> = tensors
+            .iter()
+            .map(|(name, bytes)| {
+                let (dtype, data, width) = match bytes {
+                    Bytes::F32(data) => (Dtype::F32, data, 4),
+                    Bytes::F64(data) => (Dtype::F64, data, 8),
+                };
+                (name.clone(), TensorView::new(dtype, vec![data.len() / width], data).expect("shape matches bytes"))
+            })
+            .collect();
+        let metadata = HashMap::from([
+            ("format".to_string(), CHECKPOINT_FORMAT.to_string()),
+            ("format_version".to_string(), CHECKPOINT_FORMAT_VERSION.to_string()),
+            ("state".to_string(), serde_json::to_string(&meta).map_err(|e| write_error(std::io::Error::other(e)))?),
+        ]);
+        let bytes = safetensors::serialize(views, Some(metadata)).map_err(|e| write_error(std::io::Error::other(e.to_string())))?;
+        write_atomically(path, &bytes).map_err(write_error)
+    }
+
+    /// Loads a checkpoint and checks it belongs to `env_id` and `config_toml`.
+    pub fn load(path: &Path, env_id: &str, config_toml: &str) -> Result<Self, CheckpointError> {
+        let display = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read { path: display.clone(), source })?;
+        let corrupt = |reason: String| CheckpointError::Corrupt { path: display.clone(), reason };
+        let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| corrupt(e.to_string()))?;
+        let tensors = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| corrupt(e.to_string()))?;
+        let metadata = header.metadata().clone().ok_or_else(|| corrupt("no metadata".into()))?;
+        let field = |key: &str| metadata.get(key).cloned().ok_or_else(|| corrupt(format!("metadata has no {key}")));
+        if field("format")? != CHECKPOINT_FORMAT {
+            return Err(corrupt("not a dynagoal checkpoint".into()));
+        }
+        let version = field("format_version")?;
+        if version != CHECKPOINT_FORMAT_VERSION.to_string() {
+            return Err(corrupt(format!("format version {version}, this build reads {CHECKPOINT_FORMAT_VERSION}")));
+        }
+        let meta: Meta = serde_json::from_str(&field("state")?).map_err(|e| corrupt(e.to_string()))?;
+        if meta.env_id != env_id {
+            return Err(CheckpointError::Mismatch { path: display, what: "env" });
+        }
+        if meta.config_toml != config_toml {
+            return Err(CheckpointError::Mismatch { path: display, what: "config" });
+        }
+        let read = |name: &str, dtype: Dtype| -> Result<Vec<u8>, CheckpointError> {
+            let view = tensors.tensor(name).map_err(|_| corrupt(format!("no tensor {name}")))?;
+            if view.dtype() != dtype {
+                return Err(corrupt(format!("tensor {name} has dtype {:?}", view.dtype())));
+            }
+            Ok(view.data().to_vec())
+        };
+        let f32s = |name: &str| -> Result<Vec<f32>, CheckpointError> {
+            Ok(read(name, Dtype::F32)?.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes"))).collect())
+        };
+        let f64s = |name: &str| -> Result<Vec<f64>, CheckpointError> {
+            Ok(read(name, Dtype::F64)?.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes"))).collect())
+        };
+        let replay_meta = &meta.replay;
+        let (dims, steps, slots) = (replay_meta.dims, replay_meta.max_episode_steps, replay_meta.slot_count);
+        let padded = |name: &str, row: usize| -> Result<Vec<f32>, CheckpointError> {
+            let mut values = f32s(name)?;
+            if values.len() != replay_meta.used_slots * row || replay_meta.used_slots > slots {
+                return Err(corrupt(format!("{name} has {} values for {} used slots", values.len(), replay_meta.used_slots)));
+            }
+            values.resize(slots * row, 0.0);
+            Ok(values)
+        };
+        let replay = ReplayBufferState {
+            dims,
+            max_episode_steps: steps,
+            slot_count: slots,
+            observations: padded("replay.observations", (steps + 1) * dims.observation_dim)?,
+            achieved_goals: padded("replay.achieved_goals", (steps + 1) * dims.goal_dim)?,
+            desired_goals: padded("replay.desired_goals", steps * dims.goal_dim)?,
+            actions: padded("replay.actions", steps * dims.action_dim)?,
+            lengths: replay_meta.lengths.clone(),
+            terminated: replay_meta.terminated.clone(),
+            episodes_stored_total: replay_meta.episodes_stored_total,
+            env_steps_stored_total: replay_meta.env_steps_stored_total,
+        };
+        let ddpg = DdpgSnapshot {
+            actor: f32s("ddpg.actor")?,
+            critic: f32s("ddpg.critic")?,
+            target_actor: f32s("ddpg.target_actor")?,
+            target_critic: f32s("ddpg.target_critic")?,
+            actor_optimizer: AdamState {
+                step: meta.actor_adam_step,
+                first_moment: f32s("ddpg.actor_adam.first_moment")?,
+                second_moment: f32s("ddpg.actor_adam.second_moment")?,
+            },
+            critic_optimizer: AdamState {
+                step: meta.critic_adam_step,
+                first_moment: f32s("ddpg.critic_adam.first_moment")?,
+                second_moment: f32s("ddpg.critic_adam.second_moment")?,
+            },
+        };
+        let proposer_tensors = meta
+            .proposer_tensors
+            .iter()
+            .map(|name| Ok((name.clone(), f32s(&format!("proposer.{name}"))?)))
+            .collect::<Result<Vec<_>, CheckpointError>>()?;
+        Ok(Self {
+            env_id: meta.env_id,
+            config_toml: meta.config_toml,
+            progress: meta.progress,
+            ddpg,
+            observation_normalizer: NormalizerState {
+                sum: f64s("normalizer.observation.sum")?,
+                sum_squares: f64s("normalizer.observation.sum_squares")?,
+                count: meta.observation_count,
+            },
+            goal_normalizer: NormalizerState {
+                sum: f64s("normalizer.goal.sum")?,
+                sum_squares: f64s("normalizer.goal.sum_squares")?,
+                count: meta.goal_count,
+            },
+            replay,
+            replay_rng: meta.replay_rng,
+            curriculum_rng: meta.curriculum_rng,
+            proposer: ProposerState { meta: meta.proposer, tensors: proposer_tensors },
+        })
+    }
+}
