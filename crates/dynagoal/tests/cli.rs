@@ -301,3 +301,21 @@ fn sigterm_checkpoints_mid_epoch_and_says_how_to_resume() {
         std::fs::remove_dir_all(dir).unwrap();
     }
 }
+
+#[test]
+fn divergence_and_unwritable_run_dirs_stop_with_a_clear_message() {
+    let run_dir = temp_dir("diverge");
+    let run = run_dir.to_str().unwrap();
+    let output = dynagoal(
+        &["train", "--env", "PointReach-v0", "--epochs", "3", "--run-dir", run, "--quiet", "--set", "ddpg.critic_lr=1e30"],
+        None,
+    );
+    assert!(!output.status.success(), "a 1e30 learning rate should diverge");
+    let message = stderr(&output);
+    assert!(message.contains("epoch") && message.contains("NaN or infinite") && message.contains("is intact"), "{message}");
+    std::fs::remove_dir_all(&run_dir).unwrap();
+
+    let output = dynagoal(&["train", "--env", "PointReach-v0", "--run-dir", "/dev/null/run", "--quiet"], None);
+    assert!(!output.status.success());
+    assert!(stderr(&output).contains("cannot create run directory /dev/null/run"), "{}", stderr(&output));
+}

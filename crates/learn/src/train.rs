@@ -18,7 +18,7 @@ use crate::ddpg::{Ddpg, DdpgError, TransitionBatch, UpdateStats};
 use crate::metrics::{EpochMetrics, MetricSink};
 use crate::policy::{Policy, PolicyError, PolicyScratch};
 use crate::replay::{Episode, EpisodeSource, ReplayBuffer, ReplayError, TransitionSample};
-use dynagoal_core::{EnvError, EnvSpec, GoalEnv, GoalObservation, ResetOptions, SeedTree};
+use dynagoal_core::{EnvError, EnvSpec, GoalEnv, GoalObservation, ResetOptions, SeedTree, SimWarning};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -81,6 +81,9 @@ struct Worker {
 struct EpisodeOutcome {
     final_success: bool,
     sim_warnings: u64,
+    /// The simulator went unstable (and reset itself): the episode was cut short and its
+    /// recording dropped, since its last transition is a teleport.
+    unstable: bool,
 }
 
 /// Exploration as baselines' `_random_action` mix: Gaussian noise, clip, then with probability
@@ -127,6 +130,13 @@ fn run_episode(
         }
         let step = worker.env.step(&worker.action, &mut worker.observation)?;
         outcome.sim_warnings += u64::from(step.warning.is_some());
+        if step.warning == Some(SimWarning::Unstable) {
+            outcome.unstable = true;
+            if let Some(episode) = episode {
+                episode.clear();
+            }
+            return Ok(outcome);
+        }
         if let Some(episode) = episode.as_deref_mut() {
             episode.push_step_from(&worker.action, &worker.observation, step.terminated)?;
         }
@@ -434,11 +444,16 @@ pub fn train(
                 }
             }
             // 2. Store, and update the normalisers from HER samples of the new episodes.
+            // Episodes dropped for instability are empty and skipped.
+            episodes.retain(|episode| !episode.is_empty());
             for episode in &episodes {
                 buffer.store(episode)?;
                 progress.env_steps += episode.len() as u64;
             }
-            update_normalizers(&mut policy, &episodes, config, &spec, &mut normalizer_sample, &mut replay_rng)?;
+            if !episodes.is_empty() {
+                update_normalizers(&mut policy, &episodes, config, &spec, &mut normalizer_sample, &mut replay_rng)?;
+            }
+            episodes.resize_with(schedule.episodes_per_cycle, || Episode::for_spec(&spec));
             // 3. Update: DDPG on HER batches from the whole buffer, then the target networks.
             for _ in 0..agent.updates_per_cycle {
                 let training_batch = batch.sample(&buffer, config, &spec, &policy, &mut replay_rng)?;
