@@ -5,8 +5,8 @@
 
 gym.make(ENV_ID); reset(seed=0); 100 warm-up steps; then 3 timed runs of N env.step calls each
 (through the usual TimeLimit/OrderEnforcing/PassiveEnvChecker wrappers), with random float32
-actions in [-1, 1] from np.random.default_rng(0), resetting whenever an episode is truncated or
-terminated (resets are inside the timed region). Prints one line of JSON to stdout:
+actions in [-1, 1] (of the env's action shape) from np.random.default_rng(0), resetting whenever an
+episode is truncated or terminated (resets are inside the timed region). Prints one line of JSON to stdout:
     {"env_id": ..., "steps_per_s_median": ..., "runs": [...]}
 """
 
@@ -48,7 +48,7 @@ REPEATS = 3
 
 def run_steps(env, rng, n):
     for _ in range(n):
-        action = rng.uniform(-1.0, 1.0, size=4).astype(np.float32)
+        action = rng.uniform(-1.0, 1.0, size=env.action_space.shape).astype(np.float32)
         _, _, terminated, truncated, _ = env.step(action)
         if terminated or truncated:
             env.reset()

@@ -15,6 +15,7 @@ const PRESETS: &[(&str, &str)] = &[
     ("fetch_pick_and_place", include_str!("../../../configs/fetch_pick_and_place.toml")),
     ("fetch_slide", include_str!("../../../configs/fetch_slide.toml")),
     ("point_reach", include_str!("../../../configs/point_reach.toml")),
+    ("antmaze_umaze", include_str!("../../../configs/antmaze_umaze.toml")),
 ];
 
 /// Overlays that `--preset NAME` applies on top of the task config, in `configs/presets/`.
@@ -28,6 +29,10 @@ const OVERLAYS: &[(&str, &str)] = &[
 pub fn preset_name(env_id: &str) -> String {
     let stem = env_id.split('-').next().unwrap_or(env_id);
     let stem = stem.strip_suffix("Dense").unwrap_or(stem);
+    // `AntMaze_UMaze` -> `antmaze_umaze`, `AntMaze_Medium_Diverse_G` -> `antmaze_medium_diverse_g`.
+    if let Some(map) = stem.strip_prefix("AntMaze_") {
+        return format!("antmaze_{}", map.to_lowercase());
+    }
     let mut name = String::new();
     for (i, c) in stem.chars().enumerate() {
         if c.is_ascii_uppercase() {
@@ -162,6 +167,7 @@ mod tests {
         assert_eq!(preset_name("FetchPickAndPlaceDense-v4"), "fetch_pick_and_place");
         assert_eq!(preset_name("FetchReach-v4"), "fetch_reach");
         assert_eq!(preset_name("PointReach-v0"), "point_reach");
+        assert_eq!(preset_name("AntMaze_UMazeDense-v5"), "antmaze_umaze");
     }
 
     #[test]

@@ -145,8 +145,14 @@ pub enum AntMazeError {
         expected: usize,
         got: usize,
     },
-    #[error("{map} has no {kind} cell")]
-    EmptyMap { map: &'static str, kind: &'static str },
+    #[error(
+        "maze map {map} has no {kind} cell; mark one with Cell::Combined (or leave Cell::Empty \
+         cells and no Reset/Goal/Combined ones at all)"
+    )]
+    EmptyMap {
+        map: &'static str,
+        kind: &'static str,
+    },
 }
 
 pub struct AntMazeEnv {

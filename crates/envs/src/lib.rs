@@ -46,9 +46,7 @@ pub fn valid_ids() -> Vec<String> {
             ]
         })
         .collect();
-    ids.extend(
-        ant_maze_configurations().map(|(map, options)| options.id(map)),
-    );
+    ids.extend(ant_maze_configurations().map(|(map, options)| options.id(map)));
     ids.push(POINT_REACH_ID.to_string());
     ids
 }

@@ -388,7 +388,11 @@ mod tests {
                 assert_eq!(row.len(), cols, "{}", map.name);
                 assert_eq!((row[0], row[cols - 1]), (Cell::Wall, Cell::Wall));
             }
-            assert!(map.cells[0].iter().all(|&c| c == Cell::Wall), "{}", map.name);
+            assert!(
+                map.cells[0].iter().all(|&c| c == Cell::Wall),
+                "{}",
+                map.name
+            );
         }
     }
 
@@ -398,7 +402,9 @@ mod tests {
         let xml = maze
             .model_xml("<mujoco><worldbody><body/></worldbody></mujoco>")
             .unwrap();
-        assert!(xml.starts_with("<mujoco><worldbody><body/><geom name=\"block_0_0\" pos=\"-8 8 1\" size=\"2 2 1\""));
+        assert!(xml.starts_with(
+            "<mujoco><worldbody><body/><geom name=\"block_0_0\" pos=\"-8 8 1\" size=\"2 2 1\""
+        ));
         assert!(xml.ends_with("type=\"sphere\" />\n</worldbody></mujoco>"));
         assert_eq!(xml.matches("<geom").count(), 18);
         assert!(maze.model_xml("<mujoco/>").is_none());

@@ -5,6 +5,8 @@
 //!   from `model`; sizes read from the model therefore bound every slice handed out.
 //! - The model is never resized after loading (only `eq_data` values are written), so slices
 //!   borrowed from `&self` stay valid for the borrow.
+//! - Models load from a file or from XML text placed in a MuJoCo virtual file system, which is
+//!   freed once the model is compiled (MuJoCo keeps no reference to it).
 //! - MuJoCo's warning callback is replaced by a silent one; warnings are read back from
 //!   `mjData.warning` counters and surface as [`dynagoal_core::SimWarning`] values.
 
@@ -127,12 +129,11 @@ impl Sim {
     /// Loads an MJCF file; included files and meshes resolve relative to it.
     pub fn load_xml(path: &Path) -> Result<Self, SimError> {
         let label = path.display().to_string();
-        let c_path = CString::new(path.as_os_str().as_encoded_bytes()).map_err(|_| {
-            SimError::Load {
+        let c_path =
+            CString::new(path.as_os_str().as_encoded_bytes()).map_err(|_| SimError::Load {
                 path: label.clone(),
                 message: "path contains a NUL byte".into(),
-            }
-        })?;
+            })?;
         Self::load_with(&label, &c_path, None)
     }
 
@@ -147,7 +148,8 @@ impl Sim {
         let c_name =
             CString::new(name).map_err(|_| load_error("name contains a NUL byte".into()))?;
         let mut vfs = Vfs::new();
-        vfs.add_buffer(&c_name, xml.as_bytes()).map_err(load_error)?;
+        vfs.add_buffer(&c_name, xml.as_bytes())
+            .map_err(load_error)?;
         Self::load_with(name, &c_name, Some(&vfs))
     }
 

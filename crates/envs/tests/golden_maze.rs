@@ -72,8 +72,14 @@ struct Worst {
     value: f64,
 }
 
-fn check_step(context: &str, env: &AntMazeEnv, got: &GoalObservation, want: &Step, worst: &mut Worst) {
-    let mut check = |name: &str, got: &[f64], want: &[f64], tolerance: f64| {
+fn check_step(
+    context: &str,
+    env: &AntMazeEnv,
+    got: &GoalObservation,
+    want: &Step,
+    worst: &mut Worst,
+) {
+    let check = |name: &str, got: &[f64], want: &[f64], tolerance: f64| {
         let difference = max_abs_difference(got, want, &format!("{context} {name}"));
         assert!(
             difference <= tolerance,

@@ -216,9 +216,15 @@ impl TrainState {
     pub fn load(path: &Path, env_id: &str, config_toml: &str) -> Result<Self, CheckpointError> {
         let display = path.display().to_string();
         let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read { path: display.clone(), source })?;
+        Self::from_bytes(&bytes, &display, env_id, config_toml)
+    }
+
+    /// Parses checkpoint bytes; `display` names the source in errors. Never panics on bad input.
+    pub fn from_bytes(bytes: &[u8], display: &str, env_id: &str, config_toml: &str) -> Result<Self, CheckpointError> {
+        let display = display.to_string();
         let corrupt = |reason: String| CheckpointError::Corrupt { path: display.clone(), reason };
-        let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| corrupt(e.to_string()))?;
-        let tensors = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| corrupt(e.to_string()))?;
+        let (_, header) = safetensors::SafeTensors::read_metadata(bytes).map_err(|e| corrupt(e.to_string()))?;
+        let tensors = safetensors::SafeTensors::deserialize(bytes).map_err(|e| corrupt(e.to_string()))?;
         let metadata = header.metadata().clone().ok_or_else(|| corrupt("no metadata".into()))?;
         let field = |key: &str| metadata.get(key).cloned().ok_or_else(|| corrupt(format!("metadata has no {key}")));
         if field("format")? != CHECKPOINT_FORMAT {

@@ -27,10 +27,13 @@ pub struct RolloutArgs {
     env: String,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Object start position X,Y (tasks with an object), replacing the sampled one.
-    #[arg(long, value_name = "X,Y")]
+    /// Object start position X,Y (Fetch tasks with an object), replacing the sampled one.
+    #[arg(long, value_name = "X,Y", conflicts_with = "start")]
     object_xy: Option<String>,
-    /// Goal X,Y,Z, replacing the sampled one.
+    /// Torso start position X,Y (AntMaze), replacing the sampled one.
+    #[arg(long, value_name = "X,Y")]
+    start: Option<String>,
+    /// Goal (X,Y,Z for Fetch, X,Y for mazes), replacing the sampled one.
     #[arg(long, value_name = "X,Y,Z")]
     goal: Option<String>,
     /// File with one action a line (space- or comma-separated); `-` reads stdin.
@@ -101,11 +104,11 @@ fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
     let options = ResetOptions {
         seed: Some(args.seed),
         goal: args.goal.as_deref().map(|g| parse_numbers(g, Some(spec.goal_dim), "--goal")).transpose()?,
-        initial_xy: args
-            .object_xy
-            .as_deref()
-            .map(|xy| parse_numbers::<f64>(xy, Some(2), "--object-xy").map(|v| [v[0], v[1]]))
-            .transpose()?,
+        initial_xy: match (&args.object_xy, &args.start) {
+            (Some(xy), _) => Some(parse_numbers::<f64>(xy, Some(2), "--object-xy").map(|v| [v[0], v[1]])?),
+            (None, Some(xy)) => Some(parse_numbers::<f64>(xy, Some(2), "--start").map(|v| [v[0], v[1]])?),
+            (None, None) => None,
+        },
     };
     let actions = read_actions(&args.actions, spec.action_dim)?;
     let mut observation = GoalObservation::for_spec(&spec);
