@@ -10,19 +10,46 @@ use std::path::Path;
 
 /// Per-task presets, one file per task in `configs/`.
 const PRESETS: &[(&str, &str)] = &[
-    ("fetch_reach", include_str!("../../../configs/fetch_reach.toml")),
-    ("fetch_push", include_str!("../../../configs/fetch_push.toml")),
-    ("fetch_pick_and_place", include_str!("../../../configs/fetch_pick_and_place.toml")),
-    ("fetch_slide", include_str!("../../../configs/fetch_slide.toml")),
-    ("point_reach", include_str!("../../../configs/point_reach.toml")),
-    ("antmaze_umaze", include_str!("../../../configs/antmaze_umaze.toml")),
+    (
+        "fetch_reach",
+        include_str!("../../../configs/fetch_reach.toml"),
+    ),
+    (
+        "fetch_push",
+        include_str!("../../../configs/fetch_push.toml"),
+    ),
+    (
+        "fetch_pick_and_place",
+        include_str!("../../../configs/fetch_pick_and_place.toml"),
+    ),
+    (
+        "fetch_slide",
+        include_str!("../../../configs/fetch_slide.toml"),
+    ),
+    (
+        "point_reach",
+        include_str!("../../../configs/point_reach.toml"),
+    ),
+    (
+        "antmaze_umaze",
+        include_str!("../../../configs/antmaze_umaze.toml"),
+    ),
 ];
 
 /// Overlays that `--preset NAME` applies on top of the task config, in `configs/presets/`.
 const OVERLAYS: &[(&str, &str)] = &[
-    ("her_1_worker", include_str!("../../../configs/presets/her_1_worker.toml")),
-    ("her_19_workers", include_str!("../../../configs/presets/her_19_workers.toml")),
-    ("paper_ddf", include_str!("../../../configs/presets/paper_ddf.toml")),
+    (
+        "her_1_worker",
+        include_str!("../../../configs/presets/her_1_worker.toml"),
+    ),
+    (
+        "her_19_workers",
+        include_str!("../../../configs/presets/her_19_workers.toml"),
+    ),
+    (
+        "paper_ddf",
+        include_str!("../../../configs/presets/paper_ddf.toml"),
+    ),
 ];
 
 /// `FetchPickAndPlaceDense-v4` -> `fetch_pick_and_place`.
@@ -49,14 +76,19 @@ pub fn preset_name(env_id: &str) -> String {
 
 fn preset_text(env_id: &str) -> Option<&'static str> {
     let name = preset_name(env_id);
-    PRESETS.iter().find(|(preset, _)| *preset == name).map(|(_, text)| *text)
+    PRESETS
+        .iter()
+        .find(|(preset, _)| *preset == name)
+        .map(|(_, text)| *text)
 }
 
 /// Deep-merges `overlay` into `base`: tables merge key by key, other values replace.
 fn merge(base: &mut toml::Table, overlay: toml::Table) {
     for (key, value) in overlay {
         match (base.get_mut(&key), value) {
-            (Some(toml::Value::Table(base_table)), toml::Value::Table(overlay_table)) => merge(base_table, overlay_table),
+            (Some(toml::Value::Table(base_table)), toml::Value::Table(overlay_table)) => {
+                merge(base_table, overlay_table)
+            }
             (_, value) => {
                 base.insert(key, value);
             }
@@ -78,9 +110,15 @@ pub fn load_with_presets(
             let names: Vec<&str> = OVERLAYS.iter().map(|(preset, _)| *preset).collect();
             bail!("unknown preset {name:?}; presets: {}", names.join(", "));
         };
-        all_overrides.push(Layer::Table(toml::from_str(text).expect("bundled presets are valid TOML")));
+        all_overrides.push(Layer::Table(
+            toml::from_str(text).expect("bundled presets are valid TOML"),
+        ));
     }
-    all_overrides.extend(overrides.iter().map(|assignment| Layer::Assignment(assignment.clone())));
+    all_overrides.extend(
+        overrides
+            .iter()
+            .map(|assignment| Layer::Assignment(assignment.clone())),
+    );
     load_layers(env_id, file, all_overrides)
 }
 
@@ -90,22 +128,42 @@ enum Layer {
 }
 
 /// Reads the config for `env_id`, applies overrides and deserialises it (not yet validated).
-pub fn load(env_id: &str, file: Option<&Path>, overrides: &[String]) -> anyhow::Result<TrainConfig> {
-    load_layers(env_id, file, overrides.iter().map(|assignment| Layer::Assignment(assignment.clone())).collect())
+pub fn load(
+    env_id: &str,
+    file: Option<&Path>,
+    overrides: &[String],
+) -> anyhow::Result<TrainConfig> {
+    load_layers(
+        env_id,
+        file,
+        overrides
+            .iter()
+            .map(|assignment| Layer::Assignment(assignment.clone()))
+            .collect(),
+    )
 }
 
-fn load_layers(env_id: &str, file: Option<&Path>, layers: Vec<Layer>) -> anyhow::Result<TrainConfig> {
+fn load_layers(
+    env_id: &str,
+    file: Option<&Path>,
+    layers: Vec<Layer>,
+) -> anyhow::Result<TrainConfig> {
     let (text, origin) = match file {
         Some(path) => (
-            std::fs::read_to_string(path).with_context(|| format!("cannot read config {}", path.display()))?,
+            std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read config {}", path.display()))?,
             path.display().to_string(),
         ),
         None => match preset_text(env_id) {
-            Some(text) => (text.to_string(), format!("configs/{}.toml", preset_name(env_id))),
+            Some(text) => (
+                text.to_string(),
+                format!("configs/{}.toml", preset_name(env_id)),
+            ),
             None => (String::new(), "the built-in defaults".to_string()),
         },
     };
-    let mut table: toml::Table = toml::from_str(&text).with_context(|| format!("{origin} is not valid TOML"))?;
+    let mut table: toml::Table =
+        toml::from_str(&text).with_context(|| format!("{origin} is not valid TOML"))?;
     for layer in layers {
         match layer {
             Layer::Table(overlay) => merge(&mut table, overlay),
@@ -135,10 +193,15 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> anyhow::Resu
     let (last, parents) = path.split_last().expect("non-empty path");
     let mut current = table;
     for (depth, part) in parents.iter().enumerate() {
-        let entry = current.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        let entry = current
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
         current = match entry {
             toml::Value::Table(inner) => inner,
-            _ => bail!("--set {assignment:?}: {} is a value, not a section", path[..=depth].join(".")),
+            _ => bail!(
+                "--set {assignment:?}: {} is a value, not a section",
+                path[..=depth].join(".")
+            ),
         };
     }
     current.insert(last.to_string(), value);
@@ -151,20 +214,34 @@ mod tests {
 
     #[test]
     fn presets_overlay_the_task_config_and_set_wins() {
-        let config = load_with_presets("FetchPush-v4", None, &["her_19_workers".into()], &["agent.batch_size=1000".into()]).unwrap();
+        let config = load_with_presets(
+            "FetchPush-v4",
+            None,
+            &["her_19_workers".into()],
+            &["agent.batch_size=1000".into()],
+        )
+        .unwrap();
         assert_eq!(config.schedule.episodes_per_cycle, 38);
-        assert_eq!(config.schedule.epochs, 50, "the task config is kept under the overlay");
+        assert_eq!(
+            config.schedule.epochs, 50,
+            "the task config is kept under the overlay"
+        );
         assert_eq!(config.agent.batch_size, 1000);
         for (name, _) in OVERLAYS {
             load_with_presets("FetchReach-v4", None, &[name.to_string()], &[]).unwrap();
         }
-        let error = load_with_presets("FetchPush-v4", None, &["her_20_workers".into()], &[]).unwrap_err().to_string();
+        let error = load_with_presets("FetchPush-v4", None, &["her_20_workers".into()], &[])
+            .unwrap_err()
+            .to_string();
         assert!(error.contains("her_19_workers"), "{error}");
     }
 
     #[test]
     fn preset_names_follow_the_env_id() {
-        assert_eq!(preset_name("FetchPickAndPlaceDense-v4"), "fetch_pick_and_place");
+        assert_eq!(
+            preset_name("FetchPickAndPlaceDense-v4"),
+            "fetch_pick_and_place"
+        );
         assert_eq!(preset_name("FetchReach-v4"), "fetch_reach");
         assert_eq!(preset_name("PointReach-v0"), "point_reach");
         assert_eq!(preset_name("AntMaze_UMazeDense-v5"), "antmaze_umaze");
@@ -174,18 +251,34 @@ mod tests {
     fn every_preset_parses() {
         for (name, text) in PRESETS {
             let table: toml::Table = toml::from_str(text).unwrap();
-            let _: TrainConfig = toml::Value::Table(table).try_into().unwrap_or_else(|e| panic!("{name}: {e}"));
+            let _: TrainConfig = toml::Value::Table(table)
+                .try_into()
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
         }
     }
 
     #[test]
     fn overrides_set_nested_values_and_unknown_keys_are_named() {
-        let config = load("FetchPush-v4", None, &["agent.batch_size=512".into(), "ddpg.hidden=[64, 64]".into()]).unwrap();
+        let config = load(
+            "FetchPush-v4",
+            None,
+            &["agent.batch_size=512".into(), "ddpg.hidden=[64, 64]".into()],
+        )
+        .unwrap();
         assert_eq!(config.agent.batch_size, 512);
         assert_eq!(config.ddpg.hidden, vec![64, 64]);
-        let error = format!("{:#}", load("FetchPush-v4", None, &["agent.batch_sise=512".into()]).unwrap_err());
-        assert!(error.contains("batch_sise") && error.contains("batch_size"), "{error}");
-        let error = format!("{:#}", load("FetchPush-v4", None, &["agent.batch_size=many".into()]).unwrap_err());
+        let error = format!(
+            "{:#}",
+            load("FetchPush-v4", None, &["agent.batch_sise=512".into()]).unwrap_err()
+        );
+        assert!(
+            error.contains("batch_sise") && error.contains("batch_size"),
+            "{error}"
+        );
+        let error = format!(
+            "{:#}",
+            load("FetchPush-v4", None, &["agent.batch_size=many".into()]).unwrap_err()
+        );
         assert!(error.contains("batch_size"), "{error}");
         assert!(load("FetchPush-v4", None, &["agent".into()]).is_err());
     }

@@ -9,7 +9,11 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "dynagoal", version, about = "Goal-conditioned RL with a dynamical-distance goal curriculum")]
+#[command(
+    name = "dynagoal",
+    version,
+    about = "Goal-conditioned RL with a dynamical-distance goal curriculum"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -21,6 +25,13 @@ enum Command {
     Train(commands::train::TrainArgs),
     /// Success rate of a run directory's saved policy on the env's own goals.
     Eval(commands::train::EvalArgs),
+    /// Figures from run directories (learning curves, goal snapshots).
+    Plot {
+        #[command(subcommand)]
+        command: commands::plot::PlotCommand,
+    },
+    /// A Markdown summary of run directories.
+    Report(commands::report::ReportArgs),
     /// Train a grid of envs x goal sources x seeds, one process per cell.
     Sweep(commands::sweep::SweepArgs),
     /// Inspect and cross-check environments.
@@ -51,6 +62,8 @@ fn try_main() -> anyhow::Result<()> {
         Command::Train(args) => commands::train::run_train(args),
         Command::Eval(args) => commands::train::run_eval(args),
         Command::Sweep(args) => commands::sweep::run(args),
+        Command::Plot { command } => commands::plot::run(command),
+        Command::Report(args) => commands::report::run(args),
         Command::Env { command } => commands::env::run(command),
         Command::Bench { command } => commands::bench::run(command),
     }

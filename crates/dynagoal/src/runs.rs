@@ -57,6 +57,13 @@ impl RunInfo {
             metrics,
         })
     }
+
+    /// A column of this run's metrics; the error names the file.
+    pub fn column(&self, name: &str) -> anyhow::Result<&[f64]> {
+        self.metrics
+            .column(name)
+            .with_context(|| format!("{}", self.dir.join(METRICS_FILE).display()))
+    }
 }
 
 /// A numeric table (`metrics.csv`): named columns of equal length, one row per epoch.
@@ -275,6 +282,11 @@ pub fn mean_std(values: &[f64]) -> (f64, f64) {
         / count;
     (mean, variance.sqrt())
 }
+
+/// The synthetic run directories of the plot/report tests, shared with `tests/plot_report.rs`.
+#[cfg(test)]
+#[path = "../tests/plot_report/fixture.rs"]
+pub mod fixture;
 
 #[cfg(test)]
 mod tests {

@@ -11,7 +11,12 @@ fn dynagoal(args: &[&str], stdin: Option<&str>) -> Output {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    child.stdin.take().unwrap().write_all(stdin.unwrap_or("").as_bytes()).unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(stdin.unwrap_or("").as_bytes())
+        .unwrap();
     child.wait_with_output().unwrap()
 }
 
@@ -28,17 +33,40 @@ fn temp_dir(label: &str) -> std::path::PathBuf {
 #[test]
 fn rollout_prints_one_json_line_per_state_in_the_documented_format() {
     let output = dynagoal(
-        &["env", "rollout", "--env", "FetchPush-v4", "--seed", "3", "--object-xy", "1.3,0.8", "--goal", "1.4,0.7,0.42", "--actions", "-"],
+        &[
+            "env",
+            "rollout",
+            "--env",
+            "FetchPush-v4",
+            "--seed",
+            "3",
+            "--object-xy",
+            "1.3,0.8",
+            "--goal",
+            "1.4,0.7,0.42",
+            "--actions",
+            "-",
+        ],
         Some("0.5 0 0 0\n# a comment\n\n1,0,-1,0.3\n"),
     );
     assert!(output.status.success(), "{}", stderr(&output));
-    let lines: Vec<serde_json::Value> =
-        String::from_utf8(output.stdout).unwrap().lines().map(|line| serde_json::from_str(line).unwrap()).collect();
+    let lines: Vec<serde_json::Value> = String::from_utf8(output.stdout)
+        .unwrap()
+        .lines()
+        .map(|line| serde_json::from_str(line).unwrap())
+        .collect();
     assert_eq!(lines.len(), 3);
     assert!(lines[0]["reward"].is_null() && lines[0]["is_success"].is_null());
     assert_eq!(lines[0]["observation"].as_array().unwrap().len(), 25);
-    assert_eq!(lines[0]["observation"][3].as_f64(), Some(1.3), "object x from --object-xy");
-    assert_eq!(lines[0]["desired_goal"], serde_json::json!([1.4, 0.7, 0.42]));
+    assert_eq!(
+        lines[0]["observation"][3].as_f64(),
+        Some(1.3),
+        "object x from --object-xy"
+    );
+    assert_eq!(
+        lines[0]["desired_goal"],
+        serde_json::json!([1.4, 0.7, 0.42])
+    );
     for line in &lines[1..] {
         assert_eq!(line["reward"].as_f64(), Some(-1.0));
         assert_eq!(line["is_success"], serde_json::json!(false));
@@ -52,15 +80,27 @@ fn rollout_rejects_bad_input_with_a_message_naming_it() {
     let cases: [(&[&str], &str, &str); 4] = [
         (&["--env", "FetchPsh-v4"], "", "FetchPush-v4"),
         (&["--env", "FetchPush-v4"], "0 0 nan 0\n", "not finite"),
-        (&["--env", "FetchPush-v4"], "0 0 0\n", "line 1: expected 4 numbers"),
-        (&["--env", "FetchReach-v4", "--object-xy", "1,1"], "", "no object"),
+        (
+            &["--env", "FetchPush-v4"],
+            "0 0 0\n",
+            "line 1: expected 4 numbers",
+        ),
+        (
+            &["--env", "FetchReach-v4", "--object-xy", "1,1"],
+            "",
+            "no object",
+        ),
     ];
     for (args, stdin, expected) in cases {
         let mut full = vec!["env", "rollout", "--actions", "-"];
         full.extend_from_slice(args);
         let output = dynagoal(&full, Some(stdin));
         assert!(!output.status.success(), "{args:?} succeeded");
-        assert!(stderr(&output).contains(expected), "{args:?}: {}", stderr(&output));
+        assert!(
+            stderr(&output).contains(expected),
+            "{args:?}: {}",
+            stderr(&output)
+        );
     }
 }
 
@@ -68,26 +108,76 @@ fn rollout_rejects_bad_input_with_a_message_naming_it() {
 fn train_writes_a_run_directory_that_eval_reads() {
     let run_dir = temp_dir("train");
     let run = run_dir.to_str().unwrap();
-    let output = dynagoal(&["train", "--env", "PointReach-v0", "--seed", "1", "--epochs", "2", "--run-dir", run, "--quiet"], None);
+    let output = dynagoal(
+        &[
+            "train",
+            "--env",
+            "PointReach-v0",
+            "--seed",
+            "1",
+            "--epochs",
+            "2",
+            "--run-dir",
+            run,
+            "--quiet",
+        ],
+        None,
+    );
     assert!(output.status.success(), "{}", stderr(&output));
-    assert!(output.stdout.is_empty(), "--quiet printed {:?}", String::from_utf8_lossy(&output.stdout));
+    assert!(
+        output.stdout.is_empty(),
+        "--quiet printed {:?}",
+        String::from_utf8_lossy(&output.stdout)
+    );
     let metrics = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
     let mut lines = metrics.lines();
     let header = lines.next().unwrap();
-    for column in ["epoch", "env_steps", "wall_time_s", "train_success", "test_success", "critic_loss", "actor_loss", "mean_q", "env_steps_per_s"] {
-        assert!(header.split(',').any(|c| c == column), "missing column {column} in {header}");
+    for column in [
+        "epoch",
+        "env_steps",
+        "wall_time_s",
+        "train_success",
+        "test_success",
+        "critic_loss",
+        "actor_loss",
+        "mean_q",
+        "env_steps_per_s",
+    ] {
+        assert!(
+            header.split(',').any(|c| c == column),
+            "missing column {column} in {header}"
+        );
     }
     assert_eq!(lines.count(), 2);
     let config = std::fs::read_to_string(run_dir.join("config.toml")).unwrap();
-    assert!(config.contains("epochs = 2") && config.contains("discount = 0.95"), "{config}");
+    assert!(
+        config.contains("epochs = 2") && config.contains("discount = 0.95"),
+        "{config}"
+    );
 
     let output = dynagoal(&["eval", run, "--episodes", "5"], None);
     assert!(output.status.success(), "{}", stderr(&output));
     assert!(String::from_utf8_lossy(&output.stdout).contains("success rate"));
 
     // A second run into the same directory must not overwrite the first.
-    let output = dynagoal(&["train", "--env", "PointReach-v0", "--epochs", "1", "--run-dir", run, "--quiet"], None);
-    assert!(!output.status.success() && stderr(&output).contains("already holds a run"), "{}", stderr(&output));
+    let output = dynagoal(
+        &[
+            "train",
+            "--env",
+            "PointReach-v0",
+            "--epochs",
+            "1",
+            "--run-dir",
+            run,
+            "--quiet",
+        ],
+        None,
+    );
+    assert!(
+        !output.status.success() && stderr(&output).contains("already holds a run"),
+        "{}",
+        stderr(&output)
+    );
     std::fs::remove_dir_all(&run_dir).unwrap();
 }
 
@@ -98,18 +188,52 @@ fn bad_configs_are_errors_that_name_the_key() {
     let cases: [(&str, &str); 4] = [
         ("agent.batch_sise=7", "batch_sise"),
         ("agent.batch_size=0", "agent.batch_size"),
-        ("agent.random_action_probability=1.5", "agent.random_action_probability"),
+        (
+            "agent.random_action_probability=1.5",
+            "agent.random_action_probability",
+        ),
         ("replay.relabel.strategy=sometimes", "sometimes"),
     ];
     for (assignment, expected) in cases {
-        let output = dynagoal(&["train", "--env", "PointReach-v0", "--set", assignment, "--run-dir", run, "--quiet"], None);
+        let output = dynagoal(
+            &[
+                "train",
+                "--env",
+                "PointReach-v0",
+                "--set",
+                assignment,
+                "--run-dir",
+                run,
+                "--quiet",
+            ],
+            None,
+        );
         assert!(!output.status.success(), "{assignment} accepted");
-        assert!(stderr(&output).contains(expected), "{assignment}: {}", stderr(&output));
+        assert!(
+            stderr(&output).contains(expected),
+            "{assignment}: {}",
+            stderr(&output)
+        );
     }
     let config_path = run_dir.with_extension("toml");
     std::fs::write(&config_path, "[schedule\nepochs = 3").unwrap();
-    let output = dynagoal(&["train", "--env", "PointReach-v0", "--config", config_path.to_str().unwrap(), "--run-dir", run], None);
-    assert!(stderr(&output).contains("not valid TOML"), "{}", stderr(&output));
+    let output = dynagoal(
+        &[
+            "train",
+            "--env",
+            "PointReach-v0",
+            "--config",
+            config_path.to_str().unwrap(),
+            "--run-dir",
+            run,
+        ],
+        None,
+    );
+    assert!(
+        stderr(&output).contains("not valid TOML"),
+        "{}",
+        stderr(&output)
+    );
     std::fs::remove_file(&config_path).unwrap();
     let _ = std::fs::remove_dir_all(&run_dir);
 }
@@ -129,7 +253,20 @@ fn ddf_run_on_fetch_reach_writes_diagnostics_and_goal_snapshots() {
         "ddf.snapshot_every=1",
         "ddf.snapshot_goals=10",
     ];
-    let mut args = vec!["train", "--env", "FetchReach-v4", "--goals", "ddf", "--seed", "2", "--epochs", "2", "--run-dir", run, "--quiet"];
+    let mut args = vec![
+        "train",
+        "--env",
+        "FetchReach-v4",
+        "--goals",
+        "ddf",
+        "--seed",
+        "2",
+        "--epochs",
+        "2",
+        "--run-dir",
+        run,
+        "--quiet",
+    ];
     for setting in &settings {
         args.extend(["--set", setting]);
     }
@@ -137,19 +274,53 @@ fn ddf_run_on_fetch_reach_writes_diagnostics_and_goal_snapshots() {
     assert!(output.status.success(), "{}", stderr(&output));
     let metrics = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
     let header: Vec<&str> = metrics.lines().next().unwrap().split(',').collect();
-    for column in ["ddf_val_accuracy", "ddf_retrains", "ddf_proposed_fraction", "ddf_proposed_success", "ddf_goal_distance", "ddf_bin_0", "ddf_bin_4"] {
+    for column in [
+        "ddf_val_accuracy",
+        "ddf_retrains",
+        "ddf_proposed_fraction",
+        "ddf_proposed_success",
+        "ddf_goal_distance",
+        "ddf_bin_0",
+        "ddf_bin_4",
+    ] {
         assert!(header.contains(&column), "missing {column}");
     }
     let last: Vec<&str> = metrics.lines().last().unwrap().split(',').collect();
-    let value = |name: &str| last[header.iter().position(|c| *c == name).unwrap()].parse::<f64>().unwrap();
+    let value = |name: &str| {
+        last[header.iter().position(|c| *c == name).unwrap()]
+            .parse::<f64>()
+            .unwrap()
+    };
     assert!(value("ddf_retrains") >= 3.0, "{metrics}");
-    assert_eq!(value("ddf_proposed_fraction"), 1.0, "after the first retrain every training goal is proposed");
+    assert_eq!(
+        value("ddf_proposed_fraction"),
+        1.0,
+        "after the first retrain every training goal is proposed"
+    );
     let goals = std::fs::read_to_string(run_dir.join("goals.csv")).unwrap();
     assert!(goals.starts_with("epoch,env_steps,kind,x,y,z\n"));
-    assert_eq!(goals.lines().filter(|line| line.contains("proposed_goal")).count(), 20, "{goals}");
-    assert_eq!(goals.lines().filter(|line| line.contains("initial_gripper")).count(), 2);
+    assert_eq!(
+        goals
+            .lines()
+            .filter(|line| line.contains("proposed_goal"))
+            .count(),
+        20,
+        "{goals}"
+    );
+    assert_eq!(
+        goals
+            .lines()
+            .filter(|line| line.contains("initial_gripper"))
+            .count(),
+        2
+    );
     let confusions = std::fs::read_dir(&run_dir).unwrap().filter(|entry| {
-        entry.as_ref().unwrap().file_name().to_string_lossy().starts_with("ddf_confusion_")
+        entry
+            .as_ref()
+            .unwrap()
+            .file_name()
+            .to_string_lossy()
+            .starts_with("ddf_confusion_")
     });
     assert!(confusions.count() >= 3);
     std::fs::remove_dir_all(&run_dir).unwrap();
@@ -159,15 +330,38 @@ fn ddf_run_on_fetch_reach_writes_diagnostics_and_goal_snapshots() {
 fn sweep_runs_every_cell_once_and_restarts_unfinished_ones() {
     let out = temp_dir("sweep");
     let out_text = out.to_str().unwrap();
-    let args = ["sweep", "--envs", "PointReach-v0", "--goals", "env,ddf", "--seeds", "0-1", "--epochs", "1", "--out", out_text, "--jobs", "2"];
+    let args = [
+        "sweep",
+        "--envs",
+        "PointReach-v0",
+        "--goals",
+        "env,ddf",
+        "--seeds",
+        "0-1",
+        "--epochs",
+        "1",
+        "--out",
+        out_text,
+        "--jobs",
+        "2",
+    ];
     let first = dynagoal(&args, None);
     assert!(first.status.success(), "{}", stderr(&first));
     let stdout = String::from_utf8_lossy(&first.stdout).into_owned();
     assert_eq!(stdout.matches("done ").count(), 4, "{stdout}");
-    for cell in ["PointReach-v0__env__seed0", "PointReach-v0__env__seed1", "PointReach-v0__ddf__seed0", "PointReach-v0__ddf__seed1"] {
-        assert!(out.join(cell).join("summary.json").is_file(), "{cell} did not finish");
+    for cell in [
+        "PointReach-v0__env__seed0",
+        "PointReach-v0__env__seed1",
+        "PointReach-v0__ddf__seed0",
+        "PointReach-v0__ddf__seed1",
+    ] {
+        assert!(
+            out.join(cell).join("summary.json").is_file(),
+            "{cell} did not finish"
+        );
     }
-    let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(manifest["cells"].as_array().unwrap().len(), 4);
 
     // Make one cell look interrupted: it must be restarted, the others skipped.
@@ -176,8 +370,15 @@ fn sweep_runs_every_cell_once_and_restarts_unfinished_ones() {
     assert!(second.status.success(), "{}", stderr(&second));
     let stdout = String::from_utf8_lossy(&second.stdout).into_owned();
     assert_eq!(stdout.matches("skip ").count(), 3, "{stdout}");
-    assert!(stdout.contains("restart  PointReach-v0__ddf__seed1"), "{stdout}");
-    assert!(out.join("PointReach-v0__ddf__seed1").join("summary.json").is_file());
+    assert!(
+        stdout.contains("restart  PointReach-v0__ddf__seed1"),
+        "{stdout}"
+    );
+    assert!(
+        out.join("PointReach-v0__ddf__seed1")
+            .join("summary.json")
+            .is_file()
+    );
     std::fs::remove_dir_all(&out).unwrap();
 }
 
@@ -186,16 +387,32 @@ fn metrics_without_wall_clock(run_dir: &std::path::Path) -> Vec<String> {
     let text = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let wall_clock = |name: &str| name == "wall_time_s" || name == "env_steps_per_s" || name.ends_with("_time_s");
+    let wall_clock = |name: &str| {
+        name == "wall_time_s" || name == "env_steps_per_s" || name.ends_with("_time_s")
+    };
     lines
         .map(|line| {
-            line.split(',').zip(&header).filter(|(_, name)| !wall_clock(name)).map(|(value, _)| value).collect::<Vec<_>>().join(",")
+            line.split(',')
+                .zip(&header)
+                .filter(|(_, name)| !wall_clock(name))
+                .map(|(value, _)| value)
+                .collect::<Vec<_>>()
+                .join(",")
         })
         .collect()
 }
 
 const RESUME_ARGS: [&str; 10] = [
-    "train", "--env", "FetchReach-v4", "--goals", "ddf", "--seed", "4", "--epochs", "6", "--quiet",
+    "train",
+    "--env",
+    "FetchReach-v4",
+    "--goals",
+    "ddf",
+    "--seed",
+    "4",
+    "--epochs",
+    "6",
+    "--quiet",
 ];
 const RESUME_SETTINGS: [&str; 6] = [
     "schedule.cycles_per_epoch=3",
@@ -212,7 +429,9 @@ fn resume_test_run(run_dir: &std::path::Path) -> std::process::Command {
     for setting in RESUME_SETTINGS {
         command.args(["--set", setting]);
     }
-    command.stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped());
+    command
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped());
     command
 }
 
@@ -225,14 +444,20 @@ fn same_seed_gives_the_same_metrics_and_a_killed_run_resumes_exactly() {
     assert!(resume_test_run(&again).status().unwrap().success());
     let expected = metrics_without_wall_clock(&reference);
     assert_eq!(expected.len(), 6);
-    assert_eq!(expected, metrics_without_wall_clock(&again), "same seed and config must give the same metrics.csv");
+    assert_eq!(
+        expected,
+        metrics_without_wall_clock(&again),
+        "same seed and config must give the same metrics.csv"
+    );
 
     // SIGKILL once the checkpoint after epoch 2 exists, before the run finishes.
     let mut child = resume_test_run(&killed).spawn().unwrap();
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
     loop {
-        let rows = std::fs::read_to_string(killed.join("metrics.csv")).map_or(0, |text| text.lines().count());
-        if rows >= 1 + 3 && killed.join("checkpoint.safetensors").exists() {
+        let rows = std::fs::read_to_string(killed.join("metrics.csv"))
+            .map_or(0, |text| text.lines().count());
+        // The header plus three epochs.
+        if rows > 3 && killed.join("checkpoint.safetensors").exists() {
             break;
         }
         assert!(std::time::Instant::now() < deadline, "run made no progress");
@@ -240,13 +465,27 @@ fn same_seed_gives_the_same_metrics_and_a_killed_run_resumes_exactly() {
     }
     child.kill().unwrap();
     child.wait().unwrap();
-    assert!(!killed.join("summary.json").exists(), "the run finished before it was killed; the test proves nothing");
+    assert!(
+        !killed.join("summary.json").exists(),
+        "the run finished before it was killed; the test proves nothing"
+    );
 
-    let output = dynagoal(&["train", "--resume", killed.to_str().unwrap(), "--quiet"], None);
+    let output = dynagoal(
+        &["train", "--resume", killed.to_str().unwrap(), "--quiet"],
+        None,
+    );
     assert!(output.status.success(), "{}", stderr(&output));
-    assert_eq!(metrics_without_wall_clock(&killed), expected, "resumed run differs from the uninterrupted one");
+    assert_eq!(
+        metrics_without_wall_clock(&killed),
+        expected,
+        "resumed run differs from the uninterrupted one"
+    );
     let goals = |dir: &std::path::Path| std::fs::read_to_string(dir.join("goals.csv")).unwrap();
-    assert_eq!(goals(&killed), goals(&reference), "goal snapshots differ after resume");
+    assert_eq!(
+        goals(&killed),
+        goals(&reference),
+        "goal snapshots differ after resume"
+    );
     for dir in [reference, again, killed] {
         std::fs::remove_dir_all(dir).unwrap();
     }
@@ -256,24 +495,52 @@ fn same_seed_gives_the_same_metrics_and_a_killed_run_resumes_exactly() {
 fn corrupt_or_mismatched_checkpoints_are_refused_with_a_clear_error() {
     let run_dir = temp_dir("corrupt");
     let run = run_dir.to_str().unwrap();
-    let output = dynagoal(&["train", "--env", "PointReach-v0", "--epochs", "2", "--run-dir", run, "--quiet"], None);
+    let output = dynagoal(
+        &[
+            "train",
+            "--env",
+            "PointReach-v0",
+            "--epochs",
+            "2",
+            "--run-dir",
+            run,
+            "--quiet",
+        ],
+        None,
+    );
     assert!(output.status.success(), "{}", stderr(&output));
     let checkpoint = run_dir.join("checkpoint.safetensors");
     let bytes = std::fs::read(&checkpoint).unwrap();
 
     std::fs::write(&checkpoint, &bytes[..bytes.len() / 2]).unwrap();
     let output = dynagoal(&["train", "--resume", run, "--quiet"], None);
-    assert!(!output.status.success() && stderr(&output).contains("corrupt or truncated"), "{}", stderr(&output));
+    assert!(
+        !output.status.success() && stderr(&output).contains("corrupt or truncated"),
+        "{}",
+        stderr(&output)
+    );
 
     std::fs::write(&checkpoint, &bytes).unwrap();
     let config = std::fs::read_to_string(run_dir.join("config.toml")).unwrap();
-    std::fs::write(run_dir.join("config.toml"), config.replace("seed = 0", "seed = 1")).unwrap();
+    std::fs::write(
+        run_dir.join("config.toml"),
+        config.replace("seed = 0", "seed = 1"),
+    )
+    .unwrap();
     let output = dynagoal(&["train", "--resume", run, "--quiet"], None);
-    assert!(!output.status.success() && stderr(&output).contains("another config"), "{}", stderr(&output));
+    assert!(
+        !output.status.success() && stderr(&output).contains("another config"),
+        "{}",
+        stderr(&output)
+    );
 
     std::fs::remove_file(&checkpoint).unwrap();
     let output = dynagoal(&["train", "--resume", run, "--quiet"], None);
-    assert!(!output.status.success() && stderr(&output).contains("has no checkpoint"), "{}", stderr(&output));
+    assert!(
+        !output.status.success() && stderr(&output).contains("has no checkpoint"),
+        "{}",
+        stderr(&output)
+    );
     std::fs::remove_dir_all(&run_dir).unwrap();
 }
 
@@ -282,21 +549,37 @@ fn sigterm_checkpoints_mid_epoch_and_says_how_to_resume() {
     let reference = temp_dir("sigterm-reference");
     let stopped = temp_dir("sigterm-stopped");
     assert!(resume_test_run(&reference).status().unwrap().success());
-    let mut child = resume_test_run(&stopped).spawn().unwrap();
+    let child = resume_test_run(&stopped).spawn().unwrap();
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
-    while std::fs::read_to_string(stopped.join("metrics.csv")).map_or(0, |text| text.lines().count()) < 1 + 2 {
+    while std::fs::read_to_string(stopped.join("metrics.csv"))
+        .map_or(0, |text| text.lines().count())
+        < 1 + 2
+    {
         assert!(std::time::Instant::now() < deadline, "run made no progress");
         std::thread::sleep(std::time::Duration::from_millis(2));
     }
-    let status = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
+    let status = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
     assert!(status.success());
     let output = child.wait_with_output().unwrap();
     assert_eq!(output.status.code(), Some(130), "{}", stderr(&output));
-    assert!(stderr(&output).contains("dynagoal train --resume"), "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains("dynagoal train --resume"),
+        "{}",
+        stderr(&output)
+    );
     assert!(!stopped.join("summary.json").exists());
-    let output = dynagoal(&["train", "--resume", stopped.to_str().unwrap(), "--quiet"], None);
+    let output = dynagoal(
+        &["train", "--resume", stopped.to_str().unwrap(), "--quiet"],
+        None,
+    );
     assert!(output.status.success(), "{}", stderr(&output));
-    assert_eq!(metrics_without_wall_clock(&stopped), metrics_without_wall_clock(&reference));
+    assert_eq!(
+        metrics_without_wall_clock(&stopped),
+        metrics_without_wall_clock(&reference)
+    );
     for dir in [reference, stopped] {
         std::fs::remove_dir_all(dir).unwrap();
     }
@@ -307,15 +590,48 @@ fn divergence_and_unwritable_run_dirs_stop_with_a_clear_message() {
     let run_dir = temp_dir("diverge");
     let run = run_dir.to_str().unwrap();
     let output = dynagoal(
-        &["train", "--env", "PointReach-v0", "--epochs", "3", "--run-dir", run, "--quiet", "--set", "ddpg.critic_lr=1e30"],
+        &[
+            "train",
+            "--env",
+            "PointReach-v0",
+            "--epochs",
+            "3",
+            "--run-dir",
+            run,
+            "--quiet",
+            "--set",
+            "ddpg.critic_lr=1e30",
+        ],
         None,
     );
-    assert!(!output.status.success(), "a 1e30 learning rate should diverge");
+    assert!(
+        !output.status.success(),
+        "a 1e30 learning rate should diverge"
+    );
     let message = stderr(&output);
-    assert!(message.contains("epoch") && message.contains("NaN or infinite") && message.contains("is intact"), "{message}");
+    assert!(
+        message.contains("epoch")
+            && message.contains("NaN or infinite")
+            && message.contains("is intact"),
+        "{message}"
+    );
     std::fs::remove_dir_all(&run_dir).unwrap();
 
-    let output = dynagoal(&["train", "--env", "PointReach-v0", "--run-dir", "/dev/null/run", "--quiet"], None);
+    let output = dynagoal(
+        &[
+            "train",
+            "--env",
+            "PointReach-v0",
+            "--run-dir",
+            "/dev/null/run",
+            "--quiet",
+        ],
+        None,
+    );
     assert!(!output.status.success());
-    assert!(stderr(&output).contains("cannot create run directory /dev/null/run"), "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains("cannot create run directory /dev/null/run"),
+        "{}",
+        stderr(&output)
+    );
 }

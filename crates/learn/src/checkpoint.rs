@@ -8,8 +8,8 @@
 //! another version, another env or another config is refused with a message saying so.
 
 use crate::ddpg::DdpgSnapshot;
-use crate::normalizer::NormalizerState;
 use crate::nn::AdamState;
+use crate::normalizer::NormalizerState;
 use crate::policy::write_atomically;
 use crate::replay::{EpisodeDims, ReplayBufferState};
 use rand_chacha::ChaCha8Rng;
@@ -25,10 +25,18 @@ pub const CHECKPOINT_FORMAT_VERSION: u32 = 1;
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
     #[error("cannot write checkpoint {path}: {source}; the previous checkpoint is intact")]
-    Write { path: String, source: std::io::Error },
+    Write {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("cannot read checkpoint {path}: {source}")]
-    Read { path: String, source: std::io::Error },
-    #[error("checkpoint {path} is corrupt or truncated ({reason}); start a new run or restore a backup")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error(
+        "checkpoint {path} is corrupt or truncated ({reason}); start a new run or restore a backup"
+    )]
     Corrupt { path: String, reason: String },
     #[error(
         "checkpoint {path} was written for another {what}; resume only with the config.toml of the run that wrote it"
@@ -49,7 +57,11 @@ impl Mean {
         self.count += 1;
     }
     pub fn get(&self) -> f64 {
-        if self.count == 0 { f64::NAN } else { self.sum / self.count as f64 }
+        if self.count == 0 {
+            f64::NAN
+        } else {
+            self.sum / self.count as f64
+        }
     }
 }
 
@@ -145,27 +157,72 @@ fn f64_bytes(values: &[f64]) -> Bytes {
 
 impl TrainState {
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
-        let write_error = |source| CheckpointError::Write { path: path.display().to_string(), source };
+        let write_error = |source| CheckpointError::Write {
+            path: path.display().to_string(),
+            source,
+        };
         let replay = &self.replay;
         let used_slots = replay.episodes_stored_total.min(replay.slot_count as u64) as usize;
         let (dims, steps) = (replay.dims, replay.max_episode_steps);
         let mut tensors: Vec<(String, Bytes)> = vec![
             ("ddpg.actor".into(), f32_bytes(&self.ddpg.actor)),
             ("ddpg.critic".into(), f32_bytes(&self.ddpg.critic)),
-            ("ddpg.target_actor".into(), f32_bytes(&self.ddpg.target_actor)),
-            ("ddpg.target_critic".into(), f32_bytes(&self.ddpg.target_critic)),
-            ("ddpg.actor_adam.first_moment".into(), f32_bytes(&self.ddpg.actor_optimizer.first_moment)),
-            ("ddpg.actor_adam.second_moment".into(), f32_bytes(&self.ddpg.actor_optimizer.second_moment)),
-            ("ddpg.critic_adam.first_moment".into(), f32_bytes(&self.ddpg.critic_optimizer.first_moment)),
-            ("ddpg.critic_adam.second_moment".into(), f32_bytes(&self.ddpg.critic_optimizer.second_moment)),
-            ("normalizer.observation.sum".into(), f64_bytes(&self.observation_normalizer.sum)),
-            ("normalizer.observation.sum_squares".into(), f64_bytes(&self.observation_normalizer.sum_squares)),
-            ("normalizer.goal.sum".into(), f64_bytes(&self.goal_normalizer.sum)),
-            ("normalizer.goal.sum_squares".into(), f64_bytes(&self.goal_normalizer.sum_squares)),
-            ("replay.observations".into(), f32_bytes(&replay.observations[..used_slots * (steps + 1) * dims.observation_dim])),
-            ("replay.achieved_goals".into(), f32_bytes(&replay.achieved_goals[..used_slots * (steps + 1) * dims.goal_dim])),
-            ("replay.desired_goals".into(), f32_bytes(&replay.desired_goals[..used_slots * steps * dims.goal_dim])),
-            ("replay.actions".into(), f32_bytes(&replay.actions[..used_slots * steps * dims.action_dim])),
+            (
+                "ddpg.target_actor".into(),
+                f32_bytes(&self.ddpg.target_actor),
+            ),
+            (
+                "ddpg.target_critic".into(),
+                f32_bytes(&self.ddpg.target_critic),
+            ),
+            (
+                "ddpg.actor_adam.first_moment".into(),
+                f32_bytes(&self.ddpg.actor_optimizer.first_moment),
+            ),
+            (
+                "ddpg.actor_adam.second_moment".into(),
+                f32_bytes(&self.ddpg.actor_optimizer.second_moment),
+            ),
+            (
+                "ddpg.critic_adam.first_moment".into(),
+                f32_bytes(&self.ddpg.critic_optimizer.first_moment),
+            ),
+            (
+                "ddpg.critic_adam.second_moment".into(),
+                f32_bytes(&self.ddpg.critic_optimizer.second_moment),
+            ),
+            (
+                "normalizer.observation.sum".into(),
+                f64_bytes(&self.observation_normalizer.sum),
+            ),
+            (
+                "normalizer.observation.sum_squares".into(),
+                f64_bytes(&self.observation_normalizer.sum_squares),
+            ),
+            (
+                "normalizer.goal.sum".into(),
+                f64_bytes(&self.goal_normalizer.sum),
+            ),
+            (
+                "normalizer.goal.sum_squares".into(),
+                f64_bytes(&self.goal_normalizer.sum_squares),
+            ),
+            (
+                "replay.observations".into(),
+                f32_bytes(&replay.observations[..used_slots * (steps + 1) * dims.observation_dim]),
+            ),
+            (
+                "replay.achieved_goals".into(),
+                f32_bytes(&replay.achieved_goals[..used_slots * (steps + 1) * dims.goal_dim]),
+            ),
+            (
+                "replay.desired_goals".into(),
+                f32_bytes(&replay.desired_goals[..used_slots * steps * dims.goal_dim]),
+            ),
+            (
+                "replay.actions".into(),
+                f32_bytes(&replay.actions[..used_slots * steps * dims.action_dim]),
+            ),
         ];
         for (name, values) in &self.proposer.tensors {
             tensors.push((format!("proposer.{name}"), f32_bytes(values)));
@@ -191,7 +248,12 @@ impl TrainState {
             observation_count: self.observation_normalizer.count,
             goal_count: self.goal_normalizer.count,
             proposer: self.proposer.meta.clone(),
-            proposer_tensors: self.proposer.tensors.iter().map(|(name, _)| name.clone()).collect(),
+            proposer_tensors: self
+                .proposer
+                .tensors
+                .iter()
+                .map(|(name, _)| name.clone())
+                .collect(),
         };
         let views: Vec<(String, TensorView<'_>)> = tensors
             .iter()
@@ -200,66 +262,129 @@ impl TrainState {
                     Bytes::F32(data) => (Dtype::F32, data, 4),
                     Bytes::F64(data) => (Dtype::F64, data, 8),
                 };
-                (name.clone(), TensorView::new(dtype, vec![data.len() / width], data).expect("shape matches bytes"))
+                (
+                    name.clone(),
+                    TensorView::new(dtype, vec![data.len() / width], data)
+                        .expect("shape matches bytes"),
+                )
             })
             .collect();
         let metadata = HashMap::from([
             ("format".to_string(), CHECKPOINT_FORMAT.to_string()),
-            ("format_version".to_string(), CHECKPOINT_FORMAT_VERSION.to_string()),
-            ("state".to_string(), serde_json::to_string(&meta).map_err(|e| write_error(std::io::Error::other(e)))?),
+            (
+                "format_version".to_string(),
+                CHECKPOINT_FORMAT_VERSION.to_string(),
+            ),
+            (
+                "state".to_string(),
+                serde_json::to_string(&meta).map_err(|e| write_error(std::io::Error::other(e)))?,
+            ),
         ]);
-        let bytes = safetensors::serialize(views, Some(metadata)).map_err(|e| write_error(std::io::Error::other(e.to_string())))?;
+        let bytes = safetensors::serialize(views, Some(metadata))
+            .map_err(|e| write_error(std::io::Error::other(e.to_string())))?;
         write_atomically(path, &bytes).map_err(write_error)
     }
 
     /// Loads a checkpoint and checks it belongs to `env_id` and `config_toml`.
     pub fn load(path: &Path, env_id: &str, config_toml: &str) -> Result<Self, CheckpointError> {
         let display = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read { path: display.clone(), source })?;
-        Self::from_bytes(&bytes, &display, env_id, config_toml)
+        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read {
+            path: display.clone(),
+            source,
+        })?;
+        Self::from_bytes(&bytes, &display, Some((env_id, config_toml)))
     }
 
-    /// Parses checkpoint bytes; `display` names the source in errors. Never panics on bad input.
-    pub fn from_bytes(bytes: &[u8], display: &str, env_id: &str, config_toml: &str) -> Result<Self, CheckpointError> {
+    /// Parses checkpoint bytes; `display` names the source in errors; `expected` is the
+    /// `(env_id, resolved config)` it must belong to (`None` accepts any, for inspection and
+    /// fuzzing). Never panics on bad input.
+    pub fn from_bytes(
+        bytes: &[u8],
+        display: &str,
+        expected: Option<(&str, &str)>,
+    ) -> Result<Self, CheckpointError> {
         let display = display.to_string();
-        let corrupt = |reason: String| CheckpointError::Corrupt { path: display.clone(), reason };
-        let (_, header) = safetensors::SafeTensors::read_metadata(bytes).map_err(|e| corrupt(e.to_string()))?;
-        let tensors = safetensors::SafeTensors::deserialize(bytes).map_err(|e| corrupt(e.to_string()))?;
-        let metadata = header.metadata().clone().ok_or_else(|| corrupt("no metadata".into()))?;
-        let field = |key: &str| metadata.get(key).cloned().ok_or_else(|| corrupt(format!("metadata has no {key}")));
+        let corrupt = |reason: String| CheckpointError::Corrupt {
+            path: display.clone(),
+            reason,
+        };
+        let (_, header) =
+            safetensors::SafeTensors::read_metadata(bytes).map_err(|e| corrupt(e.to_string()))?;
+        let tensors =
+            safetensors::SafeTensors::deserialize(bytes).map_err(|e| corrupt(e.to_string()))?;
+        let metadata = header
+            .metadata()
+            .clone()
+            .ok_or_else(|| corrupt("no metadata".into()))?;
+        let field = |key: &str| {
+            metadata
+                .get(key)
+                .cloned()
+                .ok_or_else(|| corrupt(format!("metadata has no {key}")))
+        };
         if field("format")? != CHECKPOINT_FORMAT {
             return Err(corrupt("not a dynagoal checkpoint".into()));
         }
         let version = field("format_version")?;
         if version != CHECKPOINT_FORMAT_VERSION.to_string() {
-            return Err(corrupt(format!("format version {version}, this build reads {CHECKPOINT_FORMAT_VERSION}")));
+            return Err(corrupt(format!(
+                "format version {version}, this build reads {CHECKPOINT_FORMAT_VERSION}"
+            )));
         }
-        let meta: Meta = serde_json::from_str(&field("state")?).map_err(|e| corrupt(e.to_string()))?;
-        if meta.env_id != env_id {
-            return Err(CheckpointError::Mismatch { path: display, what: "env" });
-        }
-        if meta.config_toml != config_toml {
-            return Err(CheckpointError::Mismatch { path: display, what: "config" });
+        let meta: Meta =
+            serde_json::from_str(&field("state")?).map_err(|e| corrupt(e.to_string()))?;
+        if let Some((env_id, config_toml)) = expected {
+            if meta.env_id != env_id {
+                return Err(CheckpointError::Mismatch {
+                    path: display,
+                    what: "env",
+                });
+            }
+            if meta.config_toml != config_toml {
+                return Err(CheckpointError::Mismatch {
+                    path: display,
+                    what: "config",
+                });
+            }
         }
         let read = |name: &str, dtype: Dtype| -> Result<Vec<u8>, CheckpointError> {
-            let view = tensors.tensor(name).map_err(|_| corrupt(format!("no tensor {name}")))?;
+            let view = tensors
+                .tensor(name)
+                .map_err(|_| corrupt(format!("no tensor {name}")))?;
             if view.dtype() != dtype {
-                return Err(corrupt(format!("tensor {name} has dtype {:?}", view.dtype())));
+                return Err(corrupt(format!(
+                    "tensor {name} has dtype {:?}",
+                    view.dtype()
+                )));
             }
             Ok(view.data().to_vec())
         };
         let f32s = |name: &str| -> Result<Vec<f32>, CheckpointError> {
-            Ok(read(name, Dtype::F32)?.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes"))).collect())
+            Ok(read(name, Dtype::F32)?
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+                .collect())
         };
         let f64s = |name: &str| -> Result<Vec<f64>, CheckpointError> {
-            Ok(read(name, Dtype::F64)?.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes"))).collect())
+            Ok(read(name, Dtype::F64)?
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+                .collect())
         };
         let replay_meta = &meta.replay;
-        let (dims, steps, slots) = (replay_meta.dims, replay_meta.max_episode_steps, replay_meta.slot_count);
+        let (dims, steps, slots) = (
+            replay_meta.dims,
+            replay_meta.max_episode_steps,
+            replay_meta.slot_count,
+        );
         let padded = |name: &str, row: usize| -> Result<Vec<f32>, CheckpointError> {
             let mut values = f32s(name)?;
             if values.len() != replay_meta.used_slots * row || replay_meta.used_slots > slots {
-                return Err(corrupt(format!("{name} has {} values for {} used slots", values.len(), replay_meta.used_slots)));
+                return Err(corrupt(format!(
+                    "{name} has {} values for {} used slots",
+                    values.len(),
+                    replay_meta.used_slots
+                )));
             }
             values.resize(slots * row, 0.0);
             Ok(values)
@@ -316,7 +441,10 @@ impl TrainState {
             replay,
             replay_rng: meta.replay_rng,
             curriculum_rng: meta.curriculum_rng,
-            proposer: ProposerState { meta: meta.proposer, tensors: proposer_tensors },
+            proposer: ProposerState {
+                meta: meta.proposer,
+                tensors: proposer_tensors,
+            },
         })
     }
 }

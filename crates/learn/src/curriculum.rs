@@ -103,7 +103,10 @@ impl GoalSnapshots {
         let kept = crate::metrics::keep_rows_before_epoch(&text, next_epoch);
         crate::policy::write_atomically(&path, kept.as_bytes())?;
         let file = std::fs::OpenOptions::new().append(true).open(&path)?;
-        Ok(Self { path, file: Some(file) })
+        Ok(Self {
+            path,
+            file: Some(file),
+        })
     }
 
     pub fn append(

@@ -84,7 +84,10 @@ impl CsvSink {
         let kept = keep_rows_before_epoch(&text, next_epoch);
         crate::policy::write_atomically(path, kept.as_bytes())?;
         let file = std::fs::OpenOptions::new().append(true).open(path)?;
-        Ok(Self { file, header_written: !kept.is_empty() })
+        Ok(Self {
+            file,
+            header_written: !kept.is_empty(),
+        })
     }
 }
 
@@ -92,7 +95,10 @@ impl CsvSink {
 pub fn keep_rows_before_epoch(text: &str, next_epoch: usize) -> String {
     let mut kept = String::new();
     for (index, line) in text.lines().enumerate() {
-        let epoch = line.split(',').next().and_then(|field| field.parse::<usize>().ok());
+        let epoch = line
+            .split(',')
+            .next()
+            .and_then(|field| field.parse::<usize>().ok());
         if index == 0 || epoch.is_some_and(|epoch| epoch < next_epoch) {
             kept.push_str(line);
             kept.push('\n');

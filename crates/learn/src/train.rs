@@ -11,14 +11,16 @@
 //! and the episode's index, and workers' results are gathered in episode order, so the metrics
 //! do not depend on `rollout_threads` or on thread timing.
 
-use crate::config::ResolvedConfig;
 use crate::checkpoint::{CHECKPOINT_FILE, CheckpointError, Mean, Progress, TrainState};
+use crate::config::ResolvedConfig;
 use crate::curriculum::{CurriculumContext, GOALS_FILE, GoalProposer, GoalSnapshots};
 use crate::ddpg::{Ddpg, DdpgError, TransitionBatch, UpdateStats};
 use crate::metrics::{EpochMetrics, MetricSink};
 use crate::policy::{Policy, PolicyError, PolicyScratch};
 use crate::replay::{Episode, EpisodeSource, ReplayBuffer, ReplayError, TransitionSample};
-use dynagoal_core::{EnvError, EnvSpec, GoalEnv, GoalObservation, ResetOptions, SeedTree, SimWarning};
+use dynagoal_core::{
+    EnvError, EnvSpec, GoalEnv, GoalObservation, ResetOptions, SeedTree, SimWarning,
+};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -301,7 +303,11 @@ pub fn train(
     run_dir: &Path,
     control: RunControl<'_>,
 ) -> Result<TrainSummary, TrainError> {
-    let spec = envs.first().ok_or_else(|| TrainError::Envs("no environments".into()))?.spec().clone();
+    let spec = envs
+        .first()
+        .ok_or_else(|| TrainError::Envs("no environments".into()))?
+        .spec()
+        .clone();
     if envs.iter().any(|env| env.spec() != &spec) {
         return Err(TrainError::Envs("rollout envs have different specs".into()));
     }
@@ -310,8 +316,13 @@ pub fn train(
     let seeds = SeedTree::new(config.seed);
     let input_dim = spec.observation_dim + spec.goal_dim;
 
-    let mut ddpg = Ddpg::new(&config.config.ddpg, input_dim, spec.action_dim, &mut seeds.rng("init"))
-        .map_err(TrainError::Setup)?;
+    let mut ddpg = Ddpg::new(
+        &config.config.ddpg,
+        input_dim,
+        spec.action_dim,
+        &mut seeds.rng("init"),
+    )
+    .map_err(TrainError::Setup)?;
     let mut actor_layers = vec![input_dim];
     actor_layers.extend(&config.config.ddpg.hidden);
     actor_layers.push(spec.action_dim);
@@ -338,11 +349,21 @@ pub fn train(
     if let Some(state) = control.resume {
         ddpg.restore(&state.ddpg).map_err(TrainError::Setup)?;
         policy.sync_actor(&ddpg);
-        let invalid = |what: &str, message: String| TrainError::Resume(format!("{what}: {message}"));
-        policy.observation_normalizer.restore(state.observation_normalizer).map_err(|e| invalid("observation normaliser", e.to_string()))?;
-        policy.goal_normalizer.restore(state.goal_normalizer).map_err(|e| invalid("goal normaliser", e.to_string()))?;
-        buffer = ReplayBuffer::from_state(state.replay).map_err(|e| invalid("replay buffer", e.to_string()))?;
-        proposer.load_state(state.proposer).map_err(|e| invalid("goal proposer", e))?;
+        let invalid =
+            |what: &str, message: String| TrainError::Resume(format!("{what}: {message}"));
+        policy
+            .observation_normalizer
+            .restore(state.observation_normalizer)
+            .map_err(|e| invalid("observation normaliser", e.to_string()))?;
+        policy
+            .goal_normalizer
+            .restore(state.goal_normalizer)
+            .map_err(|e| invalid("goal normaliser", e.to_string()))?;
+        buffer = ReplayBuffer::from_state(state.replay)
+            .map_err(|e| invalid("replay buffer", e.to_string()))?;
+        proposer
+            .load_state(state.proposer)
+            .map_err(|e| invalid("goal proposer", e))?;
         replay_rng = state.replay_rng;
         curriculum_rng = state.curriculum_rng;
         progress = state.progress;
@@ -363,34 +384,44 @@ pub fn train(
     };
     let discount = derived.discount as f32;
     let target_clip = (
-        derived.target_clip_low.map_or(f32::NEG_INFINITY, |v| v as f32),
+        derived
+            .target_clip_low
+            .map_or(f32::NEG_INFINITY, |v| v as f32),
         derived.target_clip_high.map_or(f32::INFINITY, |v| v as f32),
     );
-    let mut episodes: Vec<Episode> = (0..schedule.episodes_per_cycle).map(|_| Episode::for_spec(&spec)).collect();
+    let mut episodes: Vec<Episode> = (0..schedule.episodes_per_cycle)
+        .map(|_| Episode::for_spec(&spec))
+        .collect();
     let mut batch = TrainingBatch::new();
     let mut normalizer_sample = TransitionSample::default();
     let policy_path: PathBuf = run_dir.join(POLICY_FILE);
     let checkpoint_path: PathBuf = run_dir.join(CHECKPOINT_FILE);
     let mut snapshots = if progress.epoch > 0 || progress.cycle > 0 {
-        GoalSnapshots::resume(run_dir.join(GOALS_FILE), progress.epoch).map_err(TrainError::Snapshots)?
+        GoalSnapshots::resume(run_dir.join(GOALS_FILE), progress.epoch)
+            .map_err(TrainError::Snapshots)?
     } else {
         GoalSnapshots::new(run_dir.join(GOALS_FILE))
     };
     let snapshot_seed = seeds.derive_seed("snapshot/reset");
-    let last_saved = |progress: &Progress| progress.last_saved_epoch.map_or("none yet".to_string(), |e| e.to_string());
+    let last_saved = |progress: &Progress| {
+        progress
+            .last_saved_epoch
+            .map_or("none yet".to_string(), |e| e.to_string())
+    };
 
     // Wall time is the only state that is not restored exactly: it restarts from here.
     let session_start = Instant::now();
     let session_wall_offset = progress.wall_time_s;
-    let mut epoch_start = Instant::now() - std::time::Duration::from_secs_f64(progress.epoch_wall_time_s);
+    let mut epoch_start =
+        Instant::now() - std::time::Duration::from_secs_f64(progress.epoch_wall_time_s);
     let checkpoint = |progress: &mut Progress,
-                          epoch_start: &Instant,
-                          ddpg: &Ddpg,
-                          policy: &Policy,
-                          buffer: &ReplayBuffer,
-                          replay_rng: &ChaCha8Rng,
-                          curriculum_rng: &ChaCha8Rng,
-                          proposer: &dyn GoalProposer|
+                      epoch_start: &Instant,
+                      ddpg: &Ddpg,
+                      policy: &Policy,
+                      buffer: &ReplayBuffer,
+                      replay_rng: &ChaCha8Rng,
+                      curriculum_rng: &ChaCha8Rng,
+                      proposer: &dyn GoalProposer|
      -> Result<(), TrainError> {
         progress.wall_time_s = session_wall_offset + session_start.elapsed().as_secs_f64();
         progress.epoch_wall_time_s = epoch_start.elapsed().as_secs_f64();
@@ -413,8 +444,20 @@ pub fn train(
         let epoch = progress.epoch;
         while progress.cycle < schedule.cycles_per_epoch {
             if control.stop.load(Ordering::Relaxed) {
-                checkpoint(&mut progress, &epoch_start, &ddpg, &policy, &buffer, &replay_rng, &curriculum_rng, proposer)?;
-                return Err(TrainError::Interrupted { epoch, cycle: progress.cycle });
+                checkpoint(
+                    &mut progress,
+                    &epoch_start,
+                    &ddpg,
+                    &policy,
+                    &buffer,
+                    &replay_rng,
+                    &curriculum_rng,
+                    proposer,
+                )?;
+                return Err(TrainError::Interrupted {
+                    epoch,
+                    cycle: progress.cycle,
+                });
             }
             // 1. Collect: waves of one episode per worker. Resets and goal proposals happen here,
             // in episode order, so they are deterministic; the episodes then run in parallel.
@@ -424,21 +467,43 @@ pub fn train(
                 for (worker, episode) in workers.iter_mut().zip(wave.iter_mut()) {
                     let episode_index = progress.episode_index;
                     let reset_seed = seeds.derive_seed(&format!("train/reset/{episode_index}"));
-                    worker.env.reset(&ResetOptions { seed: Some(reset_seed), ..Default::default() }, &mut worker.observation)?;
-                    let context = CurriculumContext { buffer: &buffer, policy: &policy, env_steps: progress.env_steps, epoch };
-                    let proposal = proposer.propose(&worker.observation, &context, &mut curriculum_rng);
+                    worker.env.reset(
+                        &ResetOptions {
+                            seed: Some(reset_seed),
+                            ..Default::default()
+                        },
+                        &mut worker.observation,
+                    )?;
+                    let context = CurriculumContext {
+                        buffer: &buffer,
+                        policy: &policy,
+                        env_steps: progress.env_steps,
+                        epoch,
+                    };
+                    let proposal =
+                        proposer.propose(&worker.observation, &context, &mut curriculum_rng);
                     if let Some(goal) = &proposal {
                         worker.env.set_goal(goal, &mut worker.observation)?;
                     }
                     proposed.push(proposal.is_some());
-                    jobs.push((episode, seeds.rng(&format!("train/exploration/{episode_index}"))));
+                    jobs.push((
+                        episode,
+                        seeds.rng(&format!("train/exploration/{episode_index}")),
+                    ));
                     progress.episode_index += 1;
                 }
                 let outcomes = run_wave(&mut workers, jobs, |worker, (episode, mut rng)| {
-                    run_episode(worker, &policy, Some((exploration, &mut rng)), Some(episode))
+                    run_episode(
+                        worker,
+                        &policy,
+                        Some((exploration, &mut rng)),
+                        Some(episode),
+                    )
                 })?;
                 for (outcome, proposed) in outcomes.into_iter().zip(proposed) {
-                    progress.train_success.add(f64::from(u8::from(outcome.final_success)));
+                    progress
+                        .train_success
+                        .add(f64::from(u8::from(outcome.final_success)));
                     progress.sim_warnings += outcome.sim_warnings;
                     proposer.record_outcome(proposed, outcome.final_success);
                 }
@@ -451,22 +516,39 @@ pub fn train(
                 progress.env_steps += episode.len() as u64;
             }
             if !episodes.is_empty() {
-                update_normalizers(&mut policy, &episodes, config, &spec, &mut normalizer_sample, &mut replay_rng)?;
+                update_normalizers(
+                    &mut policy,
+                    &episodes,
+                    config,
+                    &spec,
+                    &mut normalizer_sample,
+                    &mut replay_rng,
+                )?;
             }
             episodes.resize_with(schedule.episodes_per_cycle, || Episode::for_spec(&spec));
             // 3. Update: DDPG on HER batches from the whole buffer, then the target networks.
             for _ in 0..agent.updates_per_cycle {
-                let training_batch = batch.sample(&buffer, config, &spec, &policy, &mut replay_rng)?;
+                let training_batch =
+                    batch.sample(&buffer, config, &spec, &policy, &mut replay_rng)?;
                 let stats: UpdateStats = ddpg
                     .update(&training_batch, discount, target_clip)
-                    .map_err(|source| TrainError::Diverged { epoch, last_saved: last_saved(&progress), source })?;
+                    .map_err(|source| TrainError::Diverged {
+                        epoch,
+                        last_saved: last_saved(&progress),
+                        source,
+                    })?;
                 progress.critic_loss.add(f64::from(stats.critic_loss));
                 progress.actor_loss.add(f64::from(stats.actor_loss));
                 progress.mean_q.add(f64::from(stats.mean_q));
             }
             ddpg.update_target();
             policy.sync_actor(&ddpg);
-            let context = CurriculumContext { buffer: &buffer, policy: &policy, env_steps: progress.env_steps, epoch };
+            let context = CurriculumContext {
+                buffer: &buffer,
+                policy: &policy,
+                env_steps: progress.env_steps,
+                epoch,
+            };
             proposer.after_cycle(&context, &mut curriculum_rng);
             progress.cycle += 1;
             sink.cycle(epoch, progress.cycle - 1);
@@ -479,10 +561,18 @@ pub fn train(
             let wave = workers.len().min(schedule.eval_episodes - eval_index);
             for worker in &mut workers[..wave] {
                 let reset_seed = seeds.derive_seed(&format!("eval/reset/{epoch}/{eval_index}"));
-                worker.env.reset(&ResetOptions { seed: Some(reset_seed), ..Default::default() }, &mut worker.observation)?;
+                worker.env.reset(
+                    &ResetOptions {
+                        seed: Some(reset_seed),
+                        ..Default::default()
+                    },
+                    &mut worker.observation,
+                )?;
                 eval_index += 1;
             }
-            let outcomes = run_wave(&mut workers[..wave], vec![(); wave], |worker, ()| run_episode(worker, &policy, None, None))?;
+            let outcomes = run_wave(&mut workers[..wave], vec![(); wave], |worker, ()| {
+                run_episode(worker, &policy, None, None)
+            })?;
             for outcome in outcomes {
                 test.add(f64::from(u8::from(outcome.final_success)));
                 progress.sim_warnings += outcome.sim_warnings;
@@ -493,11 +583,33 @@ pub fn train(
 
         // 5. Goal snapshot (the paper's Figures 4-5): goals proposed from one fixed initial state.
         let worker = &mut workers[0];
-        worker.env.reset(&ResetOptions { seed: Some(snapshot_seed), ..Default::default() }, &mut worker.observation)?;
-        let context = CurriculumContext { buffer: &buffer, policy: &policy, env_steps: progress.env_steps, epoch };
-        let goals = proposer.snapshot(epoch, &worker.observation, &context, &mut seeds.rng(&format!("snapshot/{epoch}")));
+        worker.env.reset(
+            &ResetOptions {
+                seed: Some(snapshot_seed),
+                ..Default::default()
+            },
+            &mut worker.observation,
+        )?;
+        let context = CurriculumContext {
+            buffer: &buffer,
+            policy: &policy,
+            env_steps: progress.env_steps,
+            epoch,
+        };
+        let goals = proposer.snapshot(
+            epoch,
+            &worker.observation,
+            &context,
+            &mut seeds.rng(&format!("snapshot/{epoch}")),
+        );
         if !goals.is_empty() {
-            snapshots.append(epoch, progress.env_steps, &worker.observation, spec.effector_position.clone(), &goals)?;
+            snapshots.append(
+                epoch,
+                progress.env_steps,
+                &worker.observation,
+                spec.effector_position.clone(),
+                &goals,
+            )?;
         }
 
         // 6. Save, log, and checkpoint.
@@ -512,7 +624,8 @@ pub fn train(
             critic_loss: progress.critic_loss.get(),
             actor_loss: progress.actor_loss.get(),
             mean_q: progress.mean_q.get(),
-            env_steps_per_s: (progress.env_steps - progress.epoch_start_steps) as f64 / epoch_start.elapsed().as_secs_f64(),
+            env_steps_per_s: (progress.env_steps - progress.epoch_start_steps) as f64
+                / epoch_start.elapsed().as_secs_f64(),
             sim_warnings: progress.sim_warnings,
             extra: proposer.take_epoch_metrics(),
         };
@@ -526,9 +639,20 @@ pub fn train(
         progress.mean_q = Mean::default();
         progress.sim_warnings = 0;
         epoch_start = Instant::now();
-        let due = schedule.checkpoint_every.is_some_and(|every| progress.epoch.is_multiple_of(every.get()));
+        let due = schedule
+            .checkpoint_every
+            .is_some_and(|every| progress.epoch.is_multiple_of(every.get()));
         if due || progress.epoch == schedule.epochs {
-            checkpoint(&mut progress, &epoch_start, &ddpg, &policy, &buffer, &replay_rng, &curriculum_rng, proposer)?;
+            checkpoint(
+                &mut progress,
+                &epoch_start,
+                &ddpg,
+                &policy,
+                &buffer,
+                &replay_rng,
+                &curriculum_rng,
+                proposer,
+            )?;
         }
     }
     Ok(TrainSummary {

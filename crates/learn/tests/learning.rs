@@ -39,7 +39,11 @@ fn run(config: TrainConfig, threads: usize, seed: u64, label: &str) -> Vec<Epoch
     std::fs::create_dir_all(&run_dir).unwrap();
     let mut rows = Rows::default();
     let stop = AtomicBool::new(false);
-    let control = RunControl { resume: None, config_toml: "", stop: &stop };
+    let control = RunControl {
+        resume: None,
+        config_toml: "",
+        stop: &stop,
+    };
     let summary = train(&resolved, envs, &mut EnvGoals, &mut rows, &run_dir, control).unwrap();
     assert!(run_dir.join("policy.safetensors").is_file());
     std::fs::remove_dir_all(&run_dir).unwrap();

@@ -56,7 +56,11 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
 pub fn median(values: &mut [f64]) -> f64 {
     values.sort_by(f64::total_cmp);
     let n = values.len();
-    if n % 2 == 1 { values[n / 2] } else { 0.5 * (values[n / 2 - 1] + values[n / 2]) }
+    if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        0.5 * (values[n / 2 - 1] + values[n / 2])
+    }
 }
 
 fn rust_steps_per_second(id: &str, steps: usize, repeats: usize) -> anyhow::Result<Vec<f64>> {
@@ -66,10 +70,18 @@ fn rust_steps_per_second(id: &str, steps: usize, repeats: usize) -> anyhow::Resu
     let mut observation = GoalObservation::for_spec(&spec);
     let mut action = vec![0.0f32; spec.action_dim];
     let mut run = |count: usize| -> anyhow::Result<f64> {
-        env.reset(&ResetOptions { seed: Some(0), ..Default::default() }, &mut observation)?;
+        env.reset(
+            &ResetOptions {
+                seed: Some(0),
+                ..Default::default()
+            },
+            &mut observation,
+        )?;
         let start = Instant::now();
         for _ in 0..count {
-            action.iter_mut().for_each(|a| *a = rng.random_range(-1.0..1.0));
+            action
+                .iter_mut()
+                .for_each(|a| *a = rng.random_range(-1.0..1.0));
             let outcome = env.step(&action, &mut observation)?;
             if outcome.truncated || outcome.terminated {
                 env.reset(&ResetOptions::default(), &mut observation)?;
@@ -82,42 +94,72 @@ fn rust_steps_per_second(id: &str, steps: usize, repeats: usize) -> anyhow::Resu
 }
 
 fn python_steps_per_second(python: &str, id: &str, steps: usize) -> anyhow::Result<f64> {
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scripts/bench_python_env.py");
+    let script =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scripts/bench_python_env.py");
     let output = std::process::Command::new(python)
         .arg(&script)
         .arg(id)
         .arg(steps.to_string())
         .output()
         .with_context(|| format!("cannot run {python} {}", script.display()))?;
-    anyhow::ensure!(output.status.success(), "Python bench failed: {}", String::from_utf8_lossy(&output.stderr));
-    let report: serde_json::Value = serde_json::from_slice(&output.stdout).context("Python bench printed no JSON")?;
-    report["steps_per_s_median"].as_f64().context("Python bench JSON has no steps_per_s_median")
+    anyhow::ensure!(
+        output.status.success(),
+        "Python bench failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&output.stdout).context("Python bench printed no JSON")?;
+    report["steps_per_s_median"]
+        .as_f64()
+        .context("Python bench JSON has no steps_per_s_median")
 }
 
 fn bench_env(args: EnvBenchArgs) -> anyhow::Result<()> {
     let ids = if args.env.is_empty() {
-        ["FetchReach-v4", "FetchPush-v4", "FetchPickAndPlace-v4", "FetchSlide-v4"].map(String::from).to_vec()
+        [
+            "FetchReach-v4",
+            "FetchPush-v4",
+            "FetchPickAndPlace-v4",
+            "FetchSlide-v4",
+        ]
+        .map(String::from)
+        .to_vec()
     } else {
         args.env
     };
-    let default_python = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../.venv-reference/bin/python");
+    let default_python =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../.venv-reference/bin/python");
     let python = match args.python.as_deref() {
         Some("none") => None,
         Some(path) => Some(path.to_string()),
-        None => default_python.exists().then(|| default_python.display().to_string()),
+        None => default_python
+            .exists()
+            .then(|| default_python.display().to_string()),
     };
-    println!("env steps/s, one thread, random actions, {} steps x {} repeats (median [min, max])", args.steps, args.repeats);
-    println!("{:<24} {:>26} {:>12} {:>8}", "env", "dynagoal", "python", "ratio");
+    println!(
+        "env steps/s, one thread, random actions, {} steps x {} repeats (median [min, max])",
+        args.steps, args.repeats
+    );
+    println!(
+        "{:<24} {:>26} {:>12} {:>8}",
+        "env", "dynagoal", "python", "ratio"
+    );
     for id in &ids {
         let mut rates = rust_steps_per_second(id, args.steps, args.repeats)?;
         let rust = median(&mut rates);
         let (low, high) = (rates[0], rates[rates.len() - 1]);
-        let python_rate = python.as_deref().map(|python| python_steps_per_second(python, id, args.steps)).transpose()?;
+        let python_rate = python
+            .as_deref()
+            .map(|python| python_steps_per_second(python, id, args.steps))
+            .transpose()?;
         let (python_text, ratio_text) = match python_rate {
             Some(rate) => (format!("{rate:.0}"), format!("{:.2}x", rust / rate)),
             None => ("-".to_string(), "-".to_string()),
         };
-        println!("{id:<24} {:>26} {python_text:>12} {ratio_text:>8}", format!("{rust:.0} [{low:.0}, {high:.0}]"));
+        println!(
+            "{id:<24} {:>26} {python_text:>12} {ratio_text:>8}",
+            format!("{rust:.0} [{low:.0}, {high:.0}]")
+        );
     }
     if python.is_none() {
         println!("(no Python reference: run scripts/reference_venv.sh, or pass --python)");
@@ -163,7 +205,11 @@ fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
     let mut rates = Rates(Vec::new());
     let stop = std::sync::atomic::AtomicBool::new(false);
     let config_toml = String::new();
-    let control = dynagoal_learn::train::RunControl { resume: None, config_toml: &config_toml, stop: &stop };
+    let control = dynagoal_learn::train::RunControl {
+        resume: None,
+        config_toml: &config_toml,
+        stop: &stop,
+    };
     let result = dynagoal_learn::train::train(
         &resolved,
         envs,

@@ -65,16 +65,26 @@ pub fn run(command: EnvCommand) -> anyhow::Result<()> {
 }
 
 /// Parses "1.0,2.0" or "1.0 2.0" into exactly `expected` numbers.
-pub fn parse_numbers<T: std::str::FromStr>(text: &str, expected: Option<usize>, what: &str) -> anyhow::Result<Vec<T>> {
+pub fn parse_numbers<T: std::str::FromStr>(
+    text: &str,
+    expected: Option<usize>,
+    what: &str,
+) -> anyhow::Result<Vec<T>> {
     let values = text
         .split(|c: char| c == ',' || c.is_whitespace())
         .filter(|part| !part.is_empty())
-        .map(|part| part.parse::<T>().map_err(|_| anyhow::anyhow!("{what}: {part:?} is not a number")))
+        .map(|part| {
+            part.parse::<T>()
+                .map_err(|_| anyhow::anyhow!("{what}: {part:?} is not a number"))
+        })
         .collect::<anyhow::Result<Vec<T>>>()?;
     if let Some(expected) = expected
         && values.len() != expected
     {
-        bail!("{what}: expected {expected} numbers, got {} in {text:?}", values.len());
+        bail!(
+            "{what}: expected {expected} numbers, got {} in {text:?}",
+            values.len()
+        );
     }
     Ok(values)
 }
@@ -83,7 +93,8 @@ fn read_actions(source: &str, action_dim: usize) -> anyhow::Result<Vec<Vec<f32>>
     let reader: Box<dyn BufRead> = if source == "-" {
         Box::new(std::io::stdin().lock())
     } else {
-        let file = std::fs::File::open(source).with_context(|| format!("cannot open action file {source}"))?;
+        let file = std::fs::File::open(source)
+            .with_context(|| format!("cannot open action file {source}"))?;
         Box::new(std::io::BufReader::new(file))
     };
     let mut actions = Vec::new();
@@ -93,7 +104,11 @@ fn read_actions(source: &str, action_dim: usize) -> anyhow::Result<Vec<Vec<f32>>
         if line.is_empty() {
             continue;
         }
-        actions.push(parse_numbers(line, Some(action_dim), &format!("{source} line {}", number + 1))?);
+        actions.push(parse_numbers(
+            line,
+            Some(action_dim),
+            &format!("{source} line {}", number + 1),
+        )?);
     }
     Ok(actions)
 }
@@ -103,10 +118,18 @@ fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
     let spec = env.spec().clone();
     let options = ResetOptions {
         seed: Some(args.seed),
-        goal: args.goal.as_deref().map(|g| parse_numbers(g, Some(spec.goal_dim), "--goal")).transpose()?,
+        goal: args
+            .goal
+            .as_deref()
+            .map(|g| parse_numbers(g, Some(spec.goal_dim), "--goal"))
+            .transpose()?,
         initial_xy: match (&args.object_xy, &args.start) {
-            (Some(xy), _) => Some(parse_numbers::<f64>(xy, Some(2), "--object-xy").map(|v| [v[0], v[1]])?),
-            (None, Some(xy)) => Some(parse_numbers::<f64>(xy, Some(2), "--start").map(|v| [v[0], v[1]])?),
+            (Some(xy), _) => {
+                Some(parse_numbers::<f64>(xy, Some(2), "--object-xy").map(|v| [v[0], v[1]])?)
+            }
+            (None, Some(xy)) => {
+                Some(parse_numbers::<f64>(xy, Some(2), "--start").map(|v| [v[0], v[1]])?)
+            }
             (None, None) => None,
         },
     };
@@ -115,7 +138,10 @@ fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
     env.reset(&options, &mut observation)?;
     let stdout = std::io::stdout();
     let mut out = BufWriter::new(stdout.lock());
-    let write_line = |out: &mut BufWriter<_>, observation: &GoalObservation, outcome: Option<dynagoal_core::StepOutcome>| -> anyhow::Result<()> {
+    let write_line = |out: &mut BufWriter<_>,
+                      observation: &GoalObservation,
+                      outcome: Option<dynagoal_core::StepOutcome>|
+     -> anyhow::Result<()> {
         let line = Line {
             observation: &observation.observation,
             achieved_goal: &observation.achieved_goal,
@@ -131,7 +157,9 @@ fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
     };
     write_line(&mut out, &observation, None)?;
     for (index, action) in actions.iter().enumerate() {
-        let outcome = env.step(action, &mut observation).with_context(|| format!("action {}", index + 1))?;
+        let outcome = env
+            .step(action, &mut observation)
+            .with_context(|| format!("action {}", index + 1))?;
         if let Some(warning) = outcome.warning {
             eprintln!("warning: step {}: MuJoCo reported {warning:?}", index + 1);
         }

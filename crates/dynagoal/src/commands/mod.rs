@@ -1,6 +1,6 @@
 pub mod bench;
 pub mod env;
-pub mod train;
 pub mod plot;
 pub mod report;
 pub mod sweep;
+pub mod train;

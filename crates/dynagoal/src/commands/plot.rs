@@ -63,15 +63,12 @@ pub fn run(command: PlotCommand) -> anyhow::Result<()> {
     Ok(())
 }
 
-#[cfg(test)]
-#[path = "../../tests/plot_report/fixture.rs"]
-mod fixture;
-
 /// The command as a user runs it, on the synthetic runs of `tests/plot_report/fixture.rs`
 /// (that file's integration tests run the binary once `plot` is wired into it).
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::runs::fixture;
     use clap::Parser;
 
     #[derive(Parser)]
@@ -126,7 +123,7 @@ mod tests {
             (curves::CURVES_WIDTH, curves::CURVES_ROW_HEIGHT)
         );
         assert!(written.notes.is_empty());
-        let all = plot_curves(&[root.clone()], None).unwrap();
+        let all = plot_curves(std::slice::from_ref(&root), None).unwrap();
         assert_eq!(all.notes.len(), 1);
         assert!(
             all.notes[0].contains("FetchPush-v4 / ddf: seeds ran 4–5 epochs"),

@@ -103,9 +103,10 @@ impl MethodRow {
             format!("{common} (runs: {common}–{longest})")
         };
 
+        // `read_groups` leaves out runs without a finished epoch, so `common >= 1`.
         let finals = seeds
             .iter()
-            .map(|run| Ok(column(run, "test_success")?[common - 1]))
+            .map(|run| Ok(run.column("test_success")?[common - 1]))
             .collect::<anyhow::Result<Vec<f64>>>()?;
         let (mean, std) = runs::mean_std(&finals);
         let final_success = format!("{mean:.3} ± {std:.3}");
@@ -114,9 +115,9 @@ impl MethodRow {
         for (cell, threshold) in steps_to.iter_mut().zip(thresholds) {
             let mut reached = Vec::new();
             for run in seeds {
-                let success = column(run, "test_success")?;
+                let success = run.column("test_success")?;
                 if let Some(epoch) = success.iter().position(|&value| value >= threshold) {
-                    reached.push(column(run, "env_steps")?[epoch]);
+                    reached.push(run.column("env_steps")?[epoch]);
                 }
             }
             *cell = match reached.is_empty() {
@@ -132,7 +133,7 @@ impl MethodRow {
 
         let wall_times = seeds
             .iter()
-            .map(|run| Ok(*column(run, "wall_time_s")?.last().context("no rows")?))
+            .map(|run| Ok(*run.column("wall_time_s")?.last().context("no rows")?))
             .collect::<anyhow::Result<Vec<f64>>>()?;
         let wall_time = format!("{:.1} min", runs::mean_std(&wall_times).0 / 60.0);
         Ok(Self {
@@ -142,13 +143,6 @@ impl MethodRow {
             wall_time,
         })
     }
-}
-
-/// A column of a run's metrics; the error names the file.
-fn column<'a>(run: &'a RunInfo, name: &str) -> anyhow::Result<&'a [f64]> {
-    run.metrics
-        .column(name)
-        .with_context(|| format!("{}", run.dir.join(runs::METRICS_FILE).display()))
 }
 
 /// 0.5 -> "50%", 0.875 -> "87.5%".
@@ -180,6 +174,7 @@ fn group_thousands(value: f64) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::runs::fixture;
 
     #[test]
     fn numbers_are_formatted_for_people() {
@@ -189,23 +184,43 @@ mod tests {
         assert_eq!(group_thousands(999.6), "1,000");
         assert_eq!(group_thousands(1_234_567.0), "1,234,567");
     }
-}
 
-#[cfg(test)]
-#[path = "../../tests/plot_report/fixture.rs"]
-mod fixture;
-
-#[cfg(test)]
-mod fixture_tests {
-    use super::*;
-
-    use super::fixture;
+    #[test]
+    fn the_command_parses_its_thresholds_and_runs() {
+        use clap::Parser;
+        #[derive(Parser)]
+        struct Cli {
+            #[command(flatten)]
+            args: ReportArgs,
+        }
+        let root = fixture::temp_dir("unit-report-command");
+        fixture::write_runs(&root);
+        let cli = Cli::try_parse_from(["report".as_ref(), root.as_os_str()]).unwrap();
+        assert_eq!(
+            (cli.args.threshold_low, cli.args.threshold_high),
+            (0.5, 0.9)
+        );
+        run(cli.args).unwrap();
+        let cli = Cli::try_parse_from([
+            "report",
+            "--threshold-low",
+            "0.2",
+            "--threshold-high",
+            "0.7",
+            ".",
+        ])
+        .unwrap();
+        assert_eq!(
+            (cli.args.threshold_low, cli.args.threshold_high),
+            (0.2, 0.7)
+        );
+    }
 
     #[test]
     fn report_rows_equal_the_hand_computed_ones() {
         let root = fixture::temp_dir("unit-report");
         fixture::write_runs(&root);
-        let report = render(&[root.clone()], [0.5, 0.9]).unwrap();
+        let report = render(std::slice::from_ref(&root), [0.5, 0.9]).unwrap();
         let push = report.find("## FetchPush-v4").unwrap();
         let reach = report.find("## FetchReach-v4").unwrap();
         assert!(push < reach && !report.contains("Hidden-v0"), "{report}");

@@ -47,15 +47,20 @@ pub fn parse_seeds(text: &str) -> anyhow::Result<Vec<u64>> {
         match part.split_once('-') {
             Some((low, high)) => {
                 let (low, high): (u64, u64) = (
-                    low.parse().with_context(|| format!("--seeds: {low:?} is not a seed"))?,
-                    high.parse().with_context(|| format!("--seeds: {high:?} is not a seed"))?,
+                    low.parse()
+                        .with_context(|| format!("--seeds: {low:?} is not a seed"))?,
+                    high.parse()
+                        .with_context(|| format!("--seeds: {high:?} is not a seed"))?,
                 );
                 if low > high {
                     bail!("--seeds: range {part} is empty");
                 }
                 seeds.extend(low..=high);
             }
-            None => seeds.push(part.parse().with_context(|| format!("--seeds: {part:?} is not a seed"))?),
+            None => seeds.push(
+                part.parse()
+                    .with_context(|| format!("--seeds: {part:?} is not a seed"))?,
+            ),
         }
     }
     if seeds.is_empty() {
@@ -100,7 +105,16 @@ pub fn cell_state(run_dir: &Path) -> CellState {
 fn spawn(cell: &Cell, args: &SweepArgs, run_dir: &Path, log: &Path) -> anyhow::Result<Child> {
     let executable = std::env::current_exe().context("cannot find the dynagoal executable")?;
     let mut command = Command::new(executable);
-    command.args(["train", "--env", &cell.env, "--goals", &cell.goals, "--seed", &cell.seed.to_string(), "--quiet"]);
+    command.args([
+        "train",
+        "--env",
+        &cell.env,
+        "--goals",
+        &cell.goals,
+        "--seed",
+        &cell.seed.to_string(),
+        "--quiet",
+    ]);
     command.arg("--run-dir").arg(run_dir);
     if let Some(epochs) = args.epochs {
         command.args(["--epochs", &epochs.to_string()]);
@@ -114,9 +128,15 @@ fn spawn(cell: &Cell, args: &SweepArgs, run_dir: &Path, log: &Path) -> anyhow::R
     for assignment in &args.overrides {
         command.args(["--set", assignment]);
     }
-    let log_file = std::fs::File::create(log).with_context(|| format!("cannot create {}", log.display()))?;
-    command.stdin(Stdio::null()).stdout(log_file.try_clone()?).stderr(log_file);
-    command.spawn().with_context(|| format!("cannot start the run {}", cell.name()))
+    let log_file =
+        std::fs::File::create(log).with_context(|| format!("cannot create {}", log.display()))?;
+    command
+        .stdin(Stdio::null())
+        .stdout(log_file.try_clone()?)
+        .stderr(log_file);
+    command
+        .spawn()
+        .with_context(|| format!("cannot start the run {}", cell.name()))
 }
 
 pub fn run(args: SweepArgs) -> anyhow::Result<()> {
@@ -130,11 +150,16 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
     for env in &args.envs {
         for goals in &args.goals {
             for &seed in &seeds {
-                cells.push(Cell { env: env.clone(), goals: goals.clone(), seed });
+                cells.push(Cell {
+                    env: env.clone(),
+                    goals: goals.clone(),
+                    seed,
+                });
             }
         }
     }
-    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
     let logs = args.out.join("logs");
     std::fs::create_dir_all(&logs)?;
     let manifest = serde_json::json!({
@@ -142,17 +167,27 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         "config": args.config, "presets": args.presets, "set": args.overrides,
         "cells": cells.iter().map(Cell::name).collect::<Vec<_>>(),
     });
-    dynagoal_learn::policy::write_atomically(&args.out.join(MANIFEST_FILE), serde_json::to_string_pretty(&manifest)?.as_bytes())?;
+    dynagoal_learn::policy::write_atomically(
+        &args.out.join(MANIFEST_FILE),
+        serde_json::to_string_pretty(&manifest)?.as_bytes(),
+    )?;
 
-    let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
     let mut pending = Vec::new();
     for cell in &cells {
         let run_dir = args.out.join(cell.name());
         match cell_state(&run_dir) {
             CellState::Finished => println!("skip     {} (finished)", cell.name()),
             CellState::Unfinished => {
-                println!("restart  {} (unfinished; resume from checkpoints is not implemented yet, so it starts over)", cell.name());
-                std::fs::remove_dir_all(&run_dir).with_context(|| format!("cannot clear {}", run_dir.display()))?;
+                println!(
+                    "restart  {} (unfinished; resume from checkpoints is not implemented yet, so it starts over)",
+                    cell.name()
+                );
+                std::fs::remove_dir_all(&run_dir)
+                    .with_context(|| format!("cannot clear {}", run_dir.display()))?;
                 pending.push(cell.clone());
             }
             CellState::New => pending.push(cell.clone()),
@@ -165,7 +200,12 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         while running.len() < jobs {
             let Some(cell) = queue.next() else { break };
             let run_dir = args.out.join(cell.name());
-            let child = spawn(&cell, &args, &run_dir, &logs.join(format!("{}.log", cell.name())))?;
+            let child = spawn(
+                &cell,
+                &args,
+                &run_dir,
+                &logs.join(format!("{}.log", cell.name())),
+            )?;
             println!("start    {}", cell.name());
             running.push((cell, child));
         }
@@ -180,7 +220,11 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
                 if status.success() {
                     println!("done     {}", cell.name());
                 } else {
-                    println!("FAILED   {} (see {})", cell.name(), logs.join(format!("{}.log", cell.name())).display());
+                    println!(
+                        "FAILED   {} (see {})",
+                        cell.name(),
+                        logs.join(format!("{}.log", cell.name())).display()
+                    );
                     failed.push(cell.name());
                 }
             } else {
@@ -189,9 +233,18 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         }
     }
     if !failed.is_empty() {
-        bail!("{} of {} cells failed: {}", failed.len(), cells.len(), failed.join(", "));
+        bail!(
+            "{} of {} cells failed: {}",
+            failed.len(),
+            cells.len(),
+            failed.join(", ")
+        );
     }
-    println!("sweep complete: {} cells in {}", cells.len(), args.out.display());
+    println!(
+        "sweep complete: {} cells in {}",
+        cells.len(),
+        args.out.display()
+    );
     Ok(())
 }
 

@@ -4,17 +4,17 @@ use crate::config_file;
 use anyhow::{Context, bail};
 use clap::Args;
 use dynagoal_envs::AssetDir;
+use dynagoal_learn::checkpoint::{CHECKPOINT_FILE, TrainState};
 use dynagoal_learn::config::{GoalSource, ResolvedConfig};
 use dynagoal_learn::curriculum::{EnvGoals, GoalProposer};
 use dynagoal_learn::ddf::DdfGoals;
 use dynagoal_learn::metrics::{CsvSink, EpochMetrics, MetricSink};
 use dynagoal_learn::policy::{Policy, write_atomically};
-use dynagoal_learn::checkpoint::{CHECKPOINT_FILE, TrainState};
 use dynagoal_learn::train::{POLICY_FILE, RunControl, TrainError, evaluate, train};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 pub const CONFIG_FILE: &str = "config.toml";
 pub const METRICS_FILE: &str = "metrics.csv";
@@ -94,21 +94,35 @@ fn utc_timestamp() -> String {
     let z = days as i64 + 719_468;
     let era = z.div_euclid(146_097);
     let day_of_era = z - era * 146_097;
-    let year_of_era = (day_of_era - day_of_era / 1460 + day_of_era / 36_524 - day_of_era / 146_096) / 365;
+    let year_of_era =
+        (day_of_era - day_of_era / 1460 + day_of_era / 36_524 - day_of_era / 146_096) / 365;
     let day_of_year = day_of_era - (365 * year_of_era + year_of_era / 4 - year_of_era / 100);
     let month_index = (5 * day_of_year + 2) / 153;
     let day = day_of_year - (153 * month_index + 2) / 5 + 1;
-    let month = if month_index < 10 { month_index + 3 } else { month_index - 9 };
+    let month = if month_index < 10 {
+        month_index + 3
+    } else {
+        month_index - 9
+    };
     let year = year_of_era + era * 400 + i64::from(month <= 2);
-    format!("{year:04}{month:02}{day:02}-{:02}{:02}{:02}", rest / 3600, rest % 3600 / 60, rest % 60)
+    format!(
+        "{year:04}{month:02}{day:02}-{:02}{:02}{:02}",
+        rest / 3600,
+        rest % 3600 / 60,
+        rest % 60
+    )
 }
 
 /// Creates the run directory, refusing to overwrite an earlier run's results.
 fn prepare_run_dir(path: &Path) -> anyhow::Result<()> {
     if path.join(METRICS_FILE).exists() || path.join(CONFIG_FILE).exists() {
-        bail!("{} already holds a run; pass another --run-dir", path.display());
+        bail!(
+            "{} already holds a run; pass another --run-dir",
+            path.display()
+        );
     }
-    std::fs::create_dir_all(path).with_context(|| format!("cannot create run directory {}", path.display()))?;
+    std::fs::create_dir_all(path)
+        .with_context(|| format!("cannot create run directory {}", path.display()))?;
     Ok(())
 }
 
@@ -124,7 +138,9 @@ impl MetricSink for ProgressSink {
             .extra
             .iter()
             .find(|(name, _)| name == "ddf_val_accuracy")
-            .map_or(String::new(), |(_, accuracy)| format!(" ddf acc {accuracy:.2} |"));
+            .map_or(String::new(), |(_, accuracy)| {
+                format!(" ddf acc {accuracy:.2} |")
+            });
         self.bar.set_message(format!(
             "test {:.3} train {:.3} |{ddf} {:.0} steps/s",
             metrics.test_success, metrics.train_success, metrics.env_steps_per_s
@@ -137,7 +153,8 @@ impl MetricSink for ProgressSink {
     }
 
     fn cycle(&mut self, epoch: usize, cycle: usize) {
-        self.bar.set_position((epoch * self.cycles_per_epoch + cycle + 1) as u64);
+        self.bar
+            .set_position((epoch * self.cycles_per_epoch + cycle + 1) as u64);
         self.bar.set_prefix(format!("epoch {}", epoch));
     }
 }
@@ -145,9 +162,14 @@ impl MetricSink for ProgressSink {
 /// Reads a run directory's resolved config, returning it with its exact text.
 fn read_resolved(run_dir: &Path) -> anyhow::Result<(ResolvedConfig, String)> {
     let path = run_dir.join(CONFIG_FILE);
-    let text = std::fs::read_to_string(&path)
-        .with_context(|| format!("{} is not a run directory (no {CONFIG_FILE})", run_dir.display()))?;
-    let resolved = toml::from_str(&text).with_context(|| format!("{} is not a valid resolved config", path.display()))?;
+    let text = std::fs::read_to_string(&path).with_context(|| {
+        format!(
+            "{} is not a run directory (no {CONFIG_FILE})",
+            run_dir.display()
+        )
+    })?;
+    let resolved = toml::from_str(&text)
+        .with_context(|| format!("{} is not a valid resolved config", path.display()))?;
     Ok((resolved, text))
 }
 
@@ -167,20 +189,36 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
             (resolved, text, run_dir.clone(), Some(state))
         }
         None => {
-            let env_id = args.env.clone().context("--env is required (or --resume RUN_DIR)")?;
+            let env_id = args
+                .env
+                .clone()
+                .context("--env is required (or --resume RUN_DIR)")?;
             let goals = GoalSource::from(args.goals);
             let mut overrides = args.overrides.clone();
             if let Some(epochs) = args.epochs {
                 overrides.push(format!("schedule.epochs={epochs}"));
             }
-            let config = config_file::load_with_presets(&env_id, args.config.as_deref(), &args.presets, &overrides)?;
+            let config = config_file::load_with_presets(
+                &env_id,
+                args.config.as_deref(),
+                &args.presets,
+                &overrides,
+            )?;
             let probe = dynagoal_envs::make(&env_id, &assets)?;
-            let resolved = config.resolve(probe.spec(), goals, args.seed).context("invalid config")?;
+            let resolved = config
+                .resolve(probe.spec(), goals, args.seed)
+                .context("invalid config")?;
             let run_dir = args.run_dir.clone().unwrap_or_else(|| {
-                PathBuf::from("runs").join(format!("{env_id}__{}__seed{}__{}", goals.name(), args.seed, utc_timestamp()))
+                PathBuf::from("runs").join(format!(
+                    "{env_id}__{}__seed{}__{}",
+                    goals.name(),
+                    args.seed,
+                    utc_timestamp()
+                ))
             });
             prepare_run_dir(&run_dir)?;
-            let text = toml::to_string_pretty(&resolved).context("cannot serialise the resolved config")?;
+            let text = toml::to_string_pretty(&resolved)
+                .context("cannot serialise the resolved config")?;
             write_atomically(&run_dir.join(CONFIG_FILE), text.as_bytes())
                 .with_context(|| format!("run directory {} is not writable", run_dir.display()))?;
             (resolved, text, run_dir, None)
@@ -192,16 +230,17 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         .map(|_| dynagoal_envs::make(&resolved.env_id, &assets))
         .collect::<Result<Vec<_>, _>>()?;
 
-    let mut proposer: Box<dyn GoalProposer> = match (resolved.goals, resolved.derived.ddf_bins.clone()) {
-        (GoalSource::Ddf, Some(bins)) => Box::new(DdfGoals::new(
-            resolved.config.ddf.clone(),
-            bins,
-            resolved.derived.observation_dim,
-            resolved.derived.goal_dim,
-            run_dir.clone(),
-        )),
-        _ => Box::new(EnvGoals),
-    };
+    let mut proposer: Box<dyn GoalProposer> =
+        match (resolved.goals, resolved.derived.ddf_bins.clone()) {
+            (GoalSource::Ddf, Some(bins)) => Box::new(DdfGoals::new(
+                resolved.config.ddf.clone(),
+                bins,
+                resolved.derived.observation_dim,
+                resolved.derived.goal_dim,
+                run_dir.clone(),
+            )),
+            _ => Box::new(EnvGoals),
+        };
     let metrics_path = run_dir.join(METRICS_FILE);
     let csv = match &resume {
         Some(state) => CsvSink::resume(&metrics_path, state.progress.epoch)?,
@@ -217,7 +256,11 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
                 .expect("static template")
                 .progress_chars("=> "),
         );
-        let verb = if resume.is_some() { "resuming" } else { "training" };
+        let verb = if resume.is_some() {
+            "resuming"
+        } else {
+            "training"
+        };
         bar.println(format!(
             "{verb} {} ({} goals, seed {}) -> {}",
             resolved.env_id,
@@ -227,15 +270,29 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         ));
         bar
     };
-    sinks.push(Box::new(ProgressSink { bar: bar.clone(), cycles_per_epoch: schedule.cycles_per_epoch }));
+    sinks.push(Box::new(ProgressSink {
+        bar: bar.clone(),
+        cycles_per_epoch: schedule.cycles_per_epoch,
+    }));
 
     // Ctrl-C and SIGTERM finish the current cycle, write a checkpoint and stop.
     let stop = Arc::new(AtomicBool::new(false));
     let handler_stop = Arc::clone(&stop);
     // Only one handler per process; a second `train` in the same process keeps the first.
     let _ = ctrlc::set_handler(move || handler_stop.store(true, Ordering::Relaxed));
-    let control = RunControl { resume, config_toml: &resolved_text, stop: &stop };
-    let result = train(&resolved, envs, proposer.as_mut(), &mut sinks, &run_dir, control);
+    let control = RunControl {
+        resume,
+        config_toml: &resolved_text,
+        stop: &stop,
+    };
+    let result = train(
+        &resolved,
+        envs,
+        proposer.as_mut(),
+        &mut sinks,
+        &run_dir,
+        control,
+    );
     bar.finish_and_clear();
     let summary = match result {
         Ok(summary) => summary,
@@ -254,8 +311,11 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         "final_test_success": summary.final_test_success,
         "wall_time_s": summary.wall_time_s,
     });
-    write_atomically(&run_dir.join(SUMMARY_FILE), summary_json.to_string().as_bytes())
-        .with_context(|| format!("cannot write {SUMMARY_FILE}"))?;
+    write_atomically(
+        &run_dir.join(SUMMARY_FILE),
+        summary_json.to_string().as_bytes(),
+    )
+    .with_context(|| format!("cannot write {SUMMARY_FILE}"))?;
     if !args.quiet {
         println!(
             "done: {} epochs, {} env steps in {:.0} s, final test success {:.3}; run directory {}",
@@ -274,6 +334,9 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     let policy = Policy::load(&args.run_dir.join(POLICY_FILE), &resolved.env_id)?;
     let mut env = dynagoal_envs::make(&resolved.env_id, &AssetDir::locate())?;
     let success = evaluate(&policy, env.as_mut(), args.episodes, args.seed)?;
-    println!("{}: success rate {success:.3} over {} episodes (env goals, deterministic policy)", resolved.env_id, args.episodes);
+    println!(
+        "{}: success rate {success:.3} over {} episodes (env goals, deterministic policy)",
+        resolved.env_id, args.episodes
+    );
     Ok(())
 }

@@ -541,16 +541,26 @@ impl GoalProposer for DdfGoals {
             .map(|c| {
                 vec![
                     (CLASSIFIER_PARAMETERS.to_string(), c.parameters().to_vec()),
-                    (CLASSIFIER_FIRST_MOMENT.to_string(), c.optimizer_state().first_moment.clone()),
-                    (CLASSIFIER_SECOND_MOMENT.to_string(), c.optimizer_state().second_moment.clone()),
+                    (
+                        CLASSIFIER_FIRST_MOMENT.to_string(),
+                        c.optimizer_state().first_moment.clone(),
+                    ),
+                    (
+                        CLASSIFIER_SECOND_MOMENT.to_string(),
+                        c.optimizer_state().second_moment.clone(),
+                    ),
                 ]
             })
             .unwrap_or_default();
-        ProposerState { meta: serde_json::to_value(saved).expect("plain data"), tensors }
+        ProposerState {
+            meta: serde_json::to_value(saved).expect("plain data"),
+            tensors,
+        }
     }
 
     fn load_state(&mut self, state: ProposerState) -> Result<(), String> {
-        let saved: SavedState = serde_json::from_value(state.meta).map_err(|e| format!("DDF state: {e}"))?;
+        let saved: SavedState =
+            serde_json::from_value(state.meta).map_err(|e| format!("DDF state: {e}"))?;
         if saved.stats.chosen_bins.len() != self.bins.count() {
             return Err(format!(
                 "DDF state has {} bins, the config {}",
@@ -614,7 +624,10 @@ impl GoalProposer for DdfGoals {
                 "ddf_val_accuracy".to_string(),
                 self.report.validation_accuracy.unwrap_or(f64::NAN),
             ),
-            ("ddf_train_loss".to_string(), self.report.train_loss.unwrap_or(f64::NAN)),
+            (
+                "ddf_train_loss".to_string(),
+                self.report.train_loss.unwrap_or(f64::NAN),
+            ),
             ("ddf_retrains".to_string(), self.report.retrains as f64),
             (
                 "ddf_proposed_fraction".to_string(),

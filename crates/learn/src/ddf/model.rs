@@ -108,10 +108,21 @@ impl DistanceClassifier {
     }
 
     /// Restores weights, optimiser and normaliser from a checkpoint.
-    pub fn restore(&mut self, parameters: &[f32], optimizer: AdamState, normalizer: NormalizerState) -> Result<(), String> {
-        self.network.set_parameters(parameters).map_err(|e| e.to_string())?;
-        self.optimizer.set_state(optimizer).map_err(|e| e.to_string())?;
-        self.normalizer.restore(normalizer).map_err(|e| e.to_string())
+    pub fn restore(
+        &mut self,
+        parameters: &[f32],
+        optimizer: AdamState,
+        normalizer: NormalizerState,
+    ) -> Result<(), String> {
+        self.network
+            .set_parameters(parameters)
+            .map_err(|e| e.to_string())?;
+        self.optimizer
+            .set_state(optimizer)
+            .map_err(|e| e.to_string())?;
+        self.normalizer
+            .restore(normalizer)
+            .map_err(|e| e.to_string())
     }
 
     pub fn parameters_are_finite(&self) -> bool {

@@ -17,6 +17,8 @@ pub const CURVES_WIDTH: u32 = 1200;
 pub const CURVES_ROW_HEIGHT: u32 = 450;
 /// Panels per row, at most.
 const MAX_COLUMNS: usize = 3;
+/// Goal methods in colour order: the HER baseline first, then the curriculum.
+const KNOWN_METHODS: [&str; 2] = ["env", "ddf"];
 
 pub struct CurvesWritten {
     pub png: PathBuf,
@@ -70,10 +72,15 @@ struct Curve {
 }
 
 fn panels(groups: &Groups, notes: &mut Vec<String>) -> anyhow::Result<Vec<Panel>> {
-    let mut methods: Vec<&String> = groups.values().flat_map(|methods| methods.keys()).collect();
-    methods.sort();
-    methods.dedup();
-    let colour_of = |method: &String| {
+    // The known methods keep their colours from figure to figure; others follow, sorted.
+    let mut methods: Vec<&str> = KNOWN_METHODS.to_vec();
+    for method in groups.values().flat_map(|methods| methods.keys()) {
+        if !methods.contains(&method.as_str()) {
+            methods.push(method);
+        }
+    }
+    methods[KNOWN_METHODS.len()..].sort();
+    let colour_of = |method: &str| {
         let index = methods
             .iter()
             .position(|candidate| *candidate == method)
@@ -111,14 +118,7 @@ fn panels(groups: &Groups, notes: &mut Vec<String>) -> anyhow::Result<Vec<Panel>
 
 fn curve_points(seeds: &[RunInfo], epochs: usize) -> anyhow::Result<Vec<(f64, f64, f64)>> {
     let columns = |name: &str| -> anyhow::Result<Vec<&[f64]>> {
-        seeds
-            .iter()
-            .map(|run| {
-                run.metrics
-                    .column(name)
-                    .with_context(|| format!("{}", run.dir.join(runs::METRICS_FILE).display()))
-            })
-            .collect()
+        seeds.iter().map(|run| run.column(name)).collect()
     };
     let (steps, success) = (columns("env_steps")?, columns("test_success")?);
     let mut points = Vec::with_capacity(epochs);

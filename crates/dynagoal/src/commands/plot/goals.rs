@@ -51,7 +51,7 @@ struct GoalRow {
     position: Vec<f64>,
 }
 
-/// The rows of a `goals.csv`, all of one dimension (2 or 3).
+/// The rows of a `goals.csv`; the proposed goals all have `dimension` (2 or 3) coordinates.
 #[derive(Debug)]
 struct GoalSnapshots {
     rows: Vec<GoalRow>,
@@ -101,11 +101,13 @@ impl GoalSnapshots {
             if !row.fields[z].is_empty() {
                 position.push(number(z)?);
             }
-            match dimension {
-                None => dimension = Some(position.len()),
+            // The initial rows may differ (a 3-D gripper in a 2-D goal space): views skip them.
+            match dimension.filter(|_| kind == GoalKind::ProposedGoal) {
+                None if kind == GoalKind::ProposedGoal => dimension = Some(position.len()),
+                None => {}
                 Some(dimension) if dimension != position.len() => {
                     bail!(
-                        "line {}: z is given on some rows and empty on others",
+                        "line {}: z is given on some proposed goals and empty on others",
                         row.line
                     )
                 }
@@ -228,8 +230,25 @@ where
     proposed.sort_by_key(|row| row.epoch);
 
     for (view, area) in views.iter().zip(plots.split_evenly((1, views.len()))) {
-        let point = |position: &[f64]| (position[view.horizontal], position[view.vertical]);
-        let all_points = snapshots.rows.iter().map(|row| point(&row.position));
+        // Rows without the view's coordinates (a 2-D initial row in a side view) are not drawn.
+        let point = |position: &[f64]| {
+            Some((
+                *position.get(view.horizontal)?,
+                *position.get(view.vertical)?,
+            ))
+        };
+        let markers = |kind| {
+            snapshots
+                .distinct_positions(kind)
+                .into_iter()
+                .filter_map(point)
+                .collect::<Vec<_>>()
+        };
+        let (grippers, achieved_goals) = (
+            markers(GoalKind::InitialGripper),
+            markers(GoalKind::InitialAchievedGoal),
+        );
+        let all_points = snapshots.rows.iter().filter_map(|row| point(&row.position));
         let (x_range, y_range) = equal_scale_ranges(all_points, area.dim_in_pixel());
         let mut chart = ChartBuilder::on(&area)
             .caption(view.title, (FONT, CAPTION_FONT_SIZE))
@@ -252,43 +271,48 @@ where
             .draw()?;
         let middle = colour_of(first + (last - first) / 2);
         chart
-            .draw_series(proposed.iter().map(|row| {
-                Circle::new(
-                    point(&row.position),
+            .draw_series(proposed.iter().filter_map(|row| {
+                Some(Circle::new(
+                    point(&row.position)?,
                     4,
                     colour_of(row.epoch).mix(0.85).filled(),
-                )
+                ))
             }))?
             .label(format!("proposed goals (epochs {first}–{last})"))
             .legend(move |(x, y)| Circle::new((x + 10, y), 4, middle.filled()));
-        let gripper_style = BLACK.stroke_width(3);
-        chart
-            .draw_series(
-                snapshots
-                    .distinct_positions(GoalKind::InitialGripper)
-                    .into_iter()
-                    .map(|position| {
-                        EmptyElement::at(point(position))
-                            + Cross::new((0, 0), 7, gripper_style)
-                            + Text::new("gripper", (10, -18), (FONT, 14))
-                    }),
-            )?
-            .label("initial gripper")
-            .legend(move |(x, y)| Cross::new((x + 10, y), 6, gripper_style));
+        // With a gripper elsewhere the achieved goal is an object's position (Push, Slide, ...);
+        // otherwise it is the agent's own (Reach, mazes). The gripper is drawn last, on top.
+        let is_object =
+            !grippers.is_empty() && achieved_goals.iter().any(|at| !grippers.contains(at));
+        let (name, legend) = match is_object {
+            true => ("object", "initial object (achieved goal)"),
+            false => ("achieved goal", "initial achieved goal"),
+        };
+        let label_background = WHITE.mix(0.75).filled();
         let object_style = RGBColor(214, 39, 40).filled();
-        chart
-            .draw_series(
-                snapshots
-                    .distinct_positions(GoalKind::InitialAchievedGoal)
-                    .into_iter()
-                    .map(|position| {
-                        EmptyElement::at(point(position))
-                            + TriangleMarker::new((0, 0), 9, object_style)
-                            + Text::new("object", (10, 4), (FONT, 14))
-                    }),
-            )?
-            .label("initial object (achieved goal)")
-            .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 7, object_style));
+        if !achieved_goals.is_empty() {
+            chart
+                .draw_series(achieved_goals.iter().map(|&at| {
+                    EmptyElement::at(at)
+                        + TriangleMarker::new((0, 0), 9, object_style)
+                        + Rectangle::new(label_box(name, (10, 4)), label_background)
+                        + Text::new(name, (10, 4), (FONT, 14))
+                }))?
+                .label(legend)
+                .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 7, object_style));
+        }
+        let gripper_style = BLACK.stroke_width(3);
+        if !grippers.is_empty() {
+            chart
+                .draw_series(grippers.iter().map(|&at| {
+                    EmptyElement::at(at)
+                        + Cross::new((0, 0), 7, gripper_style)
+                        + Rectangle::new(label_box("gripper", (10, -20)), label_background)
+                        + Text::new("gripper", (10, -20), (FONT, 14))
+                }))?
+                .label("initial gripper")
+                .legend(move |(x, y)| Cross::new((x + 10, y), 6, gripper_style));
+        }
         chart
             .configure_series_labels()
             .position(SeriesLabelPosition::UpperLeft)
@@ -307,6 +331,14 @@ where
     draw_colour_bar(&colour_bar, first, last, &distinct_epochs)?;
     root.present()?;
     Ok(())
+}
+
+/// The corners of a pale box behind a marker's `name` drawn at `offset` pixels from it, so that
+/// the name reads over the goals.
+fn label_box(name: &str, (x, y): (i32, i32)) -> [(i32, i32); 2] {
+    // DejaVu Sans at the labels' size averages under 8 px a character.
+    let width = 8 * name.chars().count() as i32;
+    [(x - 2, y - 1), (x + width, y + 16)]
 }
 
 /// A vertical ramp from the first epoch (bottom) to the last (top), with a tick per snapshot.
@@ -414,6 +446,9 @@ mod tests {
                 .to_string()
                 .contains("line 3: z is given")
         );
+        let gripper_in_3d =
+            "epoch,env_steps,kind,x,y,z\n0,1,initial_gripper,1,2,3\n0,1,proposed_goal,1,2,\n";
+        assert_eq!(GoalSnapshots::parse(gripper_in_3d).unwrap().dimension, 2);
         let bad_kind = GoalSnapshots::parse("epoch,env_steps,kind,x,y,z\n0,1,goal,1,2,3\n")
             .unwrap_err()
             .to_string();
