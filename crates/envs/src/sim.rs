@@ -423,3 +423,43 @@ pub fn new_warning(
         None
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FALLING_BOX: &str = r#"<mujoco><worldbody><body><freejoint/><geom type="box" size="0.1 0.1 0.1"/></body></worldbody></mujoco>"#;
+
+    #[test]
+    fn a_blown_up_state_is_reported_as_an_unstable_warning_not_a_crash() {
+        let mut sim = Sim::load_xml_string("falling_box.xml", FALLING_BOX).unwrap();
+        let before = sim.warning_counts();
+        sim.step();
+        assert_eq!(
+            new_warning(&before, &sim.warning_counts()),
+            None,
+            "a normal step warns nothing"
+        );
+        // Velocities beyond MuJoCo's limit make it warn and reset the state.
+        sim.qvel_mut()[0] = 1e20;
+        let before = sim.warning_counts();
+        sim.step();
+        assert_eq!(
+            new_warning(&before, &sim.warning_counts()),
+            Some(SimWarning::Unstable)
+        );
+        assert!(
+            sim.qvel().iter().all(|v| v.is_finite() && v.abs() < 1e10),
+            "MuJoCo reset the state"
+        );
+    }
+
+    #[test]
+    fn load_errors_name_the_problem() {
+        let error = Sim::load_xml_string("broken.xml", "<mujoco><worldbody><body>")
+            .err()
+            .unwrap();
+        assert!(error.to_string().contains("broken.xml"), "{error}");
+        assert!(Sim::load_xml(Path::new("/nonexistent/model.xml")).is_err());
+    }
+}
