@@ -9,6 +9,8 @@
 //!
 //! Nothing here knows about MuJoCo or about learning.
 
+#![forbid(unsafe_code)]
+
 pub mod env;
 pub mod point;
 pub mod reward;

@@ -1,6 +1,8 @@
 //! `dynagoal`: the command-line edge. Parses arguments, turns errors into messages, and calls
 //! the library crates; no learning or simulation logic lives here.
 
+#![forbid(unsafe_code)]
+
 mod commands;
 mod config_file;
 mod runs;

@@ -4,10 +4,13 @@
 //! Boundaries: this crate knows nothing of learning; it is the only crate that links MuJoCo, and
 //! [`sim`] is its only module with `unsafe`. Environments are built by Gymnasium id with [`make`].
 
+#![deny(unsafe_code)]
+
 pub mod ant_maze;
 pub mod assets;
 pub mod fetch;
 pub mod maze;
+#[allow(unsafe_code)] // The MuJoCo FFI boundary; see the module's invariants.
 mod sim;
 
 pub use ant_maze::{AntMazeEnv, AntMazeOptions, AntMazeVersion, MazeRewardType};

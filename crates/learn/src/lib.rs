@@ -2,7 +2,10 @@
 //! goal-proposer seam and the training loop ([`train::train`]).
 //!
 //! Boundary: this crate sees environments only through `dynagoal_core` (specs, the pure goal
-//! reward, the `GoalEnv` trait). It never links MuJoCo.
+//! reward, the `GoalEnv` trait). It never links MuJoCo. Its one `unsafe` call is the GEMM in
+//! `nn/matmul.rs`.
+
+#![deny(unsafe_code)]
 
 pub mod checkpoint;
 pub mod config;

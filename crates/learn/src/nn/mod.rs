@@ -20,6 +20,7 @@
 //! [`polyak_average`] are the whole interface the learning code uses; a GPU backend would
 //! provide the same four things with device buffers behind them.
 
+#[allow(unsafe_code)] // The one call into the gemm crate's raw-pointer API, bounds-checked first.
 mod matmul;
 mod optim;
 #[cfg(test)]
