@@ -81,6 +81,16 @@ pub struct ResetOptions {
     pub initial_xy: Option<[f64; 2]>,
 }
 
+impl ResetOptions {
+    /// Reseed and sample everything else, like `env.reset(seed=seed)`.
+    pub fn seeded(seed: u64) -> Self {
+        Self {
+            seed: Some(seed),
+            ..Default::default()
+        }
+    }
+}
+
 /// Errors an environment reports for bad input; the environment is left as it was.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum EnvError {

@@ -423,6 +423,22 @@ const RESUME_SETTINGS: [&str; 6] = [
     "ddf.snapshot_every=1",
 ];
 
+/// Waits until a running train has logged `epochs` rows (and, with `checkpoint`, written a
+/// checkpoint), polling fast so the caller can interrupt it before it finishes.
+fn wait_for_epochs(run_dir: &std::path::Path, epochs: usize, checkpoint: bool) {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    loop {
+        let rows = std::fs::read_to_string(run_dir.join("metrics.csv"))
+            .map_or(0, |text| text.lines().count());
+        // The header plus `epochs` rows.
+        if rows > epochs && (!checkpoint || run_dir.join("checkpoint.safetensors").exists()) {
+            return;
+        }
+        assert!(std::time::Instant::now() < deadline, "run made no progress");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+}
+
 fn resume_test_run(run_dir: &std::path::Path) -> std::process::Command {
     let mut command = Command::new(env!("CARGO_BIN_EXE_dynagoal"));
     command.args(RESUME_ARGS).arg("--run-dir").arg(run_dir);
@@ -452,17 +468,7 @@ fn same_seed_gives_the_same_metrics_and_a_killed_run_resumes_exactly() {
 
     // SIGKILL once the checkpoint after epoch 2 exists, before the run finishes.
     let mut child = resume_test_run(&killed).spawn().unwrap();
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
-    loop {
-        let rows = std::fs::read_to_string(killed.join("metrics.csv"))
-            .map_or(0, |text| text.lines().count());
-        // The header plus three epochs.
-        if rows > 3 && killed.join("checkpoint.safetensors").exists() {
-            break;
-        }
-        assert!(std::time::Instant::now() < deadline, "run made no progress");
-        std::thread::sleep(std::time::Duration::from_millis(2));
-    }
+    wait_for_epochs(&killed, 3, true);
     child.kill().unwrap();
     child.wait().unwrap();
     assert!(
@@ -550,14 +556,7 @@ fn sigterm_checkpoints_mid_epoch_and_says_how_to_resume() {
     let stopped = temp_dir("sigterm-stopped");
     assert!(resume_test_run(&reference).status().unwrap().success());
     let child = resume_test_run(&stopped).spawn().unwrap();
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
-    while std::fs::read_to_string(stopped.join("metrics.csv"))
-        .map_or(0, |text| text.lines().count())
-        < 1 + 2
-    {
-        assert!(std::time::Instant::now() < deadline, "run made no progress");
-        std::thread::sleep(std::time::Duration::from_millis(2));
-    }
+    wait_for_epochs(&stopped, 2, false);
     let status = Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status()

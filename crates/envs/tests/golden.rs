@@ -3,11 +3,12 @@
 //! positions (qpos and the position fields of the observation) within 1e-9, every other value
 //! within 1e-6, rewards and is_success identical.
 
+mod common;
+
 use dynagoal_core::{GoalEnv, GoalObservation, ResetOptions};
 use dynagoal_envs::fetch::layout;
 use dynagoal_envs::{AssetDir, make_fetch};
 use serde::Deserialize;
-use std::path::PathBuf;
 
 const POSITION_TOLERANCE: f64 = 1e-9;
 const VALUE_TOLERANCE: f64 = 1e-6;
@@ -34,34 +35,6 @@ struct Step {
     qvel: Vec<f64>,
 }
 
-fn fixtures() -> Vec<(PathBuf, Fixture)> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap_or_else(|e| panic!("cannot read {}: {e}", dir.display()))
-        .map(|entry| entry.unwrap().path())
-        .filter(|path| path.extension().is_some_and(|ext| ext == "json"))
-        .collect();
-    paths.sort();
-    paths
-        .into_iter()
-        .map(|path| {
-            let text = std::fs::read_to_string(&path).unwrap();
-            let fixture =
-                serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-            (path, fixture)
-        })
-        .collect()
-}
-
-/// Largest |a - b| over two equally long vectors.
-fn max_abs_difference(a: &[f64], b: &[f64], context: &str) -> f64 {
-    assert_eq!(a.len(), b.len(), "{context}: length");
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f64::max)
-}
-
 fn check_step(
     context: &str,
     has_object: bool,
@@ -82,7 +55,7 @@ fn check_step(
     };
     let mut worst = 0.0f64;
     let mut check = |name: &str, got: &[f64], want: &[f64], tolerance: f64| {
-        let difference = max_abs_difference(got, want, &format!("{context} {name}"));
+        let difference = common::max_abs_difference(got, want, &format!("{context} {name}"));
         assert!(
             difference <= tolerance,
             "{context}: {name} differs by {difference:e} (> {tolerance:e})\n got {got:?}\nwant {want:?}"
@@ -117,7 +90,7 @@ fn check_step(
 
 #[test]
 fn rust_port_matches_the_python_reference_step_for_step() {
-    let fixtures = fixtures();
+    let fixtures = common::fixtures::<Fixture>("golden");
     assert!(
         fixtures.len() >= 4,
         "expected golden fixtures for every Fetch task"

@@ -5,11 +5,12 @@
 //! other value within 1e-6, is_success, terminated, truncated and sparse rewards identical, dense
 //! rewards within 1 ulp (see `check_reward`).
 
+mod common;
+
 use dynagoal_core::{GoalEnv, GoalObservation, ResetOptions, RewardShape};
 use dynagoal_envs::ant_maze::layout;
 use dynagoal_envs::{AntMazeEnv, AssetDir, make_ant_maze};
 use serde::Deserialize;
-use std::path::PathBuf;
 
 const POSITION_TOLERANCE: f64 = 1e-9;
 const VALUE_TOLERANCE: f64 = 1e-6;
@@ -38,33 +39,6 @@ struct Step {
     truncated: Option<bool>,
 }
 
-fn fixtures() -> Vec<(PathBuf, Fixture)> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/antmaze");
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap_or_else(|e| panic!("cannot read {}: {e}", dir.display()))
-        .map(|entry| entry.unwrap().path())
-        .filter(|path| path.extension().is_some_and(|ext| ext == "json"))
-        .collect();
-    paths.sort();
-    paths
-        .into_iter()
-        .map(|path| {
-            let text = std::fs::read_to_string(&path).unwrap();
-            let fixture =
-                serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-            (path, fixture)
-        })
-        .collect()
-}
-
-fn max_abs_difference(a: &[f64], b: &[f64], context: &str) -> f64 {
-    assert_eq!(a.len(), b.len(), "{context}: length");
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f64::max)
-}
-
 /// Largest differences seen: (positions, everything else).
 #[derive(Default)]
 struct Worst {
@@ -80,7 +54,7 @@ fn check_step(
     worst: &mut Worst,
 ) {
     let check = |name: &str, got: &[f64], want: &[f64], tolerance: f64| {
-        let difference = max_abs_difference(got, want, &format!("{context} {name}"));
+        let difference = common::max_abs_difference(got, want, &format!("{context} {name}"));
         assert!(
             difference <= tolerance,
             "{context}: {name} differs by {difference:e} (> {tolerance:e})\n got {got:?}\nwant {want:?}"
@@ -144,7 +118,7 @@ fn check_reward(context: &str, dense: bool, got: f64, want: f64) {
 
 #[test]
 fn ant_maze_matches_the_python_reference_step_for_step() {
-    let fixtures = fixtures();
+    let fixtures = common::fixtures::<Fixture>("golden/antmaze");
     let assets = AssetDir::locate();
     let mut covered = std::collections::BTreeSet::new();
     for (path, fixture) in fixtures {

@@ -10,12 +10,10 @@
 use crate::ddpg::DdpgSnapshot;
 use crate::nn::AdamState;
 use crate::normalizer::NormalizerState;
-use crate::policy::write_atomically;
 use crate::replay::{EpisodeDims, ReplayBufferState};
+use crate::tensor_file::{TensorReader, TensorWriter};
 use rand_chacha::ChaCha8Rng;
-use safetensors::tensor::{Dtype, TensorView};
 use serde::{Deserialize, Serialize};
-use std::collections::HashMap;
 use std::path::Path;
 
 pub const CHECKPOINT_FILE: &str = "checkpoint.safetensors";
@@ -143,18 +141,6 @@ struct Meta {
     proposer_tensors: Vec<String>,
 }
 
-enum Bytes {
-    F32(Vec<u8>),
-    F64(Vec<u8>),
-}
-
-fn f32_bytes(values: &[f32]) -> Bytes {
-    Bytes::F32(values.iter().flat_map(|v| v.to_le_bytes()).collect())
-}
-fn f64_bytes(values: &[f64]) -> Bytes {
-    Bytes::F64(values.iter().flat_map(|v| v.to_le_bytes()).collect())
-}
-
 impl TrainState {
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
         let write_error = |source| CheckpointError::Write {
@@ -164,68 +150,59 @@ impl TrainState {
         let replay = &self.replay;
         let used_slots = replay.episodes_stored_total.min(replay.slot_count as u64) as usize;
         let (dims, steps) = (replay.dims, replay.max_episode_steps);
-        let mut tensors: Vec<(String, Bytes)> = vec![
-            ("ddpg.actor".into(), f32_bytes(&self.ddpg.actor)),
-            ("ddpg.critic".into(), f32_bytes(&self.ddpg.critic)),
-            (
-                "ddpg.target_actor".into(),
-                f32_bytes(&self.ddpg.target_actor),
-            ),
-            (
-                "ddpg.target_critic".into(),
-                f32_bytes(&self.ddpg.target_critic),
-            ),
-            (
-                "ddpg.actor_adam.first_moment".into(),
-                f32_bytes(&self.ddpg.actor_optimizer.first_moment),
-            ),
-            (
-                "ddpg.actor_adam.second_moment".into(),
-                f32_bytes(&self.ddpg.actor_optimizer.second_moment),
-            ),
-            (
-                "ddpg.critic_adam.first_moment".into(),
-                f32_bytes(&self.ddpg.critic_optimizer.first_moment),
-            ),
-            (
-                "ddpg.critic_adam.second_moment".into(),
-                f32_bytes(&self.ddpg.critic_optimizer.second_moment),
-            ),
-            (
-                "normalizer.observation.sum".into(),
-                f64_bytes(&self.observation_normalizer.sum),
-            ),
-            (
-                "normalizer.observation.sum_squares".into(),
-                f64_bytes(&self.observation_normalizer.sum_squares),
-            ),
-            (
-                "normalizer.goal.sum".into(),
-                f64_bytes(&self.goal_normalizer.sum),
-            ),
-            (
-                "normalizer.goal.sum_squares".into(),
-                f64_bytes(&self.goal_normalizer.sum_squares),
-            ),
-            (
-                "replay.observations".into(),
-                f32_bytes(&replay.observations[..used_slots * (steps + 1) * dims.observation_dim]),
-            ),
-            (
-                "replay.achieved_goals".into(),
-                f32_bytes(&replay.achieved_goals[..used_slots * (steps + 1) * dims.goal_dim]),
-            ),
-            (
-                "replay.desired_goals".into(),
-                f32_bytes(&replay.desired_goals[..used_slots * steps * dims.goal_dim]),
-            ),
-            (
-                "replay.actions".into(),
-                f32_bytes(&replay.actions[..used_slots * steps * dims.action_dim]),
-            ),
-        ];
+        let mut file = TensorWriter::default();
+        file.f32s("ddpg.actor", &self.ddpg.actor);
+        file.f32s("ddpg.critic", &self.ddpg.critic);
+        file.f32s("ddpg.target_actor", &self.ddpg.target_actor);
+        file.f32s("ddpg.target_critic", &self.ddpg.target_critic);
+        file.f32s(
+            "ddpg.actor_adam.first_moment",
+            &self.ddpg.actor_optimizer.first_moment,
+        );
+        file.f32s(
+            "ddpg.actor_adam.second_moment",
+            &self.ddpg.actor_optimizer.second_moment,
+        );
+        file.f32s(
+            "ddpg.critic_adam.first_moment",
+            &self.ddpg.critic_optimizer.first_moment,
+        );
+        file.f32s(
+            "ddpg.critic_adam.second_moment",
+            &self.ddpg.critic_optimizer.second_moment,
+        );
+        file.f64s(
+            "normalizer.observation.sum",
+            &self.observation_normalizer.sum,
+        );
+        file.f64s(
+            "normalizer.observation.sum_squares",
+            &self.observation_normalizer.sum_squares,
+        );
+        file.f64s("normalizer.goal.sum", &self.goal_normalizer.sum);
+        file.f64s(
+            "normalizer.goal.sum_squares",
+            &self.goal_normalizer.sum_squares,
+        );
+        // Only the slots written so far: a fresh 1e6 buffer is mostly zeros.
+        file.f32s(
+            "replay.observations",
+            &replay.observations[..used_slots * (steps + 1) * dims.observation_dim],
+        );
+        file.f32s(
+            "replay.achieved_goals",
+            &replay.achieved_goals[..used_slots * (steps + 1) * dims.goal_dim],
+        );
+        file.f32s(
+            "replay.desired_goals",
+            &replay.desired_goals[..used_slots * steps * dims.goal_dim],
+        );
+        file.f32s(
+            "replay.actions",
+            &replay.actions[..used_slots * steps * dims.action_dim],
+        );
         for (name, values) in &self.proposer.tensors {
-            tensors.push((format!("proposer.{name}"), f32_bytes(values)));
+            file.f32s(format!("proposer.{name}"), values);
         }
         let meta = Meta {
             env_id: self.env_id.clone(),
@@ -255,34 +232,13 @@ impl TrainState {
                 .map(|(name, _)| name.clone())
                 .collect(),
         };
-        let views: Vec<(String, TensorView<'_>)> = tensors
-            .iter()
-            .map(|(name, bytes)| {
-                let (dtype, data, width) = match bytes {
-                    Bytes::F32(data) => (Dtype::F32, data, 4),
-                    Bytes::F64(data) => (Dtype::F64, data, 8),
-                };
-                (
-                    name.clone(),
-                    TensorView::new(dtype, vec![data.len() / width], data)
-                        .expect("shape matches bytes"),
-                )
-            })
-            .collect();
-        let metadata = HashMap::from([
-            ("format".to_string(), CHECKPOINT_FORMAT.to_string()),
-            (
-                "format_version".to_string(),
-                CHECKPOINT_FORMAT_VERSION.to_string(),
-            ),
-            (
-                "state".to_string(),
-                serde_json::to_string(&meta).map_err(|e| write_error(std::io::Error::other(e)))?,
-            ),
-        ]);
-        let bytes = safetensors::serialize(views, Some(metadata))
-            .map_err(|e| write_error(std::io::Error::other(e.to_string())))?;
-        write_atomically(path, &bytes).map_err(write_error)
+        file.meta("format", CHECKPOINT_FORMAT);
+        file.meta("format_version", CHECKPOINT_FORMAT_VERSION.to_string());
+        file.meta(
+            "state",
+            serde_json::to_string(&meta).map_err(|e| write_error(std::io::Error::other(e)))?,
+        );
+        file.write(path).map_err(write_error)
     }
 
     /// Loads a checkpoint and checks it belongs to `env_id` and `config_toml`.
@@ -308,20 +264,8 @@ impl TrainState {
             path: display.clone(),
             reason,
         };
-        let (_, header) =
-            safetensors::SafeTensors::read_metadata(bytes).map_err(|e| corrupt(e.to_string()))?;
-        let tensors =
-            safetensors::SafeTensors::deserialize(bytes).map_err(|e| corrupt(e.to_string()))?;
-        let metadata = header
-            .metadata()
-            .clone()
-            .ok_or_else(|| corrupt("no metadata".into()))?;
-        let field = |key: &str| {
-            metadata
-                .get(key)
-                .cloned()
-                .ok_or_else(|| corrupt(format!("metadata has no {key}")))
-        };
+        let file = TensorReader::parse(bytes).map_err(corrupt)?;
+        let field = |key: &str| file.meta(key).map(str::to_string).map_err(corrupt);
         if field("format")? != CHECKPOINT_FORMAT {
             return Err(corrupt("not a dynagoal checkpoint".into()));
         }
@@ -347,46 +291,33 @@ impl TrainState {
                 });
             }
         }
-        let read = |name: &str, dtype: Dtype| -> Result<Vec<u8>, CheckpointError> {
-            let view = tensors
-                .tensor(name)
-                .map_err(|_| corrupt(format!("no tensor {name}")))?;
-            if view.dtype() != dtype {
-                return Err(corrupt(format!(
-                    "tensor {name} has dtype {:?}",
-                    view.dtype()
-                )));
-            }
-            Ok(view.data().to_vec())
-        };
-        let f32s = |name: &str| -> Result<Vec<f32>, CheckpointError> {
-            Ok(read(name, Dtype::F32)?
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
-                .collect())
-        };
-        let f64s = |name: &str| -> Result<Vec<f64>, CheckpointError> {
-            Ok(read(name, Dtype::F64)?
-                .chunks_exact(8)
-                .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
-                .collect())
-        };
+        let f32s = |name: &str| file.f32s(name).map_err(corrupt);
+        let f64s = |name: &str| file.f64s(name).map_err(corrupt);
         let replay_meta = &meta.replay;
         let (dims, steps, slots) = (
             replay_meta.dims,
             replay_meta.max_episode_steps,
             replay_meta.slot_count,
         );
+        // A hostile header could ask for absurd sizes: bound them before allocating.
+        const MAX_REPLAY_VALUES: usize = 1 << 33;
         let padded = |name: &str, row: usize| -> Result<Vec<f32>, CheckpointError> {
             let mut values = f32s(name)?;
-            if values.len() != replay_meta.used_slots * row || replay_meta.used_slots > slots {
+            let total = slots
+                .checked_mul(row)
+                .filter(|&total| total <= MAX_REPLAY_VALUES);
+            let used = replay_meta.used_slots.checked_mul(row);
+            let (Some(total), Some(used)) = (total, used) else {
+                return Err(corrupt(format!("{name}: implausible replay size")));
+            };
+            if values.len() != used || replay_meta.used_slots > slots {
                 return Err(corrupt(format!(
                     "{name} has {} values for {} used slots",
                     values.len(),
                     replay_meta.used_slots
                 )));
             }
-            values.resize(slots * row, 0.0);
+            values.resize(total, 0.0);
             Ok(values)
         };
         let replay = ReplayBufferState {

@@ -17,4 +17,5 @@ pub mod nn;
 pub mod normalizer;
 pub mod policy;
 pub mod replay;
+pub mod tensor_file;
 pub mod train;

@@ -10,9 +10,8 @@
 use crate::ddpg::{Ddpg, Network};
 use crate::nn::{Mlp, MlpWorkspace, OutputActivation};
 use crate::normalizer::{Normalizer, NormalizerState};
+use crate::tensor_file::{TensorReader, TensorWriter};
 use dynagoal_core::GoalObservation;
-use safetensors::tensor::{Dtype, TensorView};
-use std::collections::HashMap;
 use std::io::Write;
 use std::path::Path;
 
@@ -142,67 +141,28 @@ impl Policy {
 
     /// Saves atomically to `path` (temp file in the same directory, fsync, rename).
     pub fn save(&self, path: &Path, env_id: &str) -> Result<(), PolicyError> {
-        let write_error = |source| PolicyError::Write {
-            path: path.display().to_string(),
-            source,
-        };
-        let actor_bytes: Vec<u8> = self
-            .actor
-            .parameters()
-            .iter()
-            .flat_map(|v| v.to_le_bytes())
-            .collect();
-        let f64_bytes = |values: &[f64]| {
-            values
-                .iter()
-                .flat_map(|v| v.to_le_bytes())
-                .collect::<Vec<u8>>()
-        };
         let observation = self.observation_normalizer.state();
         let goal = self.goal_normalizer.state();
-        let buffers = [
-            ("actor", Dtype::F32, actor_bytes),
-            ("observation_sum", Dtype::F64, f64_bytes(&observation.sum)),
-            (
-                "observation_sum_squares",
-                Dtype::F64,
-                f64_bytes(&observation.sum_squares),
-            ),
-            ("goal_sum", Dtype::F64, f64_bytes(&goal.sum)),
-            ("goal_sum_squares", Dtype::F64, f64_bytes(&goal.sum_squares)),
-        ];
-        let views: Vec<(String, TensorView<'_>)> = buffers
-            .iter()
-            .map(|(name, dtype, bytes)| {
-                let width = if *dtype == Dtype::F32 { 4 } else { 8 };
-                (
-                    name.to_string(),
-                    TensorView::new(*dtype, vec![bytes.len() / width], bytes)
-                        .expect("shape matches bytes"),
-                )
-            })
-            .collect();
-        let metadata = HashMap::from([
-            ("format".to_string(), POLICY_FORMAT.to_string()),
-            (
-                "format_version".to_string(),
-                POLICY_FORMAT_VERSION.to_string(),
-            ),
-            ("env_id".to_string(), env_id.to_string()),
-            (
-                "actor_layers".to_string(),
-                serde_json::to_string(self.actor.layer_sizes()).expect("plain list"),
-            ),
-            ("max_action".to_string(), self.max_action.to_string()),
-            (
-                "observation_count".to_string(),
-                observation.count.to_string(),
-            ),
-            ("goal_count".to_string(), goal.count.to_string()),
-        ]);
-        let bytes = safetensors::serialize(views, Some(metadata))
-            .map_err(|e| write_error(std::io::Error::other(e.to_string())))?;
-        write_atomically(path, &bytes).map_err(write_error)
+        let mut file = TensorWriter::default();
+        file.f32s("actor", self.actor.parameters());
+        file.f64s("observation_sum", &observation.sum);
+        file.f64s("observation_sum_squares", &observation.sum_squares);
+        file.f64s("goal_sum", &goal.sum);
+        file.f64s("goal_sum_squares", &goal.sum_squares);
+        file.meta("format", POLICY_FORMAT);
+        file.meta("format_version", POLICY_FORMAT_VERSION.to_string());
+        file.meta("env_id", env_id);
+        file.meta(
+            "actor_layers",
+            serde_json::to_string(self.actor.layer_sizes()).expect("plain list"),
+        );
+        file.meta("max_action", self.max_action.to_string());
+        file.meta("observation_count", observation.count.to_string());
+        file.meta("goal_count", goal.count.to_string());
+        file.write(path).map_err(|source| PolicyError::Write {
+            path: path.display().to_string(),
+            source,
+        })
     }
 
     /// Loads a policy saved by [`Policy::save`], checking it is one for `expected_env_id`.
@@ -216,79 +176,46 @@ impl Policy {
             path: display.clone(),
             reason,
         };
-        let (_, header) =
-            safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| corrupt(e.to_string()))?;
-        let tensors =
-            safetensors::SafeTensors::deserialize(&bytes).map_err(|e| corrupt(e.to_string()))?;
-        let metadata = header
-            .metadata()
-            .clone()
-            .ok_or_else(|| corrupt("no metadata".into()))?;
-        let field = |key: &str| {
-            metadata
-                .get(key)
-                .cloned()
-                .ok_or_else(|| corrupt(format!("metadata has no {key}")))
-        };
-        if field("format")? != POLICY_FORMAT {
+        let file = TensorReader::parse(&bytes).map_err(corrupt)?;
+        if file.meta("format").map_err(corrupt)? != POLICY_FORMAT {
             return Err(corrupt("wrong format tag".into()));
         }
-        let version = field("format_version")?;
+        let version = file.meta("format_version").map_err(corrupt)?;
         if version != POLICY_FORMAT_VERSION.to_string() {
             return Err(corrupt(format!(
                 "format version {version}, this build reads {POLICY_FORMAT_VERSION}"
             )));
         }
-        let env_id = field("env_id")?;
+        let env_id = file.meta("env_id").map_err(corrupt)?;
         if env_id != expected_env_id {
             return Err(PolicyError::WrongEnv {
                 path: display,
-                found: env_id,
+                found: env_id.to_string(),
                 expected: expected_env_id.to_string(),
             });
         }
-        let layers: Vec<usize> =
-            serde_json::from_str(&field("actor_layers")?).map_err(|e| corrupt(e.to_string()))?;
+        let layers: Vec<usize> = serde_json::from_str(file.meta("actor_layers").map_err(corrupt)?)
+            .map_err(|e| corrupt(e.to_string()))?;
         let number = |key: &str| -> Result<f64, PolicyError> {
-            field(key)?
+            file.meta(key)
+                .map_err(corrupt)?
                 .parse::<f64>()
                 .map_err(|_| corrupt(format!("{key} is not a number")))
         };
         let max_action = number("max_action")? as f32;
-        let tensor = |name: &str, dtype: Dtype| -> Result<Vec<u8>, PolicyError> {
-            let view = tensors
-                .tensor(name)
-                .map_err(|_| corrupt(format!("no tensor {name}")))?;
-            if view.dtype() != dtype {
-                return Err(corrupt(format!(
-                    "tensor {name} has dtype {:?}",
-                    view.dtype()
-                )));
-            }
-            Ok(view.data().to_vec())
-        };
-        let f32s = |bytes: Vec<u8>| {
-            bytes
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
-                .collect::<Vec<f32>>()
-        };
-        let f64s = |bytes: Vec<u8>| {
-            bytes
-                .chunks_exact(8)
-                .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
-                .collect::<Vec<f64>>()
-        };
-        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0); // overwritten below
+        // The initial weights are overwritten by the saved ones just below.
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
         let mut actor = Mlp::new(&layers, OutputActivation::Tanh, &mut rng)
             .map_err(|e| corrupt(e.to_string()))?;
         actor
-            .set_parameters(&f32s(tensor("actor", Dtype::F32)?))
+            .set_parameters(&file.f32s("actor").map_err(corrupt)?)
             .map_err(|e| corrupt(e.to_string()))?;
         let normalizer = |prefix: &str, count_key: &str| -> Result<Normalizer, PolicyError> {
             let state = NormalizerState {
-                sum: f64s(tensor(&format!("{prefix}_sum"), Dtype::F64)?),
-                sum_squares: f64s(tensor(&format!("{prefix}_sum_squares"), Dtype::F64)?),
+                sum: file.f64s(&format!("{prefix}_sum")).map_err(corrupt)?,
+                sum_squares: file
+                    .f64s(&format!("{prefix}_sum_squares"))
+                    .map_err(corrupt)?,
                 count: number(count_key)?,
             };
             let mut normalizer = Normalizer::new(state.sum.len());

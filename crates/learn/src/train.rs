@@ -78,6 +78,14 @@ struct Worker {
     action: Vec<f32>,
 }
 
+impl Worker {
+    /// Starts an episode from a derived seed (every episode's seed, so no env state carries over).
+    fn reset(&mut self, seed: u64) -> Result<(), EnvError> {
+        self.env
+            .reset(&ResetOptions::seeded(seed), &mut self.observation)
+    }
+}
+
 /// How one episode ended.
 #[derive(Clone, Copy, Debug, Default)]
 struct EpisodeOutcome {
@@ -467,13 +475,7 @@ pub fn train(
                 for (worker, episode) in workers.iter_mut().zip(wave.iter_mut()) {
                     let episode_index = progress.episode_index;
                     let reset_seed = seeds.derive_seed(&format!("train/reset/{episode_index}"));
-                    worker.env.reset(
-                        &ResetOptions {
-                            seed: Some(reset_seed),
-                            ..Default::default()
-                        },
-                        &mut worker.observation,
-                    )?;
+                    worker.reset(reset_seed)?;
                     let context = CurriculumContext {
                         buffer: &buffer,
                         policy: &policy,
@@ -561,13 +563,7 @@ pub fn train(
             let wave = workers.len().min(schedule.eval_episodes - eval_index);
             for worker in &mut workers[..wave] {
                 let reset_seed = seeds.derive_seed(&format!("eval/reset/{epoch}/{eval_index}"));
-                worker.env.reset(
-                    &ResetOptions {
-                        seed: Some(reset_seed),
-                        ..Default::default()
-                    },
-                    &mut worker.observation,
-                )?;
+                worker.reset(reset_seed)?;
                 eval_index += 1;
             }
             let outcomes = run_wave(&mut workers[..wave], vec![(); wave], |worker, ()| {
@@ -583,13 +579,7 @@ pub fn train(
 
         // 5. Goal snapshot (the paper's Figures 4-5): goals proposed from one fixed initial state.
         let worker = &mut workers[0];
-        worker.env.reset(
-            &ResetOptions {
-                seed: Some(snapshot_seed),
-                ..Default::default()
-            },
-            &mut worker.observation,
-        )?;
+        worker.reset(snapshot_seed)?;
         let context = CurriculumContext {
             buffer: &buffer,
             policy: &policy,
@@ -677,13 +667,7 @@ pub fn evaluate(
     let mut successes = 0;
     for index in 0..episodes {
         let reset_seed = seeds.derive_seed(&format!("evaluate/reset/{index}"));
-        env.reset(
-            &ResetOptions {
-                seed: Some(reset_seed),
-                ..Default::default()
-            },
-            &mut observation,
-        )?;
+        env.reset(&ResetOptions::seeded(reset_seed), &mut observation)?;
         loop {
             policy.act(&observation, &mut scratch, &mut action);
             let step = env.step(&action, &mut observation)?;

@@ -70,13 +70,7 @@ fn rust_steps_per_second(id: &str, steps: usize, repeats: usize) -> anyhow::Resu
     let mut observation = GoalObservation::for_spec(&spec);
     let mut action = vec![0.0f32; spec.action_dim];
     let mut run = |count: usize| -> anyhow::Result<f64> {
-        env.reset(
-            &ResetOptions {
-                seed: Some(0),
-                ..Default::default()
-            },
-            &mut observation,
-        )?;
+        env.reset(&ResetOptions::seeded(0), &mut observation)?;
         let start = Instant::now();
         for _ in 0..count {
             action
