@@ -72,6 +72,8 @@ pub struct DdfConfig {
     /// Env steps between retrains (paper: 5e4 to 1e5 depending on the env).
     pub retrain_every: usize,
     pub init: DdfInit,
+    /// Split each training batch over two threads (faster; same gradient up to rounding).
+    pub parallel_training: bool,
     /// Fraction of the recent episodes held out for validation.
     pub validation_fraction: f64,
     /// Pairs the validation accuracy and confusion matrix are computed on.
@@ -97,6 +99,7 @@ impl Default for DdfConfig {
             recent_steps: 100_000,
             retrain_every: 50_000,
             init: DdfInit::Scratch,
+            parallel_training: true,
             validation_fraction: 0.1,
             validation_pairs: 4096,
             candidates: 1024,
@@ -357,7 +360,12 @@ impl DdfGoals {
         for _ in 0..self.config.train_steps {
             self.sample_pairs(&window, &training, self.config.batch_size, rng);
             let classifier = self.classifier.as_mut().expect("created above");
-            loss = classifier.train_step(&self.pair_firsts, &self.pair_seconds, &self.labels);
+            loss = classifier.train_step(
+                &self.pair_firsts,
+                &self.pair_seconds,
+                &self.labels,
+                self.config.parallel_training,
+            );
         }
 
         self.sample_pairs(&window, &validation, self.config.validation_pairs, rng);

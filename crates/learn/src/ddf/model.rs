@@ -18,6 +18,15 @@ pub struct DistanceClassifier {
     input: Vec<f32>,
     output_gradient: Vec<f32>,
     gradient: Vec<f32>,
+    /// The second half of a batch when a step is split over two threads.
+    second: Half,
+}
+
+/// Buffers for the half of a batch that a second thread computes.
+struct Half {
+    workspace: MlpWorkspace,
+    output_gradient: Vec<f32>,
+    gradient: Vec<f32>,
 }
 
 impl DistanceClassifier {
@@ -37,6 +46,11 @@ impl DistanceClassifier {
             optimizer: Adam::new(network.parameter_count(), learning_rate),
             workspace: network.workspace(),
             gradient: vec![0.0; network.parameter_count()],
+            second: Half {
+                workspace: network.workspace(),
+                output_gradient: Vec::new(),
+                gradient: vec![0.0; network.parameter_count()],
+            },
             network,
             normalizer,
             observation_dim,
@@ -63,18 +77,87 @@ impl DistanceClassifier {
     }
 
     /// One Adam step of cross-entropy on the pairs `(firsts[i], seconds[i])` with `labels[i]`;
-    /// returns the mean loss before the step.
-    pub fn train_step(&mut self, firsts: &[f32], seconds: &[f32], labels: &[usize]) -> f32 {
+    /// returns the mean loss before the step. With `parallel`, the two halves of the batch run
+    /// on two threads and their gradients are averaged (the same gradient up to float rounding,
+    /// and deterministic).
+    pub fn train_step(
+        &mut self,
+        firsts: &[f32],
+        seconds: &[f32],
+        labels: &[usize],
+        parallel: bool,
+    ) -> f32 {
         self.write_input(firsts, seconds);
-        let logits = self.network.forward(&self.input, &mut self.workspace);
-        self.output_gradient.resize(labels.len() * self.bins, 0.0);
-        let loss = softmax_cross_entropy(logits, labels, self.bins, &mut self.output_gradient);
-        self.network.backward(
+        let batch = labels.len();
+        let split = if parallel && batch >= 2 {
+            batch / 2
+        } else {
+            batch
+        };
+        let width = 2 * self.observation_dim;
+        let (input_first, input_second) = self.input.split_at(split * width);
+        let (labels_first, labels_second) = labels.split_at(split);
+        let bins = self.bins;
+        let network = &self.network;
+        let half = |input: &[f32],
+                    labels: &[usize],
+                    workspace: &mut MlpWorkspace,
+                    output_gradient: &mut Vec<f32>,
+                    gradient: &mut [f32]| {
+            let logits = network.forward(input, workspace);
+            output_gradient.resize(labels.len() * bins, 0.0);
+            let loss = softmax_cross_entropy(logits, labels, bins, output_gradient);
+            network.backward(workspace, output_gradient, Some(gradient), None);
+            loss
+        };
+        let Half {
+            workspace: second_workspace,
+            output_gradient: second_output,
+            gradient: second_gradient,
+        } = &mut self.second;
+        let (first_workspace, first_output, first_gradient) = (
             &mut self.workspace,
-            &self.output_gradient,
-            Some(&mut self.gradient),
-            None,
+            &mut self.output_gradient,
+            &mut self.gradient,
         );
+        let loss = if split == batch {
+            half(
+                input_first,
+                labels_first,
+                first_workspace,
+                first_output,
+                first_gradient,
+            )
+        } else {
+            let (first_loss, second_loss) = std::thread::scope(|scope| {
+                let second = scope.spawn(|| {
+                    half(
+                        input_second,
+                        labels_second,
+                        second_workspace,
+                        second_output,
+                        second_gradient,
+                    )
+                });
+                let first = half(
+                    input_first,
+                    labels_first,
+                    first_workspace,
+                    first_output,
+                    first_gradient,
+                );
+                (first, second.join().expect("classifier thread panicked"))
+            });
+            // Each half's gradient is a mean over its rows; weight them by their sizes.
+            let (weight_first, weight_second) = (
+                split as f32 / batch as f32,
+                (batch - split) as f32 / batch as f32,
+            );
+            for (g, &h) in first_gradient.iter_mut().zip(second_gradient.iter()) {
+                *g = weight_first * *g + weight_second * h;
+            }
+            weight_first * first_loss + weight_second * second_loss
+        };
         self.optimizer
             .step(self.network.parameters_mut(), &self.gradient);
         loss
@@ -209,6 +292,30 @@ mod tests {
     }
 
     #[test]
+    fn a_split_batch_gives_the_full_batch_gradient() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let make = |rng: &mut rand_chacha::ChaCha8Rng| {
+            DistanceClassifier::new(3, 4, &[16], 1e-2, Normalizer::new(3), rng)
+        };
+        let mut whole = make(&mut rng.clone());
+        let mut split = make(&mut rng);
+        let firsts: Vec<f32> = (0..30).map(|i| (i % 5) as f32 * 0.3).collect();
+        let seconds: Vec<f32> = (0..30).map(|i| (i % 7) as f32 * 0.2).collect();
+        let labels = [0, 1, 2, 3, 1, 2, 0, 3, 2, 1];
+        for _ in 0..3 {
+            let whole_loss = whole.train_step(&firsts, &seconds, &labels, false);
+            let split_loss = split.train_step(&firsts, &seconds, &labels, true);
+            assert!(
+                (whole_loss - split_loss).abs() < 1e-5,
+                "{whole_loss} vs {split_loss}"
+            );
+        }
+        for (a, b) in whole.parameters().iter().zip(split.parameters()) {
+            assert!((a - b).abs() < 1e-4, "parameters drifted: {a} vs {b}");
+        }
+    }
+
+    #[test]
     fn training_fits_a_fixed_batch() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let mut classifier =
@@ -216,10 +323,10 @@ mod tests {
         let firsts: Vec<f32> = (0..24).map(|i| (i % 5) as f32 * 0.3).collect();
         let seconds: Vec<f32> = (0..24).map(|i| (i % 7) as f32 * 0.2).collect();
         let labels = [0, 1, 2, 3, 1, 2, 0, 3];
-        let first_loss = classifier.train_step(&firsts, &seconds, &labels);
+        let first_loss = classifier.train_step(&firsts, &seconds, &labels, false);
         let mut loss = first_loss;
         for _ in 0..200 {
-            loss = classifier.train_step(&firsts, &seconds, &labels);
+            loss = classifier.train_step(&firsts, &seconds, &labels, false);
         }
         assert!(
             first_loss > 1.0 && loss < 0.1,
