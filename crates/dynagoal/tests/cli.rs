@@ -634,3 +634,39 @@ fn divergence_and_unwritable_run_dirs_stop_with_a_clear_message() {
         stderr(&output)
     );
 }
+
+#[test]
+fn maze_rollout_takes_a_start_and_a_two_value_goal() {
+    let output = dynagoal(
+        &[
+            "env",
+            "rollout",
+            "--env",
+            "AntMaze_UMaze-v5",
+            "--seed",
+            "1",
+            "--start",
+            "0,0",
+            "--goal",
+            "4,4",
+            "--actions",
+            "-",
+        ],
+        Some("0.5 0.5 0.5 0.5 0.5 0.5 0.5 0.5\n"),
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
+    let lines: Vec<serde_json::Value> = String::from_utf8(output.stdout)
+        .unwrap()
+        .lines()
+        .map(|line| serde_json::from_str(line).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 2);
+    assert_eq!(lines[0]["achieved_goal"], serde_json::json!([0.0, 0.0]));
+    assert_eq!(lines[0]["desired_goal"], serde_json::json!([4.0, 4.0]));
+    assert_eq!(lines[1]["observation"].as_array().unwrap().len(), 105);
+    assert_eq!(
+        lines[1]["reward"].as_f64(),
+        Some(0.0),
+        "sparse maze reward is 0 away from the goal"
+    );
+}
