@@ -38,7 +38,7 @@ pub struct TrainArgs {
     /// TOML config; default: the task's preset from configs/.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Overlay a bundled preset from configs/presets/ (her_1_worker, her_19_workers,
+    /// Overlay a bundled preset from configs/presets/ (her_1_worker, her_8_workers, her_19_workers,
     /// paper_ddf); repeatable, applied before --set.
     #[arg(long = "preset", value_name = "NAME")]
     presets: Vec<String>,
