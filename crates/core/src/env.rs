@@ -162,6 +162,20 @@ pub fn validate_action(spec: &EnvSpec, action: &[f32]) -> Result<(), EnvError> {
     Ok(())
 }
 
+/// Checks a reset's explicit goal and initial position, the shared first lines of every `reset`.
+/// Whether an env has an initial position to set at all is the env's own check.
+pub fn validate_reset(spec: &EnvSpec, options: &ResetOptions) -> Result<(), EnvError> {
+    if let Some(goal) = &options.goal {
+        validate_goal(spec, goal)?;
+    }
+    if let Some(xy) = options.initial_xy
+        && !(xy[0].is_finite() && xy[1].is_finite())
+    {
+        return Err(EnvError::NonFiniteInitialPosition { value: xy });
+    }
+    Ok(())
+}
+
 /// Checks an explicit goal's length and finiteness.
 pub fn validate_goal(spec: &EnvSpec, goal: &[f64]) -> Result<(), EnvError> {
     if goal.len() != spec.goal_dim {

@@ -6,7 +6,7 @@
 
 use crate::env::{
     EnvError, EnvSpec, GoalEnv, GoalObservation, ResetOptions, StepOutcome, validate_action,
-    validate_goal,
+    validate_goal, validate_reset,
 };
 use crate::reward::{GoalReward, RewardShape, SuccessBoundary};
 use rand::{Rng, SeedableRng};
@@ -79,14 +79,7 @@ impl GoalEnv for PointReach {
     }
 
     fn reset(&mut self, options: &ResetOptions, out: &mut GoalObservation) -> Result<(), EnvError> {
-        if let Some(goal) = &options.goal {
-            validate_goal(&self.spec, goal)?;
-        }
-        if let Some(xy) = options.initial_xy
-            && !(xy[0].is_finite() && xy[1].is_finite())
-        {
-            return Err(EnvError::NonFiniteInitialPosition { value: xy });
-        }
+        validate_reset(&self.spec, options)?;
         if let Some(seed) = options.seed {
             self.rng = ChaCha8Rng::seed_from_u64(seed);
         }

@@ -17,7 +17,7 @@
 use crate::assets::AssetDir;
 use crate::maze::{Maze, MazeMap};
 use crate::sim::{ObjectKind, Sim, SimError, new_warning};
-use dynagoal_core::env::{validate_action, validate_goal};
+use dynagoal_core::env::{validate_action, validate_goal, validate_reset};
 use dynagoal_core::{
     EnvError, EnvSpec, GoalEnv, GoalObservation, GoalReward, ResetOptions, RewardShape,
     StepOutcome, SuccessBoundary,
@@ -347,14 +347,7 @@ impl GoalEnv for AntMazeEnv {
     /// `mj_resetData`, `qpos = init_qpos` with the start xy, `qvel = 0`, `mj_forward`.
     /// `options.goal` replaces the sampled goal, `options.initial_xy` the torso's sampled xy.
     fn reset(&mut self, options: &ResetOptions, out: &mut GoalObservation) -> Result<(), EnvError> {
-        if let Some(goal) = &options.goal {
-            validate_goal(&self.spec, goal)?;
-        }
-        if let Some(xy) = options.initial_xy
-            && !(xy[0].is_finite() && xy[1].is_finite())
-        {
-            return Err(EnvError::NonFiniteInitialPosition { value: xy });
-        }
+        validate_reset(&self.spec, options)?;
         if let Some(seed) = options.seed {
             self.rng = ChaCha8Rng::seed_from_u64(seed);
         }

@@ -8,7 +8,7 @@
 
 use crate::assets::AssetDir;
 use crate::sim::{ObjectKind, Sim, SimError, new_warning};
-use dynagoal_core::env::{validate_action, validate_goal};
+use dynagoal_core::env::{validate_action, validate_goal, validate_reset};
 use dynagoal_core::{
     EnvError, EnvSpec, GoalEnv, GoalObservation, GoalReward, ResetOptions, RewardShape,
     StepOutcome, SuccessBoundary,
@@ -462,18 +462,11 @@ impl GoalEnv for FetchEnv {
     }
 
     fn reset(&mut self, options: &ResetOptions, out: &mut GoalObservation) -> Result<(), EnvError> {
-        if let Some(goal) = &options.goal {
-            validate_goal(&self.spec, goal)?;
-        }
-        if let Some(xy) = options.initial_xy {
-            if !self.task.has_object {
-                return Err(EnvError::NoInitialPosition {
-                    env_id: self.spec.id.clone(),
-                });
-            }
-            if !(xy[0].is_finite() && xy[1].is_finite()) {
-                return Err(EnvError::NonFiniteInitialPosition { value: xy });
-            }
+        validate_reset(&self.spec, options)?;
+        if options.initial_xy.is_some() && !self.task.has_object {
+            return Err(EnvError::NoInitialPosition {
+                env_id: self.spec.id.clone(),
+            });
         }
         if let Some(seed) = options.seed {
             self.rng = ChaCha8Rng::seed_from_u64(seed);
