@@ -327,7 +327,7 @@ fn ddf_run_on_fetch_reach_writes_diagnostics_and_goal_snapshots() {
 }
 
 #[test]
-fn sweep_runs_every_cell_once_and_restarts_unfinished_ones() {
+fn sweep_runs_every_cell_once_and_resumes_restarts_or_extends_the_rest() {
     let out = temp_dir("sweep");
     let out_text = out.to_str().unwrap();
     let args = [
@@ -364,20 +364,53 @@ fn sweep_runs_every_cell_once_and_restarts_unfinished_ones() {
         serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(manifest["cells"].as_array().unwrap().len(), 4);
 
-    // Make one cell look interrupted: it must be restarted, the others skipped.
+    // One cell interrupted after a checkpoint resumes; one stopped before its first checkpoint
+    // starts over; the others are skipped.
+    let reference = metrics_without_wall_clock(&out.join("PointReach-v0__ddf__seed1"));
     std::fs::remove_file(out.join("PointReach-v0__ddf__seed1").join("summary.json")).unwrap();
+    let restarted = out.join("PointReach-v0__env__seed0");
+    std::fs::remove_file(restarted.join("summary.json")).unwrap();
+    std::fs::remove_file(restarted.join("checkpoint.safetensors")).unwrap();
     let second = dynagoal(&args, None);
     assert!(second.status.success(), "{}", stderr(&second));
     let stdout = String::from_utf8_lossy(&second.stdout).into_owned();
-    assert_eq!(stdout.matches("skip ").count(), 3, "{stdout}");
+    assert_eq!(stdout.matches("skip ").count(), 2, "{stdout}");
     assert!(
-        stdout.contains("restart  PointReach-v0__ddf__seed1"),
+        stdout.contains("resume   PointReach-v0__ddf__seed1"),
         "{stdout}"
     );
     assert!(
-        out.join("PointReach-v0__ddf__seed1")
-            .join("summary.json")
-            .is_file()
+        stdout.contains("restart  PointReach-v0__env__seed0"),
+        "{stdout}"
+    );
+    for cell in ["PointReach-v0__ddf__seed1", "PointReach-v0__env__seed0"] {
+        assert!(out.join(cell).join("summary.json").is_file(), "{cell}");
+    }
+    assert_eq!(
+        metrics_without_wall_clock(&out.join("PointReach-v0__ddf__seed1")),
+        reference
+    );
+
+    // More epochs extend every finished cell.
+    let mut longer = args;
+    longer[8] = "2";
+    let third = dynagoal(&longer, None);
+    assert!(third.status.success(), "{}", stderr(&third));
+    let stdout = String::from_utf8_lossy(&third.stdout).into_owned();
+    assert_eq!(stdout.matches("extend ").count(), 4, "{stdout}");
+    assert_eq!(
+        metrics_without_wall_clock(&out.join("PointReach-v0__ddf__seed1")).len(),
+        2
+    );
+
+    // Other settings would leave resumed cells on the old ones: refused.
+    let mut other = longer.to_vec();
+    other.extend(["--set", "agent.batch_size=64"]);
+    let refused = dynagoal(&other, None);
+    assert!(
+        !refused.status.success() && stderr(&refused).contains("other settings"),
+        "{}",
+        stderr(&refused)
     );
     std::fs::remove_dir_all(&out).unwrap();
 }
@@ -493,6 +526,88 @@ fn same_seed_gives_the_same_metrics_and_a_killed_run_resumes_exactly() {
         "goal snapshots differ after resume"
     );
     for dir in [reference, again, killed] {
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+}
+
+#[test]
+fn a_finished_run_extended_with_more_epochs_equals_a_longer_run() {
+    let longer = temp_dir("extend-reference");
+    let extended = temp_dir("extend-extended");
+    let train = |run_dir: &std::path::Path, epochs: &str, threads: &str| {
+        dynagoal(
+            &[
+                "train",
+                "--env",
+                "PointReach-v0",
+                "--seed",
+                "2",
+                "--epochs",
+                epochs,
+                "--set",
+                threads,
+                "--run-dir",
+                run_dir.to_str().unwrap(),
+                "--quiet",
+            ],
+            None,
+        )
+    };
+    assert!(
+        train(&longer, "3", "schedule.rollout_threads=1")
+            .status
+            .success()
+    );
+    assert!(
+        train(&extended, "2", "schedule.rollout_threads=2")
+            .status
+            .success()
+    );
+    assert!(extended.join("summary.json").exists());
+    let resume = |epochs: &str, setting: &str| {
+        dynagoal(
+            &[
+                "train",
+                "--resume",
+                extended.to_str().unwrap(),
+                "--epochs",
+                epochs,
+                "--set",
+                setting,
+                "--quiet",
+            ],
+            None,
+        )
+    };
+    let output = resume("1", "schedule.rollout_threads=1");
+    assert!(
+        !output.status.success() && stderr(&output).contains("must be at least 2"),
+        "{}",
+        stderr(&output)
+    );
+    let output = resume("3", "agent.batch_size=64");
+    assert!(
+        !output.status.success()
+            && stderr(&output).contains("would change the results")
+            && stderr(&output).contains("schedule.rollout_threads"),
+        "{}",
+        stderr(&output)
+    );
+    assert!(
+        extended.join("summary.json").exists(),
+        "a refused resume changed the run"
+    );
+    // Threads may change on resume: the results do not depend on them.
+    let output = resume("3", "schedule.rollout_threads=1");
+    assert!(output.status.success(), "{}", stderr(&output));
+    let expected = metrics_without_wall_clock(&longer);
+    assert_eq!(expected.len(), 3);
+    assert_eq!(metrics_without_wall_clock(&extended), expected);
+    let config = |dir: &std::path::Path| std::fs::read_to_string(dir.join("config.toml")).unwrap();
+    assert_eq!(config(&extended), config(&longer));
+    let summary = std::fs::read_to_string(extended.join("summary.json")).unwrap();
+    assert!(summary.contains("\"epochs\":3"), "{summary}");
+    for dir in [longer, extended] {
         std::fs::remove_dir_all(dir).unwrap();
     }
 }

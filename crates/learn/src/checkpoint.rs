@@ -17,6 +17,9 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 pub const CHECKPOINT_FILE: &str = "checkpoint.safetensors";
+
+/// What a checkpoint must belong to: an env id, and a test its resolved config (TOML) must pass.
+pub type Expected<'a> = (&'a str, &'a dyn Fn(&str) -> bool);
 pub const CHECKPOINT_FORMAT: &str = "dynagoal-checkpoint";
 pub const CHECKPOINT_FORMAT_VERSION: u32 = 1;
 
@@ -241,23 +244,29 @@ impl TrainState {
         file.write(path).map_err(write_error)
     }
 
-    /// Loads a checkpoint and checks it belongs to `env_id` and `config_toml`.
-    pub fn load(path: &Path, env_id: &str, config_toml: &str) -> Result<Self, CheckpointError> {
+    /// Loads a checkpoint and checks it belongs to `env_id` and to a config that
+    /// `config_matches` accepts (given the resolved config TOML the checkpoint was written with;
+    /// the caller decides what may differ, e.g. the number of epochs of an extended run).
+    pub fn load(
+        path: &Path,
+        env_id: &str,
+        config_matches: &dyn Fn(&str) -> bool,
+    ) -> Result<Self, CheckpointError> {
         let display = path.display().to_string();
         let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read {
             path: display.clone(),
             source,
         })?;
-        Self::from_bytes(&bytes, &display, Some((env_id, config_toml)))
+        Self::from_bytes(&bytes, &display, Some((env_id, config_matches)))
     }
 
-    /// Parses checkpoint bytes; `display` names the source in errors; `expected` is the
-    /// `(env_id, resolved config)` it must belong to (`None` accepts any, for inspection and
-    /// fuzzing). Never panics on bad input.
+    /// Parses checkpoint bytes; `display` names the source in errors; `expected` is the env id
+    /// it must belong to and the test its config must pass (`None` accepts any, for inspection
+    /// and fuzzing). Never panics on bad input.
     pub fn from_bytes(
         bytes: &[u8],
         display: &str,
-        expected: Option<(&str, &str)>,
+        expected: Option<Expected<'_>>,
     ) -> Result<Self, CheckpointError> {
         let display = display.to_string();
         let corrupt = |reason: String| CheckpointError::Corrupt {
@@ -277,14 +286,14 @@ impl TrainState {
         }
         let meta: Meta =
             serde_json::from_str(&field("state")?).map_err(|e| corrupt(e.to_string()))?;
-        if let Some((env_id, config_toml)) = expected {
+        if let Some((env_id, config_matches)) = expected {
             if meta.env_id != env_id {
                 return Err(CheckpointError::Mismatch {
                     path: display,
                     what: "env",
                 });
             }
-            if meta.config_toml != config_toml {
+            if !config_matches(&meta.config_toml) {
                 return Err(CheckpointError::Mismatch {
                     path: display,
                     what: "config",

@@ -166,6 +166,29 @@ pub struct ResolvedConfig {
     pub derived: Derived,
 }
 
+impl ResolvedConfig {
+    /// Settings a resumed run may change: how long it runs and how it uses the machine. None of
+    /// them changes a run's results (`schedule.epochs` only bounds the training loop; thread
+    /// counts are tested to give identical metrics), so a resumed run with other values
+    /// continues exactly as an uninterrupted run with them would have.
+    pub const RESUME_SETTINGS: [&'static str; 4] = [
+        "schedule.epochs",
+        "schedule.rollout_threads",
+        "schedule.checkpoint_every",
+        "ddpg.parallel_update",
+    ];
+
+    /// Whether `other` is the same run up to the [`Self::RESUME_SETTINGS`].
+    pub fn same_run_as(&self, other: &ResolvedConfig) -> bool {
+        let mut other = other.clone();
+        other.config.schedule.epochs = self.config.schedule.epochs;
+        other.config.schedule.rollout_threads = self.config.schedule.rollout_threads;
+        other.config.schedule.checkpoint_every = self.config.schedule.checkpoint_every;
+        other.config.ddpg.parallel_update = self.config.ddpg.parallel_update;
+        *self == other
+    }
+}
+
 /// Values computed once from the config and the env spec.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -291,5 +314,36 @@ impl TrainConfig {
             config: self,
             derived,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dynagoal_core::GoalEnv;
+    use dynagoal_core::point::PointReach;
+
+    fn resolved(config: TrainConfig) -> ResolvedConfig {
+        config
+            .resolve(PointReach::new().spec(), GoalSource::Env, 3)
+            .unwrap()
+    }
+
+    #[test]
+    fn a_run_is_the_same_run_with_more_epochs_or_threads_but_not_with_other_settings() {
+        let base = resolved(TrainConfig::default());
+        let mut longer = TrainConfig::default();
+        longer.schedule.epochs += 10;
+        longer.schedule.rollout_threads += 1;
+        longer.ddpg.parallel_update = !longer.ddpg.parallel_update;
+        assert!(base.same_run_as(&resolved(longer.clone())));
+        assert!(resolved(longer).same_run_as(&base));
+
+        let mut other_batch = TrainConfig::default();
+        other_batch.agent.batch_size += 1;
+        assert!(!base.same_run_as(&resolved(other_batch)));
+        let mut other_seed = base.clone();
+        other_seed.seed += 1;
+        assert!(!base.same_run_as(&other_seed));
     }
 }

@@ -1,13 +1,16 @@
 //! `dynagoal sweep`: a grid of envs x goal sources x seeds, one `dynagoal train` process per
 //! cell, `--jobs` at a time, into `OUT/<env>__<goals>__seed<S>/`, with `OUT/manifest.json`.
 //!
-//! Re-running skips finished cells (their run directory has `summary.json`). A cell that
-//! started but did not finish is restarted from scratch, and the sweep says so: exact resume
-//! from checkpoints is not implemented yet.
+//! Re-running a sweep continues it: finished cells (their run directory has `summary.json`) are
+//! skipped, or extended with `train --resume --epochs N` when `--epochs` grew; a cell that
+//! stopped after a checkpoint resumes exactly from it; one that stopped before its first
+//! checkpoint starts over. The sweep's settings (config, presets, `--set`) must be those of the
+//! sweep that made OUT, or resumed cells would silently keep the old ones.
 
 use super::train::{CONFIG_FILE, SUMMARY_FILE};
 use anyhow::{Context, bail};
 use clap::Args;
+use dynagoal_learn::checkpoint::CHECKPOINT_FILE;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
@@ -86,15 +89,28 @@ impl Cell {
 /// What to do with a cell's run directory.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum CellState {
-    Finished,
-    /// Started earlier and stopped before the end.
+    /// Finished with this many epochs.
+    Finished {
+        epochs: usize,
+    },
+    /// Started earlier and stopped after writing a checkpoint.
+    Interrupted,
+    /// Started earlier and stopped before its first checkpoint.
     Unfinished,
     New,
 }
 
 pub fn cell_state(run_dir: &Path) -> CellState {
-    if run_dir.join(SUMMARY_FILE).is_file() {
-        CellState::Finished
+    let summary = std::fs::read_to_string(run_dir.join(SUMMARY_FILE)).ok();
+    let finished_epochs = summary
+        .and_then(|text| serde_json::from_str::<serde_json::Value>(&text).ok())
+        .and_then(|summary| summary["epochs"].as_u64());
+    if let Some(epochs) = finished_epochs {
+        CellState::Finished {
+            epochs: epochs as usize,
+        }
+    } else if run_dir.join(CHECKPOINT_FILE).is_file() {
+        CellState::Interrupted
     } else if run_dir.join(CONFIG_FILE).exists() {
         CellState::Unfinished
     } else {
@@ -102,9 +118,49 @@ pub fn cell_state(run_dir: &Path) -> CellState {
     }
 }
 
-fn spawn(cell: &Cell, args: &SweepArgs, run_dir: &Path, log: &Path) -> anyhow::Result<Child> {
+/// How a pending cell is started.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Start {
+    Fresh,
+    Resume,
+}
+
+/// Refuses to continue a sweep directory made with other settings.
+fn check_same_settings(out: &Path, manifest: &serde_json::Value) -> anyhow::Result<()> {
+    let Ok(text) = std::fs::read_to_string(out.join(MANIFEST_FILE)) else {
+        return Ok(());
+    };
+    let previous: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not valid JSON", out.join(MANIFEST_FILE).display()))?;
+    for key in ["config", "presets", "set"] {
+        if previous[key] != manifest[key] {
+            bail!(
+                "{} was made by a sweep with other settings ({key}: {} then, {} now); its unfinished cells would resume with the old ones: use a new --out, or the same settings",
+                out.display(),
+                previous[key],
+                manifest[key]
+            );
+        }
+    }
+    Ok(())
+}
+
+fn spawn(
+    cell: &Cell,
+    start: Start,
+    args: &SweepArgs,
+    run_dir: &Path,
+    log: &Path,
+) -> anyhow::Result<Child> {
     let executable = std::env::current_exe().context("cannot find the dynagoal executable")?;
     let mut command = Command::new(executable);
+    if start == Start::Resume {
+        command.args(["train", "--quiet", "--resume"]).arg(run_dir);
+        if let Some(epochs) = args.epochs {
+            command.args(["--epochs", &epochs.to_string()]);
+        }
+        return start_logged(command, cell, log);
+    }
     command.args([
         "train",
         "--env",
@@ -128,8 +184,16 @@ fn spawn(cell: &Cell, args: &SweepArgs, run_dir: &Path, log: &Path) -> anyhow::R
     for assignment in &args.overrides {
         command.args(["--set", assignment]);
     }
-    let log_file =
-        std::fs::File::create(log).with_context(|| format!("cannot create {}", log.display()))?;
+    start_logged(command, cell, log)
+}
+
+fn start_logged(mut command: Command, cell: &Cell, log: &Path) -> anyhow::Result<Child> {
+    // Appends, so a resumed cell's log keeps what the interrupted run wrote.
+    let log_file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(log)
+        .with_context(|| format!("cannot create {}", log.display()))?;
     command
         .stdin(Stdio::null())
         .stdout(log_file.try_clone()?)
@@ -167,6 +231,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         "config": args.config, "presets": args.presets, "set": args.overrides,
         "cells": cells.iter().map(Cell::name).collect::<Vec<_>>(),
     });
+    check_same_settings(&args.out, &manifest)?;
     dynagoal_learn::policy::write_atomically(
         &args.out.join(MANIFEST_FILE),
         serde_json::to_string_pretty(&manifest)?.as_bytes(),
@@ -180,17 +245,27 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
     for cell in &cells {
         let run_dir = args.out.join(cell.name());
         match cell_state(&run_dir) {
-            CellState::Finished => println!("skip     {} (finished)", cell.name()),
+            CellState::Finished { epochs } if args.epochs.is_none_or(|wanted| epochs >= wanted) => {
+                println!("skip     {} (finished)", cell.name());
+            }
+            CellState::Finished { epochs } => {
+                println!("extend   {} (finished at {epochs} epochs)", cell.name());
+                pending.push((cell.clone(), Start::Resume));
+            }
+            CellState::Interrupted => {
+                println!("resume   {} (from its checkpoint)", cell.name());
+                pending.push((cell.clone(), Start::Resume));
+            }
             CellState::Unfinished => {
                 println!(
-                    "restart  {} (unfinished; resume from checkpoints is not implemented yet, so it starts over)",
+                    "restart  {} (stopped before its first checkpoint)",
                     cell.name()
                 );
                 std::fs::remove_dir_all(&run_dir)
                     .with_context(|| format!("cannot clear {}", run_dir.display()))?;
-                pending.push(cell.clone());
+                pending.push((cell.clone(), Start::Fresh));
             }
-            CellState::New => pending.push(cell.clone()),
+            CellState::New => pending.push((cell.clone(), Start::Fresh)),
         }
     }
     let mut running: Vec<(Cell, Child)> = Vec::new();
@@ -198,10 +273,13 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
     let mut queue = pending.into_iter();
     loop {
         while running.len() < jobs {
-            let Some(cell) = queue.next() else { break };
+            let Some((cell, start)) = queue.next() else {
+                break;
+            };
             let run_dir = args.out.join(cell.name());
             let child = spawn(
                 &cell,
+                start,
                 &args,
                 &run_dir,
                 &logs.join(format!("{}.log", cell.name())),
@@ -263,14 +341,16 @@ mod tests {
     }
 
     #[test]
-    fn cells_are_finished_unfinished_or_new() {
+    fn cells_are_finished_interrupted_unfinished_or_new() {
         let dir = std::env::temp_dir().join(format!("dynagoal-sweep-state-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         assert_eq!(cell_state(&dir.join("missing")), CellState::New);
         std::fs::write(dir.join(CONFIG_FILE), "").unwrap();
         assert_eq!(cell_state(&dir), CellState::Unfinished);
-        std::fs::write(dir.join(SUMMARY_FILE), "{}").unwrap();
-        assert_eq!(cell_state(&dir), CellState::Finished);
+        std::fs::write(dir.join(CHECKPOINT_FILE), "").unwrap();
+        assert_eq!(cell_state(&dir), CellState::Interrupted);
+        std::fs::write(dir.join(SUMMARY_FILE), r#"{"epochs":3}"#).unwrap();
+        assert_eq!(cell_state(&dir), CellState::Finished { epochs: 3 });
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -5,7 +5,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use dynagoal_envs::AssetDir;
 use dynagoal_learn::checkpoint::{CHECKPOINT_FILE, TrainState};
-use dynagoal_learn::config::{GoalSource, ResolvedConfig};
+use dynagoal_learn::config::{GoalSource, ResolvedConfig, TrainConfig};
 use dynagoal_learn::curriculum::{EnvGoals, GoalProposer};
 use dynagoal_learn::ddf::DdfGoals;
 use dynagoal_learn::metrics::{CsvSink, EpochMetrics, MetricSink};
@@ -27,8 +27,10 @@ pub struct TrainArgs {
     #[arg(long, required_unless_present = "resume")]
     env: Option<String>,
     /// Continue the run in RUN_DIR from its last checkpoint (other options come from its
-    /// config.toml).
-    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["env", "config", "presets", "overrides", "epochs", "run_dir"])]
+    /// config.toml); with --epochs N, extend it (finished or not) to N epochs.
+    /// --set may change only what leaves the results alone (the epochs, threads and checkpoint
+    /// interval).
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["env", "config", "presets", "run_dir"])]
     resume: Option<PathBuf>,
     /// Where training goals come from.
     #[arg(long, value_enum, default_value = "env")]
@@ -42,7 +44,7 @@ pub struct TrainArgs {
     /// paper_ddf); repeatable, applied before --set.
     #[arg(long = "preset", value_name = "NAME")]
     presets: Vec<String>,
-    /// Shorthand for --set schedule.epochs=N.
+    /// Shorthand for --set schedule.epochs=N; with --resume, the new total length of the run.
     #[arg(long)]
     epochs: Option<usize>,
     /// Override any config value by dotted path, e.g. --set agent.batch_size=512.
@@ -173,19 +175,83 @@ fn read_resolved(run_dir: &Path) -> anyhow::Result<(ResolvedConfig, String)> {
     Ok((resolved, text))
 }
 
+/// Loads the config and checkpoint of a run to resume, applying `--epochs` and the `--set`
+/// overrides that [`ResolvedConfig::RESUME_SETTINGS`] allows; an extended run gets its new
+/// config.toml and loses its summary.json (it is unfinished again).
+fn prepare_resume(
+    run_dir: &Path,
+    args: &TrainArgs,
+) -> anyhow::Result<(ResolvedConfig, String, TrainState)> {
+    let (mut resolved, mut text) = read_resolved(run_dir)?;
+    let checkpoint_path = run_dir.join(CHECKPOINT_FILE);
+    if !checkpoint_path.exists() {
+        bail!(
+            "{} has no checkpoint (it stopped before its first one); start the run again with a new --run-dir",
+            run_dir.display()
+        );
+    }
+    // The checkpoint may differ from config.toml in the resume settings (an extension can be
+    // interrupted before its first checkpoint); in nothing else.
+    let config_matches = |written: &str| {
+        toml::from_str::<ResolvedConfig>(written)
+            .is_ok_and(|written| written.same_run_as(&resolved))
+    };
+    let state = TrainState::load(&checkpoint_path, &resolved.env_id, &config_matches)?;
+    let mut overrides = args.overrides.clone();
+    if let Some(epochs) = args.epochs {
+        overrides.push(format!("schedule.epochs={epochs}"));
+    }
+    if overrides.is_empty() {
+        return Ok((resolved, text, state));
+    }
+    for assignment in &overrides {
+        let key = assignment.split_once('=').map_or("", |(key, _)| key.trim());
+        if !ResolvedConfig::RESUME_SETTINGS.contains(&key) {
+            bail!(
+                "--set {assignment:?} would change the results of the run being resumed; with --resume only {} may change (start a new run for anything else)",
+                ResolvedConfig::RESUME_SETTINGS.join(", ")
+            );
+        }
+    }
+    let mut table =
+        toml::Table::try_from(&resolved.config).context("cannot serialise the config")?;
+    for assignment in &overrides {
+        config_file::apply_override(&mut table, assignment)?;
+    }
+    let config: TrainConfig = table.try_into().context("invalid --set value")?;
+    let probe = dynagoal_envs::make(&resolved.env_id, &AssetDir::locate())?;
+    let changed = config
+        .resolve(probe.spec(), resolved.goals, resolved.seed)
+        .context("invalid config")?;
+    debug_assert!(changed.same_run_as(&resolved));
+    // A checkpoint inside an epoch needs that epoch finished too.
+    let reached = state.progress.epoch + usize::from(state.progress.cycle > 0);
+    if changed.config.schedule.epochs < reached {
+        bail!(
+            "{} has reached epoch {reached}; --epochs is the run's new total length and must be at least {reached}",
+            run_dir.display(),
+        );
+    }
+    resolved = changed;
+    text = toml::to_string_pretty(&resolved).context("cannot serialise the resolved config")?;
+    write_atomically(&run_dir.join(CONFIG_FILE), text.as_bytes())
+        .with_context(|| format!("run directory {} is not writable", run_dir.display()))?;
+    if resolved.config.schedule.epochs > reached {
+        match std::fs::remove_file(run_dir.join(SUMMARY_FILE)) {
+            Err(error) if error.kind() != std::io::ErrorKind::NotFound => {
+                return Err(error).context("cannot remove the old summary.json");
+            }
+            _ => {}
+        }
+    }
+    Ok((resolved, text, state))
+}
+
 pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
     let assets = AssetDir::locate();
     let (resolved, resolved_text, run_dir, resume) = match &args.resume {
         Some(run_dir) => {
-            let (resolved, text) = read_resolved(run_dir)?;
-            let checkpoint_path = run_dir.join(CHECKPOINT_FILE);
-            if !checkpoint_path.exists() {
-                bail!(
-                    "{} has no checkpoint (it stopped before its first one); start the run again with a new --run-dir",
-                    run_dir.display()
-                );
-            }
-            let state = TrainState::load(&checkpoint_path, &resolved.env_id, &text)?;
+            let (resolved, text, state) = prepare_resume(run_dir, &args)?;
             (resolved, text, run_dir.clone(), Some(state))
         }
         None => {
