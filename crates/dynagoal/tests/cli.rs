@@ -149,6 +149,22 @@ fn train_writes_a_run_directory_that_eval_reads() {
         );
     }
     assert_eq!(lines.count(), 2);
+    let event_files: Vec<u64> = std::fs::read_dir(&run_dir)
+        .unwrap()
+        .map(|entry| entry.unwrap())
+        .filter(|entry| {
+            entry
+                .file_name()
+                .to_string_lossy()
+                .starts_with("events.out.tfevents.")
+        })
+        .map(|entry| entry.metadata().unwrap().len())
+        .collect();
+    // The file-version record plus one per epoch, each well over 100 bytes.
+    assert!(
+        event_files.len() == 1 && event_files[0] > 200,
+        "TensorBoard event files: {event_files:?}"
+    );
     let config = std::fs::read_to_string(run_dir.join("config.toml")).unwrap();
     assert!(
         config.contains("epochs = 2") && config.contains("discount = 0.95"),

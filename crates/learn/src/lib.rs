@@ -18,4 +18,5 @@ pub mod normalizer;
 pub mod policy;
 pub mod replay;
 pub mod tensor_file;
+pub mod tensorboard;
 pub mod train;

@@ -10,6 +10,7 @@ use dynagoal_learn::curriculum::{EnvGoals, GoalProposer};
 use dynagoal_learn::ddf::DdfGoals;
 use dynagoal_learn::metrics::{CsvSink, EpochMetrics, MetricSink};
 use dynagoal_learn::policy::{Policy, write_atomically};
+use dynagoal_learn::tensorboard::TensorBoardSink;
 use dynagoal_learn::train::{POLICY_FILE, RunControl, TrainError, evaluate, train};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
@@ -56,6 +57,9 @@ pub struct TrainArgs {
     /// Print only errors.
     #[arg(long)]
     quiet: bool,
+    /// Do not write the TensorBoard event file (metrics.csv has the same numbers).
+    #[arg(long)]
+    no_tensorboard: bool,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -313,6 +317,16 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         None => CsvSink::create(&metrics_path)?,
     };
     let mut sinks: Vec<Box<dyn MetricSink>> = vec![Box::new(csv)];
+    if !args.no_tensorboard {
+        let resumed_at = resume.as_ref().map(|state| state.progress.env_steps);
+        let tensorboard = TensorBoardSink::create(&run_dir, resumed_at).with_context(|| {
+            format!(
+                "cannot create a TensorBoard event file in {} (--no-tensorboard skips it)",
+                run_dir.display()
+            )
+        })?;
+        sinks.push(Box::new(tensorboard));
+    }
     let bar = if args.quiet {
         ProgressBar::hidden()
     } else {
