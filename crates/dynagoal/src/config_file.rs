@@ -34,6 +34,14 @@ const PRESETS: &[(&str, &str)] = &[
         "antmaze_umaze",
         include_str!("../../../configs/antmaze_umaze.toml"),
     ),
+    (
+        "antmaze_medium",
+        include_str!("../../../configs/antmaze_medium.toml"),
+    ),
+    (
+        "antmaze_large",
+        include_str!("../../../configs/antmaze_large.toml"),
+    ),
 ];
 
 /// Overlays that `--preset NAME` applies on top of the task config, in `configs/presets/`.
@@ -41,6 +49,10 @@ const OVERLAYS: &[(&str, &str)] = &[
     (
         "her_1_worker",
         include_str!("../../../configs/presets/her_1_worker.toml"),
+    ),
+    (
+        "her_8_workers",
+        include_str!("../../../configs/presets/her_8_workers.toml"),
     ),
     (
         "her_19_workers",
@@ -56,9 +68,14 @@ const OVERLAYS: &[(&str, &str)] = &[
 pub fn preset_name(env_id: &str) -> String {
     let stem = env_id.split('-').next().unwrap_or(env_id);
     let stem = stem.strip_suffix("Dense").unwrap_or(stem);
-    // `AntMaze_UMaze` -> `antmaze_umaze`, `AntMaze_Medium_Diverse_G` -> `antmaze_medium_diverse_g`.
+    // One preset per maze size, whatever the goal and reset cells: `AntMaze_Medium_Diverse_GR`
+    // -> `antmaze_medium`. Open has UMaze's 700-step episodes and shares its preset.
     if let Some(map) = stem.strip_prefix("AntMaze_") {
-        return format!("antmaze_{}", map.to_lowercase());
+        let map = map.split('_').next().unwrap_or(map).to_lowercase();
+        return match map.as_str() {
+            "open" => "antmaze_umaze".to_string(),
+            _ => format!("antmaze_{map}"),
+        };
     }
     let mut name = String::new();
     for (i, c) in stem.chars().enumerate() {
@@ -245,11 +262,56 @@ mod tests {
         assert_eq!(preset_name("FetchReach-v4"), "fetch_reach");
         assert_eq!(preset_name("PointReach-v0"), "point_reach");
         assert_eq!(preset_name("AntMaze_UMazeDense-v5"), "antmaze_umaze");
+        assert_eq!(preset_name("AntMaze_Open_Diverse_G-v4"), "antmaze_umaze");
+        assert_eq!(
+            preset_name("AntMaze_Medium_Diverse_GRDense-v5"),
+            "antmaze_medium"
+        );
+        assert_eq!(preset_name("AntMaze_Large-v5"), "antmaze_large");
+    }
+
+    #[test]
+    fn every_env_id_has_a_bundled_preset() {
+        for id in dynagoal_envs::valid_ids() {
+            assert!(
+                preset_text(&id).is_some(),
+                "{id} would train with the built-in defaults (no configs/{}.toml)",
+                preset_name(&id)
+            );
+        }
+    }
+
+    #[test]
+    fn every_config_file_is_bundled() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        let stems = |dir: &Path| -> Vec<String> {
+            let mut stems: Vec<String> = std::fs::read_dir(dir)
+                .unwrap()
+                .filter_map(|entry| {
+                    let path = entry.unwrap().path();
+                    (path.extension()? == "toml")
+                        .then(|| path.file_stem().unwrap().to_string_lossy().into_owned())
+                })
+                .collect();
+            stems.sort();
+            stems
+        };
+        let names = |list: &[(&str, &str)]| {
+            let mut names: Vec<String> = list.iter().map(|(name, _)| name.to_string()).collect();
+            names.sort();
+            names
+        };
+        assert_eq!(stems(&root), names(PRESETS), "configs/*.toml vs PRESETS");
+        assert_eq!(
+            stems(&root.join("presets")),
+            names(OVERLAYS),
+            "configs/presets/*.toml vs OVERLAYS"
+        );
     }
 
     #[test]
     fn every_preset_parses() {
-        for (name, text) in PRESETS {
+        for (name, text) in PRESETS.iter().chain(OVERLAYS) {
             let table: toml::Table = toml::from_str(text).unwrap();
             let _: TrainConfig = toml::Value::Table(table)
                 .try_into()
