@@ -117,6 +117,36 @@ fn plot_goals_draws_two_views_for_3d_goals_and_one_for_2d() {
         two_d.as_os_str(),
     ]));
     assert_eq!(fixture::png_size(&two_d.join("goals.png")), (760, 600));
+
+    // A maze run gets its walls under the goals: UMaze's 18 wall cells fill a large share of
+    // the view; the run without a maze has none of their colour.
+    let maze = root.join("maze");
+    fixture::write_goals_csv(&maze, false);
+    std::fs::write(
+        maze.join("config.toml"),
+        "env_id = \"AntMaze_UMaze-v5\"\ngoals = \"ddf\"\nseed = 0\n",
+    )
+    .unwrap();
+    success(dynagoal([
+        OsStr::new("plot"),
+        OsStr::new("goals"),
+        maze.as_os_str(),
+    ]));
+    let wall_pixels = |path: &Path| {
+        let (_, _, rgb) = fixture::png_rgb(path);
+        // The wall fill, (179, 128, 77) at 55% over white.
+        rgb.chunks(3)
+            .filter(|pixel| {
+                pixel[0].abs_diff(213) <= 2
+                    && pixel[1].abs_diff(185) <= 2
+                    && pixel[2].abs_diff(157) <= 2
+            })
+            .count()
+    };
+    let (width, height) = fixture::png_size(&maze.join("goals.png"));
+    let maze_share = wall_pixels(&maze.join("goals.png")) as f64 / f64::from(width * height);
+    assert!(maze_share > 0.15, "walls cover {maze_share} of the figure");
+    assert_eq!(wall_pixels(&two_d.join("goals.png")), 0);
 }
 
 #[test]

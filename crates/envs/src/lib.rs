@@ -96,6 +96,14 @@ pub fn make_ant_maze(id: &str, assets: &AssetDir) -> Result<AntMazeEnv, MakeErro
     })
 }
 
+/// The walls of an AntMaze id's map as world rectangles `[x_min, y_min, x_max, y_max]` (for
+/// drawing goals over the maze); `None` for other ids. Needs no assets.
+pub fn maze_walls(id: &str) -> Option<Vec<[f64; 4]>> {
+    let (map, _) = ant_maze_configurations().find(|(map, options)| options.id(map) == id)?;
+    let maze = maze::Maze::new(map, ant_maze::MAZE_SIZE_SCALING, ant_maze::MAZE_HEIGHT);
+    Some(maze.wall_rectangles())
+}
+
 /// Builds a Fetch environment as its concrete type (tests and benchmarks read its MuJoCo state).
 pub fn make_fetch(id: &str, assets: &AssetDir) -> Result<FetchEnv, MakeError> {
     for task in fetch::TASKS {

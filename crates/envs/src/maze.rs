@@ -291,6 +291,21 @@ impl Maze {
         &self.reset_locations
     }
 
+    /// Every wall cell as a world rectangle `[x_min, y_min, x_max, y_max]`, row-major.
+    pub fn wall_rectangles(&self) -> Vec<[f64; 4]> {
+        let half = 0.5 * self.scaling;
+        let mut walls = Vec::new();
+        for (i, row) in self.map.cells.iter().enumerate() {
+            for (j, &cell) in row.iter().enumerate() {
+                if cell == Cell::Wall {
+                    let [x, y] = self.cell_xy(i, j);
+                    walls.push([x - half, y - half, x + half, y + half]);
+                }
+            }
+        }
+        walls
+    }
+
     /// z of the target site (half the scaled wall height).
     pub fn target_height(&self) -> f64 {
         self.height / 2.0 * self.scaling
@@ -365,6 +380,19 @@ mod tests {
         assert_eq!(maze.xy_cell([-4.9, 5.9]), Some((1, 1)));
         assert_eq!(maze.xy_cell([10.1, 0.0]), None);
         assert_eq!(maze.target_height(), 1.0);
+        let walls = maze.wall_rectangles();
+        assert_eq!(walls.len(), 25 - expected.len());
+        assert_eq!(walls[0], [-10.0, 6.0, -6.0, 10.0]);
+        // The wall inside the U, cell (2, 1).
+        assert!(walls.contains(&[-6.0, -2.0, -2.0, 2.0]));
+        // No wall covers a free cell's centre.
+        for [x, y] in expected {
+            assert!(
+                walls
+                    .iter()
+                    .all(|w| !(w[0] < x && x < w[2] && w[1] < y && y < w[3]))
+            );
+        }
     }
 
     #[test]

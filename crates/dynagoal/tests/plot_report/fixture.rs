@@ -233,6 +233,12 @@ pub fn write_goals_csv(dir: &Path, three_d: bool) {
 
 /// The pixel size of a PNG file, decoding the whole image (so a truncated file fails).
 pub fn png_size(path: &Path) -> (u32, u32) {
+    let (width, height, _) = png_rgb(path);
+    (width, height)
+}
+
+/// Width, height and the RGB bytes of a PNG written by the plots (8-bit RGB).
+pub fn png_rgb(path: &Path) -> (u32, u32, Vec<u8>) {
     let file =
         std::fs::File::open(path).unwrap_or_else(|error| panic!("{}: {error}", path.display()));
     let mut reader = png::Decoder::new(std::io::BufReader::new(file))
@@ -240,7 +246,9 @@ pub fn png_size(path: &Path) -> (u32, u32) {
         .unwrap();
     let mut pixels = vec![0; reader.output_buffer_size()];
     let frame = reader.next_frame(&mut pixels).unwrap();
-    (frame.width, frame.height)
+    assert_eq!(frame.color_type, png::ColorType::Rgb);
+    pixels.truncate(frame.buffer_size());
+    (frame.width, frame.height, pixels)
 }
 
 /// The trimmed contents of the `<text>` elements of an SVG written by plotters.

@@ -180,19 +180,25 @@ pub fn plot_goals(run_dir: &Path) -> anyhow::Result<PathBuf> {
         _ => (vec![TOP_VIEW], GOALS_SIZE_2D),
     };
     // The title only names the run; a run directory without a readable config still plots.
-    let title = match RunConfig::read(run_dir) {
-        Ok(config) => format!(
+    let config = RunConfig::read(run_dir).ok();
+    let title = match &config {
+        Some(config) => format!(
             "{}: goals proposed by the {} curriculum (seed {})",
             config.env_id, config.goals, config.seed
         ),
-        Err(_) => format!("{}: proposed goals", run_dir.display()),
+        None => format!("{}: proposed goals", run_dir.display()),
     };
+    // Mazes get their walls under the goals.
+    let walls = config
+        .and_then(|config| dynagoal_envs::maze_walls(&config.env_id))
+        .unwrap_or_default();
     let png = run_dir.join("goals.png");
     register_fonts()?;
     draw(
         PngBackend::new(&png, size)?.into_drawing_area(),
         &snapshots,
         &views,
+        &walls,
         &title,
     )
     .with_context(|| format!("cannot draw {}", png.display()))?;
@@ -203,6 +209,7 @@ fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     snapshots: &GoalSnapshots,
     views: &[View],
+    walls: &[[f64; 4]],
     title: &str,
 ) -> anyhow::Result<()>
 where
@@ -248,7 +255,20 @@ where
             markers(GoalKind::InitialGripper),
             markers(GoalKind::InitialAchievedGoal),
         );
-        let all_points = snapshots.rows.iter().filter_map(|row| point(&row.position));
+        // Walls are x-y rectangles: top view only, and the whole maze stays in frame.
+        let walls = if view.vertical == TOP_VIEW.vertical {
+            walls
+        } else {
+            &[]
+        };
+        let wall_corners = walls
+            .iter()
+            .flat_map(|&[x_min, y_min, x_max, y_max]| [(x_min, y_min), (x_max, y_max)]);
+        let all_points = snapshots
+            .rows
+            .iter()
+            .filter_map(|row| point(&row.position))
+            .chain(wall_corners);
         let (x_range, y_range) = equal_scale_ranges(all_points, area.dim_in_pixel());
         let mut chart = ChartBuilder::on(&area)
             .caption(view.title, (FONT, CAPTION_FONT_SIZE))
@@ -269,6 +289,17 @@ where
             .light_line_style(TRANSPARENT)
             .bold_line_style(BLACK.mix(0.12))
             .draw()?;
+        if !walls.is_empty() {
+            let wall_style = RGBColor(179, 128, 77).mix(0.55).filled();
+            chart
+                .draw_series(walls.iter().map(|&[x_min, y_min, x_max, y_max]| {
+                    Rectangle::new([(x_min, y_min), (x_max, y_max)], wall_style)
+                }))?
+                .label("maze walls")
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x + 4, y - 5), (x + 16, y + 5)], wall_style)
+                });
+        }
         let middle = colour_of(first + (last - first) / 2);
         chart
             .draw_series(proposed.iter().filter_map(|row| {
