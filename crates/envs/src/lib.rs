@@ -24,7 +24,7 @@ use dynagoal_core::point::{POINT_REACH_ID, PointReach};
 
 #[derive(Debug, thiserror::Error)]
 pub enum MakeError {
-    #[error("unknown environment id {id:?}; valid ids: {}", valid_ids().join(", "))]
+    #[error("unknown environment id {id:?}{}; valid ids: {}", suggestion(id), valid_ids().join(", "))]
     UnknownId { id: String },
     #[error("could not build {id}: {source}")]
     Fetch {
@@ -52,6 +52,37 @@ pub fn valid_ids() -> Vec<String> {
     ids.extend(ant_maze_configurations().map(|(map, options)| options.id(map)));
     ids.push(POINT_REACH_ID.to_string());
     ids
+}
+
+/// `" (did you mean \"FetchPush-v4\"?)"` for the valid id nearest to `id` by edit distance
+/// (case-insensitive), when it is close enough to be a typo or an old version; else empty.
+fn suggestion(id: &str) -> String {
+    let id = id.to_lowercase();
+    let nearest = valid_ids()
+        .into_iter()
+        .map(|valid| (edit_distance(&id, &valid.to_lowercase()), valid))
+        .min_by_key(|(distance, _)| *distance);
+    match nearest {
+        Some((distance, valid)) if distance <= 3.max(id.len() / 4) => {
+            format!(" (did you mean {valid:?}?)")
+        }
+        _ => String::new(),
+    }
+}
+
+/// Levenshtein distance over chars.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut previous: Vec<usize> = (0..=b.len()).collect();
+    for (i, a_char) in a.chars().enumerate() {
+        let mut current = vec![i + 1; b.len() + 1];
+        for (j, &b_char) in b.iter().enumerate() {
+            let substitution = previous[j] + usize::from(a_char != b_char);
+            current[j + 1] = substitution.min(previous[j + 1] + 1).min(current[j] + 1);
+        }
+        previous = current;
+    }
+    previous[b.len()]
 }
 
 /// Every registered AntMaze (map, options): each map, sparse and dense, v5 and v4, with the
@@ -119,4 +150,21 @@ pub fn make_fetch(id: &str, assets: &AssetDir) -> Result<FetchEnv, MakeError> {
         }
     }
     Err(MakeError::UnknownId { id: id.to_string() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unknown_ids_suggest_the_nearest_valid_one_when_it_is_close() {
+        assert_eq!(edit_distance("kitten", "sitting"), 3);
+        assert_eq!(edit_distance("", "abc"), 3);
+        let message = |id: &str| MakeError::UnknownId { id: id.into() }.to_string();
+        assert!(message("FetchPush-v5").contains("(did you mean \"FetchPush-v4\"?)"));
+        assert!(message("fetchreach-v4").contains("(did you mean \"FetchReach-v4\"?)"));
+        assert!(message("AntMaze_UMaze-v3").contains("(did you mean \"AntMaze_UMaze-v5\"?)"));
+        assert!(message("HalfCheetah-v5").contains("valid ids: FetchReach-v4"));
+        assert!(!message("HalfCheetah-v5").contains("did you mean"));
+    }
 }

@@ -413,6 +413,9 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     let (resolved, _) = read_resolved(&args.run_dir)?;
     let policy = Policy::load(&args.run_dir.join(POLICY_FILE), &resolved.env_id)?;
     let mut env = dynagoal_envs::make(&resolved.env_id, &AssetDir::locate())?;
+    if args.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
     let success = evaluate(&policy, env.as_mut(), args.episodes, args.seed)?;
     println!(
         "{}: success rate {success:.3} over {} episodes (env goals, deterministic policy)",
