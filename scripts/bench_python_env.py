@@ -14,33 +14,13 @@ import json
 import statistics
 import sys
 import time
-import types
 
-import mujoco
 import numpy as np
 
 import gymnasium as gym
-import gymnasium_robotics
-from gymnasium_robotics.utils import mujoco_utils
 
-# Enum workaround (same as scripts/record_golden.py): with mujoco 3.17.0 + numpy 2.x the
-# `joint_type in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)` assert in
-# mujoco_utils fails for np.int32 joint types, so gym.make dies. mujoco_utils' `mujoco` is replaced
-# by a shim whose mjtJoint has plain ints; everything else is forwarded to the real module.
-_JOINT_TYPES = dict(mjJNT_FREE=0, mjJNT_BALL=1, mjJNT_SLIDE=2, mjJNT_HINGE=3)
-for _name, _value in _JOINT_TYPES.items():
-    assert int(getattr(mujoco.mjtJoint, _name)) == _value, _name
-
-
-class _MujocoShim(types.ModuleType):
-    def __getattr__(self, name):
-        return getattr(mujoco, name)
-
-
-_shim = _MujocoShim("mujoco_enum_shim")
-_shim.mjtJoint = types.SimpleNamespace(**_JOINT_TYPES)
-mujoco_utils.mujoco = _shim
-gym.register_envs(gymnasium_robotics)
+# Registers the envs, with the mujoco enum workaround (see reference_env.py).
+import reference_env  # noqa: E402,F401
 
 WARMUP = 100
 REPEATS = 3
