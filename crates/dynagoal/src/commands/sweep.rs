@@ -7,10 +7,11 @@
 //! checkpoint starts over. The sweep's settings (config, presets, `--set`) must be those of the
 //! sweep that made OUT, or resumed cells would silently keep the old ones.
 
-use super::train::{CONFIG_FILE, SUMMARY_FILE};
+use super::train::{CONFIG_FILE, GoalsArg, SUMMARY_FILE};
 use anyhow::{Context, bail};
 use clap::Args;
 use dynagoal_learn::checkpoint::CHECKPOINT_FILE;
+use dynagoal_learn::config::GoalSource;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
@@ -22,8 +23,8 @@ pub struct SweepArgs {
     #[arg(long, value_delimiter = ',', required = true)]
     envs: Vec<String>,
     /// Goal sources, comma-separated (env, ddf).
-    #[arg(long, value_delimiter = ',', default_value = "env")]
-    goals: Vec<String>,
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "env")]
+    goals: Vec<GoalsArg>,
     /// Seeds: a range `0-3`, a list `0,2,5`, or both `0-2,7`.
     #[arg(long, default_value = "0")]
     seeds: String,
@@ -76,13 +77,13 @@ pub fn parse_seeds(text: &str) -> anyhow::Result<Vec<u64>> {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Cell {
     pub env: String,
-    pub goals: String,
+    pub goals: GoalSource,
     pub seed: u64,
 }
 
 impl Cell {
     pub fn name(&self) -> String {
-        format!("{}__{}__seed{}", self.env, self.goals, self.seed)
+        format!("{}__{}__seed{}", self.env, self.goals.name(), self.seed)
     }
 }
 
@@ -166,7 +167,7 @@ fn spawn(
         "--env",
         &cell.env,
         "--goals",
-        &cell.goals,
+        cell.goals.name(),
         "--seed",
         &cell.seed.to_string(),
         "--quiet",
@@ -205,18 +206,13 @@ fn start_logged(mut command: Command, cell: &Cell, log: &Path) -> anyhow::Result
 
 pub fn run(args: SweepArgs) -> anyhow::Result<()> {
     let seeds = parse_seeds(&args.seeds)?;
-    for goals in &args.goals {
-        if !["env", "ddf"].contains(&goals.as_str()) {
-            bail!("--goals: unknown goal source {goals:?}; valid: env, ddf");
-        }
-    }
     let mut cells = Vec::new();
     for env in &args.envs {
         for goals in &args.goals {
             for &seed in &seeds {
                 cells.push(Cell {
                     env: env.clone(),
-                    goals: goals.clone(),
+                    goals: GoalSource::from(*goals),
                     seed,
                 });
             }
@@ -227,7 +223,9 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
     let logs = args.out.join("logs");
     std::fs::create_dir_all(&logs)?;
     let manifest = serde_json::json!({
-        "envs": args.envs, "goals": args.goals, "seeds": seeds, "epochs": args.epochs,
+        "envs": args.envs,
+        "goals": args.goals.iter().map(|&goals| GoalSource::from(goals).name()).collect::<Vec<_>>(),
+        "seeds": seeds, "epochs": args.epochs,
         "config": args.config, "presets": args.presets, "set": args.overrides,
         "cells": cells.iter().map(Cell::name).collect::<Vec<_>>(),
     });
