@@ -190,7 +190,8 @@ impl Normalizer {
         Ok(())
     }
 
-    fn normalize_row(&self, raw: &[f32], out: &mut [f32]) {
+    /// Normalises one row of `dim` values (lengths are the caller's invariant).
+    pub(crate) fn normalize_row(&self, raw: &[f32], out: &mut [f32]) {
         for (((o, &x), &mean), &std) in out.iter_mut().zip(raw).zip(&self.mean).zip(&self.std) {
             *o = ((clip_observation(x) - mean) / std).clamp(-CLIP_RANGE, CLIP_RANGE);
         }

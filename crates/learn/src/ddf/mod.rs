@@ -10,11 +10,11 @@ mod bins;
 mod model;
 
 pub use bins::{BinsError, DistanceBins};
-pub use model::{DistanceClassifier, softmax_cross_entropy};
+pub use model::{DistanceClassifier, StateNormalizer, softmax_cross_entropy};
 
 use crate::checkpoint::ProposerState;
 use crate::curriculum::{CurriculumContext, GoalProposer};
-use crate::normalizer::NormalizerState;
+use crate::normalizer::{Normalizer, NormalizerState};
 use crate::replay::{EpisodeSource, StateSample};
 use dynagoal_core::GoalObservation;
 use rand::Rng;
@@ -46,6 +46,18 @@ pub enum CandidateSource {
     Recent,
 }
 
+/// What the DDF takes as a state s.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DdfState {
+    /// The observation with its achieved goal appended: the whole state for any goal env,
+    /// including those whose observation leaves the achieved goal out (AntMaze's torso x-y).
+    ObservationAndAchievedGoal,
+    /// The observation alone; enough where it already holds the achieved goal (Fetch: the
+    /// gripper and object positions are observation values).
+    Observation,
+}
+
 /// How each retrain starts.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -61,6 +73,7 @@ pub enum DdfInit {
 pub struct DdfConfig {
     /// Number of log-spaced distance bins K.
     pub bins: usize,
+    pub state: DdfState,
     pub hidden: Vec<usize>,
     pub learning_rate: f32,
     /// Pairs per gradient step.
@@ -92,6 +105,7 @@ impl Default for DdfConfig {
     fn default() -> Self {
         Self {
             bins: 5,
+            state: DdfState::ObservationAndAchievedGoal,
             hidden: vec![256, 256],
             learning_rate: 1e-3,
             batch_size: 1024,
@@ -231,8 +245,11 @@ struct SavedState {
     next_retrain_at: u64,
     report: RetrainReport,
     stats: EpochStats,
-    /// Adam step and normaliser of the classifier, when one has been trained.
+    /// Adam step and observation normaliser of the classifier, when one has been trained.
     classifier: Option<(u64, NormalizerState)>,
+    /// The classifier's achieved-goal normaliser, when its states have achieved goals.
+    #[serde(default)]
+    classifier_achieved_goal: Option<NormalizerState>,
 }
 
 const CLASSIFIER_PARAMETERS: &str = "classifier.parameters";
@@ -249,6 +266,8 @@ pub struct DdfGoals {
     next_retrain_at: u64,
     run_dir: PathBuf,
     candidates: StateSample,
+    /// The candidates as DDF states.
+    candidate_states: Vec<f32>,
     firsts: Vec<f32>,
     predicted: Vec<usize>,
     chosen: Vec<usize>,
@@ -281,6 +300,7 @@ impl DdfGoals {
             classifier: None,
             run_dir,
             candidates: StateSample::default(),
+            candidate_states: Vec::new(),
             firsts: Vec::new(),
             predicted: Vec::new(),
             chosen: Vec::new(),
@@ -296,6 +316,28 @@ impl DdfGoals {
         &self.bins
     }
 
+    fn with_achieved_goal(&self) -> bool {
+        self.config.state == DdfState::ObservationAndAchievedGoal
+    }
+
+    /// Appends the DDF state of `observation` (with `achieved_goal`) to `out`.
+    fn push_state(&self, observation: &[f32], achieved_goal: &[f32], out: &mut Vec<f32>) {
+        out.extend_from_slice(&observation[..self.observation_dim]);
+        if self.with_achieved_goal() {
+            out.extend_from_slice(&achieved_goal[..self.goal_dim]);
+        }
+    }
+
+    /// A fresh classifier's normalisers: copies of the agent's current ones.
+    fn state_normalizer(&self, policy: &crate::policy::Policy) -> StateNormalizer {
+        StateNormalizer {
+            observation: policy.observation_normalizer.clone(),
+            achieved_goal: self
+                .with_achieved_goal()
+                .then(|| policy.goal_normalizer.clone()),
+        }
+    }
+
     /// Samples `count` pairs `(s_i, s_j)`, `i < j` uniform over the pairs of a uniformly chosen
     /// episode among `episodes`, labelled `bin(j - i)`.
     fn sample_pairs(
@@ -305,9 +347,12 @@ impl DdfGoals {
         count: usize,
         rng: &mut ChaCha8Rng,
     ) {
-        let dim = self.observation_dim;
-        self.pair_firsts.clear();
-        self.pair_seconds.clear();
+        let (mut firsts, mut seconds) = (
+            std::mem::take(&mut self.pair_firsts),
+            std::mem::take(&mut self.pair_seconds),
+        );
+        firsts.clear();
+        seconds.clear();
         self.labels.clear();
         for _ in 0..count {
             let episode = source.episode(episodes[rng.random_range(0..episodes.len())]);
@@ -318,12 +363,19 @@ impl DdfGoals {
                 b += 1;
             }
             let (i, j) = (a.min(b), a.max(b));
-            self.pair_firsts
-                .extend_from_slice(&episode.observation(i)[..dim]);
-            self.pair_seconds
-                .extend_from_slice(&episode.observation(j)[..dim]);
+            self.push_state(
+                episode.observation(i),
+                episode.achieved_goal(i),
+                &mut firsts,
+            );
+            self.push_state(
+                episode.observation(j),
+                episode.achieved_goal(j),
+                &mut seconds,
+            );
             self.labels.push(self.bins.bin(j - i));
         }
+        (self.pair_firsts, self.pair_seconds) = (firsts, seconds);
     }
 
     /// Trains the DDF on the recent window (paper: the most recent 1e5 steps) and writes the
@@ -342,11 +394,10 @@ impl DdfGoals {
         let (validation, training) = order.split_at(validation_count);
         let (validation, training) = (validation.to_vec(), training.to_vec());
 
-        let normalizer = context.policy.observation_normalizer.clone();
+        let normalizer = self.state_normalizer(context.policy);
         let fresh = self.classifier.is_none() || self.config.init == DdfInit::Scratch;
         if fresh {
             self.classifier = Some(DistanceClassifier::new(
-                self.observation_dim,
                 self.bins.count(),
                 &self.config.hidden,
                 self.config.learning_rate,
@@ -423,7 +474,7 @@ impl DdfGoals {
         context: &CurriculumContext<'_>,
         rng: &mut ChaCha8Rng,
     ) -> Option<(Vec<f64>, usize)> {
-        let classifier = self.classifier.as_mut()?;
+        self.classifier.as_ref()?;
         let count = self.config.candidates;
         let sampled = match self.config.candidate_source {
             CandidateSource::Buffer => {
@@ -437,16 +488,28 @@ impl DdfGoals {
                 .sample_states(count, rng, &mut self.candidates),
         };
         sampled.ok()?;
-        self.firsts.clear();
-        for _ in 0..count {
-            self.firsts
-                .extend(initial.observation.iter().map(|&v| v as f32));
-        }
-        classifier.predict(
-            &self.firsts,
-            &self.candidates.observations,
-            &mut self.predicted,
+        let initial_observation: Vec<f32> = initial.observation.iter().map(|&v| v as f32).collect();
+        let initial_achieved_goal: Vec<f32> =
+            initial.achieved_goal.iter().map(|&v| v as f32).collect();
+        let (mut firsts, mut candidate_states) = (
+            std::mem::take(&mut self.firsts),
+            std::mem::take(&mut self.candidate_states),
         );
+        firsts.clear();
+        candidate_states.clear();
+        let (observation_dim, goal_dim) = (self.observation_dim, self.goal_dim);
+        for (observation, achieved_goal) in self
+            .candidates
+            .observations
+            .chunks_exact(observation_dim)
+            .zip(self.candidates.achieved_goals.chunks_exact(goal_dim))
+        {
+            self.push_state(&initial_observation, &initial_achieved_goal, &mut firsts);
+            self.push_state(observation, achieved_goal, &mut candidate_states);
+        }
+        let classifier = self.classifier.as_mut().expect("checked above");
+        classifier.predict(&firsts, &candidate_states, &mut self.predicted);
+        (self.firsts, self.candidate_states) = (firsts, candidate_states);
         select_candidates(&self.predicted, self.config.target, &mut self.chosen);
         if self.chosen.is_empty() {
             return None;
@@ -538,10 +601,17 @@ impl GoalProposer for DdfGoals {
                 train_time_s: self.stats.train_time_s,
                 propose_time_s: self.stats.propose_time_s,
             },
-            classifier: self
+            classifier: self.classifier.as_ref().map(|c| {
+                (
+                    c.optimizer_state().step,
+                    c.normalizer().observation.state().clone(),
+                )
+            }),
+            classifier_achieved_goal: self
                 .classifier
                 .as_ref()
-                .map(|c| (c.optimizer_state().step, c.normalizer_state().clone())),
+                .and_then(|c| c.normalizer().achieved_goal.as_ref())
+                .map(|normalizer| normalizer.state().clone()),
         };
         let tensors = self
             .classifier
@@ -586,15 +656,20 @@ impl GoalProposer for DdfGoals {
         };
         self.classifier = match saved.classifier {
             None => None,
-            Some((step, normalizer)) => {
-                // The initial weights are overwritten by the restore below.
+            Some((step, observation_normalizer)) => {
+                // The initial weights and statistics are overwritten by the restore below.
                 let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+                let normalizer = StateNormalizer {
+                    observation: Normalizer::new(self.observation_dim),
+                    achieved_goal: self
+                        .with_achieved_goal()
+                        .then(|| Normalizer::new(self.goal_dim)),
+                };
                 let mut classifier = DistanceClassifier::new(
-                    self.observation_dim,
                     self.bins.count(),
                     &self.config.hidden,
                     self.config.learning_rate,
-                    crate::normalizer::Normalizer::new(self.observation_dim),
+                    normalizer,
                     &mut rng,
                 );
                 let optimizer = crate::nn::AdamState {
@@ -602,7 +677,12 @@ impl GoalProposer for DdfGoals {
                     first_moment: tensor(CLASSIFIER_FIRST_MOMENT)?,
                     second_moment: tensor(CLASSIFIER_SECOND_MOMENT)?,
                 };
-                classifier.restore(&tensor(CLASSIFIER_PARAMETERS)?, optimizer, normalizer)?;
+                classifier.restore(
+                    &tensor(CLASSIFIER_PARAMETERS)?,
+                    optimizer,
+                    observation_normalizer,
+                    saved.classifier_achieved_goal,
+                )?;
                 Some(classifier)
             }
         };

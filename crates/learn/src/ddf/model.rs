@@ -1,19 +1,61 @@
 //! The dynamical distance function as a classifier: an MLP on `[s_i, s_j]` (both normalised
-//! with a frozen copy of the agent's observation normaliser) giving one logit per distance bin,
-//! trained with softmax cross-entropy (paper, section 3.2 and appendix A.1).
+//! with frozen copies of the agent's normalisers) giving one logit per distance bin, trained
+//! with softmax cross-entropy (paper, section 3.2 and appendix A.1). A state is an observation,
+//! optionally followed by its achieved goal ([`StateNormalizer`]).
 
 use crate::nn::{Adam, AdamState, Mlp, MlpWorkspace, OutputActivation};
 use crate::normalizer::{Normalizer, NormalizerState};
 use rand::Rng;
 
+/// Normalises DDF states: rows of `observation` or `[observation, achieved_goal]`, each part
+/// with the agent's statistics for it (the goal normaliser for the achieved goal, as the agent
+/// normalises goals). Frozen copies, so one classifier always sees one scale.
+#[derive(Clone, Debug)]
+pub struct StateNormalizer {
+    pub observation: Normalizer,
+    /// Present when states end with the achieved goal.
+    pub achieved_goal: Option<Normalizer>,
+}
+
+impl StateNormalizer {
+    /// Values per state.
+    pub fn dim(&self) -> usize {
+        self.observation.dim() + self.achieved_goal.as_ref().map_or(0, Normalizer::dim)
+    }
+
+    /// Normalises `states` (`n x dim()`) into columns `first_column..first_column + dim()` of
+    /// `out`, an `n x out_width` row-major matrix.
+    fn normalize_into_columns(
+        &self,
+        states: &[f32],
+        out: &mut [f32],
+        out_width: usize,
+        first_column: usize,
+    ) {
+        let (dim, observation_dim) = (self.dim(), self.observation.dim());
+        for (state, out_row) in states
+            .chunks_exact(dim)
+            .zip(out.chunks_exact_mut(out_width))
+        {
+            let out_state = &mut out_row[first_column..first_column + dim];
+            let (observation, achieved_goal) = state.split_at(observation_dim);
+            let (out_observation, out_achieved_goal) = out_state.split_at_mut(observation_dim);
+            self.observation.normalize_row(observation, out_observation);
+            if let Some(normalizer) = &self.achieved_goal {
+                normalizer.normalize_row(achieved_goal, out_achieved_goal);
+            }
+        }
+    }
+}
+
 pub struct DistanceClassifier {
     network: Mlp,
     optimizer: Adam,
     workspace: MlpWorkspace,
-    /// The agent's observation statistics when this classifier was trained; inputs are always
-    /// normalised with them so training and prediction see the same scale.
-    normalizer: Normalizer,
-    observation_dim: usize,
+    /// The agent's statistics when this classifier was trained; inputs are always normalised
+    /// with them so training and prediction see the same scale.
+    normalizer: StateNormalizer,
+    state_dim: usize,
     bins: usize,
     input: Vec<f32>,
     output_gradient: Vec<f32>,
@@ -30,15 +72,16 @@ struct Half {
 }
 
 impl DistanceClassifier {
+    /// A fresh classifier of states of `normalizer.dim()` values.
     pub fn new(
-        observation_dim: usize,
         bins: usize,
         hidden: &[usize],
         learning_rate: f32,
-        normalizer: Normalizer,
+        normalizer: StateNormalizer,
         rng: &mut impl Rng,
     ) -> Self {
-        let mut sizes = vec![2 * observation_dim];
+        let state_dim = normalizer.dim();
+        let mut sizes = vec![2 * state_dim];
         sizes.extend_from_slice(hidden);
         sizes.push(bins);
         let network = Mlp::new(&sizes, OutputActivation::Identity, rng).expect("validated sizes");
@@ -53,27 +96,29 @@ impl DistanceClassifier {
             },
             network,
             normalizer,
-            observation_dim,
+            state_dim,
             bins,
             input: Vec::new(),
             output_gradient: Vec::new(),
         }
     }
 
-    pub fn set_normalizer(&mut self, normalizer: Normalizer) {
+    /// Replaces the normaliser (same layout) for a warm-started retrain.
+    pub fn set_normalizer(&mut self, normalizer: StateNormalizer) {
+        assert_eq!(normalizer.dim(), self.state_dim, "same state layout");
         self.normalizer = normalizer;
     }
 
-    /// Writes the normalised input rows `[s_i, s_j]` for `firsts` and `seconds` (`n x obs_dim`).
+    /// Writes the normalised input rows `[s_i, s_j]` for `firsts` and `seconds` (`n x state_dim`).
     fn write_input(&mut self, firsts: &[f32], seconds: &[f32]) {
-        let width = 2 * self.observation_dim;
+        assert_eq!(firsts.len(), seconds.len());
+        assert_eq!(firsts.len() % self.state_dim, 0, "whole states");
+        let width = 2 * self.state_dim;
         self.input.resize(firsts.len() * 2, 0.0);
         self.normalizer
-            .normalize_into_columns(firsts, &mut self.input, width, 0)
-            .expect("obs width");
+            .normalize_into_columns(firsts, &mut self.input, width, 0);
         self.normalizer
-            .normalize_into_columns(seconds, &mut self.input, width, self.observation_dim)
-            .expect("obs width");
+            .normalize_into_columns(seconds, &mut self.input, width, self.state_dim);
     }
 
     /// One Adam step of cross-entropy on the pairs `(firsts[i], seconds[i])` with `labels[i]`;
@@ -94,7 +139,7 @@ impl DistanceClassifier {
         } else {
             batch
         };
-        let width = 2 * self.observation_dim;
+        let width = 2 * self.state_dim;
         let (input_first, input_second) = self.input.split_at(split * width);
         let (labels_first, labels_second) = labels.split_at(split);
         let bins = self.bins;
@@ -186,17 +231,40 @@ impl DistanceClassifier {
         self.optimizer.state()
     }
 
-    pub fn normalizer_state(&self) -> &NormalizerState {
-        self.normalizer.state()
+    pub fn normalizer(&self) -> &StateNormalizer {
+        &self.normalizer
     }
 
-    /// Restores weights, optimiser and normaliser from a checkpoint.
+    /// Restores weights, optimiser and normalisers from a checkpoint; the achieved-goal state
+    /// must be present exactly when this classifier's states have achieved goals.
     pub fn restore(
         &mut self,
         parameters: &[f32],
         optimizer: AdamState,
-        normalizer: NormalizerState,
+        observation: NormalizerState,
+        achieved_goal: Option<NormalizerState>,
     ) -> Result<(), String> {
+        // The layout first: a layout mismatch also shows up as a parameter count mismatch,
+        // which would hide its cause.
+        match (&self.normalizer.achieved_goal, &achieved_goal) {
+            (Some(_), Some(_)) | (None, None) => {}
+            (Some(_), None) => {
+                return Err(
+                    "the checkpoint's DDF takes observation-only states but this run's \
+                            config has ddf.state = \"observation_and_achieved_goal\" (checkpoints \
+                            from before ddf.state existed are observation-only: add \
+                            ddf.state = \"observation\" under [ddf] in the run's config.toml)"
+                        .into(),
+                );
+            }
+            (None, Some(_)) => {
+                return Err(
+                    "the checkpoint's DDF takes observation + achieved-goal states but \
+                            this run's config has ddf.state = \"observation\""
+                        .into(),
+                );
+            }
+        }
         self.network
             .set_parameters(parameters)
             .map_err(|e| e.to_string())?;
@@ -204,8 +272,14 @@ impl DistanceClassifier {
             .set_state(optimizer)
             .map_err(|e| e.to_string())?;
         self.normalizer
-            .restore(normalizer)
-            .map_err(|e| e.to_string())
+            .observation
+            .restore(observation)
+            .map_err(|e| e.to_string())?;
+        if let (Some(normalizer), Some(state)) = (&mut self.normalizer.achieved_goal, achieved_goal)
+        {
+            normalizer.restore(state).map_err(|e| e.to_string())?;
+        }
+        Ok(())
     }
 
     pub fn parameters_are_finite(&self) -> bool {
@@ -248,6 +322,13 @@ pub fn softmax_cross_entropy(
 mod tests {
     use super::*;
     use rand::SeedableRng;
+
+    fn observation_only(dim: usize) -> StateNormalizer {
+        StateNormalizer {
+            observation: Normalizer::new(dim),
+            achieved_goal: None,
+        }
+    }
 
     #[test]
     fn cross_entropy_gradient_matches_central_differences() {
@@ -295,7 +376,7 @@ mod tests {
     fn a_split_batch_gives_the_full_batch_gradient() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
         let make = |rng: &mut rand_chacha::ChaCha8Rng| {
-            DistanceClassifier::new(3, 4, &[16], 1e-2, Normalizer::new(3), rng)
+            DistanceClassifier::new(4, &[16], 1e-2, observation_only(3), rng)
         };
         let mut whole = make(&mut rng.clone());
         let mut split = make(&mut rng);
@@ -318,8 +399,7 @@ mod tests {
     #[test]
     fn training_fits_a_fixed_batch() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        let mut classifier =
-            DistanceClassifier::new(3, 4, &[16], 1e-2, Normalizer::new(3), &mut rng);
+        let mut classifier = DistanceClassifier::new(4, &[16], 1e-2, observation_only(3), &mut rng);
         let firsts: Vec<f32> = (0..24).map(|i| (i % 5) as f32 * 0.3).collect();
         let seconds: Vec<f32> = (0..24).map(|i| (i % 7) as f32 * 0.2).collect();
         let labels = [0, 1, 2, 3, 1, 2, 0, 3];

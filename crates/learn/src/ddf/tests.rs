@@ -8,11 +8,42 @@ use rand::SeedableRng;
 
 const T: usize = 50;
 
+/// Where a chain episode keeps its position.
+#[derive(Clone, Copy)]
+enum ChainLayout {
+    /// Observation `[position, noise]`, achieved goal `[position]` (Fetch-like: the observation
+    /// holds the achieved goal).
+    PositionInObservation,
+    /// Observation `[noise]`, achieved goal `[position]` (AntMaze-like: the torso x-y is only in
+    /// the achieved goal).
+    PositionOnlyInAchievedGoal,
+}
+
+impl ChainLayout {
+    fn observation_dim(self) -> usize {
+        match self {
+            Self::PositionInObservation => 2,
+            Self::PositionOnlyInAchievedGoal => 1,
+        }
+    }
+
+    fn observation(self, position: f32, noise: f32) -> Vec<f32> {
+        match self {
+            Self::PositionInObservation => vec![position, noise],
+            Self::PositionOnlyInAchievedGoal => vec![noise],
+        }
+    }
+}
+
 /// A buffer of chain episodes: the state moves by one unit per step from a random start, so the
 /// step distance between two states of an episode is their difference in units.
 fn chain_buffer(episodes: usize, rng: &mut ChaCha8Rng) -> ReplayBuffer {
+    chain_buffer_with(ChainLayout::PositionInObservation, episodes, rng)
+}
+
+fn chain_buffer_with(layout: ChainLayout, episodes: usize, rng: &mut ChaCha8Rng) -> ReplayBuffer {
     let dims = EpisodeDims {
-        observation_dim: 2,
+        observation_dim: layout.observation_dim(),
         goal_dim: 1,
         action_dim: 1,
     };
@@ -24,11 +55,21 @@ fn chain_buffer(episodes: usize, rng: &mut ChaCha8Rng) -> ReplayBuffer {
         // A second, constant feature per episode the DDF must learn to ignore.
         let noise: f32 = rng.random_range(-1.0..1.0);
         episode
-            .begin(&[position(0), noise], &[position(0)], &[0.0])
+            .begin(
+                &layout.observation(position(0), noise),
+                &[position(0)],
+                &[0.0],
+            )
             .unwrap();
         for t in 1..=T {
             episode
-                .push_step(&[0.0], &[position(t), noise], &[position(t)], &[0.0], false)
+                .push_step(
+                    &[0.0],
+                    &layout.observation(position(t), noise),
+                    &[position(t)],
+                    &[0.0],
+                    false,
+                )
                 .unwrap();
         }
         buffer.store(&episode).unwrap();
@@ -107,6 +148,80 @@ fn ddf_learns_step_distances_on_a_chain() {
     assert!(far >= 18, "only {far}/20 proposals were >= 19 steps ahead");
     assert!(metric(&metrics, "ddf_bin_4") > 0.9, "{metrics:?}");
     std::fs::remove_dir_all(&run_dir).unwrap();
+}
+
+/// Trains a DDF with `state` on chains of `layout` and returns its validation accuracy.
+fn chain_accuracy(layout: ChainLayout, state: DdfState, seed: u64) -> f64 {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let buffer = chain_buffer_with(layout, 200, &mut rng);
+    let policy = small_policy(layout.observation_dim(), 1, &mut rng);
+    let config = DdfConfig {
+        state,
+        hidden: vec![64, 64],
+        batch_size: 256,
+        train_steps: 1500,
+        retrain_every: 1,
+        recent_steps: 200 * T,
+        ..DdfConfig::default()
+    };
+    let bins = config.validate(T).unwrap();
+    let run_dir =
+        std::env::temp_dir().join(format!("dynagoal-ddf-layout-{}-{seed}", std::process::id()));
+    std::fs::create_dir_all(&run_dir).unwrap();
+    let mut goals = DdfGoals::new(config, bins, layout.observation_dim(), 1, run_dir.clone());
+    let context = CurriculumContext {
+        buffer: &buffer,
+        policy: &policy,
+        env_steps: (200 * T) as u64,
+        epoch: 0,
+    };
+    goals.after_cycle(&context, &mut rng);
+    std::fs::remove_dir_all(&run_dir).unwrap();
+    metric(&goals.take_epoch_metrics(), "ddf_val_accuracy")
+}
+
+#[test]
+fn the_ddf_sees_a_position_that_only_the_achieved_goal_holds() {
+    // With no position in its input the best a classifier can do is the commonest bin of a
+    // uniformly drawn pair (i < j of one episode's T + 1 states).
+    let bins = DdfConfig::default().validate(T).unwrap();
+    let mut per_bin = vec![0usize; bins.count()];
+    for i in 0..=T {
+        for j in i + 1..=T {
+            per_bin[bins.bin(j - i)] += 1;
+        }
+    }
+    let pairs: usize = per_bin.iter().sum();
+    let chance = *per_bin.iter().max().unwrap() as f64 / pairs as f64;
+
+    let with_goal = chain_accuracy(
+        ChainLayout::PositionOnlyInAchievedGoal,
+        DdfState::ObservationAndAchievedGoal,
+        11,
+    );
+    assert!(
+        with_goal >= 0.9,
+        "accuracy {with_goal} with the achieved goal"
+    );
+    let observation_only = chain_accuracy(
+        ChainLayout::PositionOnlyInAchievedGoal,
+        DdfState::Observation,
+        11,
+    );
+    assert!(
+        observation_only <= chance + 0.05,
+        "observation-only accuracy {observation_only} beats chance {chance}: the chain leaks position"
+    );
+    // Where the observation holds the position, the observation alone suffices.
+    let fetch_like = chain_accuracy(
+        ChainLayout::PositionInObservation,
+        DdfState::Observation,
+        11,
+    );
+    assert!(
+        fetch_like >= 0.9,
+        "accuracy {fetch_like} from the observation alone"
+    );
 }
 
 #[test]
