@@ -95,38 +95,90 @@ fn metric(metrics: &[(String, f64)], name: &str) -> f64 {
     metrics.iter().find(|(n, _)| n == name).unwrap().1
 }
 
-#[test]
-fn ddf_learns_step_distances_on_a_chain() {
-    let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let buffer = chain_buffer(200, &mut rng);
-    let policy = small_policy(2, 1, &mut rng);
-    let config = DdfConfig {
-        hidden: vec![64, 64],
-        batch_size: 256,
-        train_steps: 1500,
-        retrain_every: 1,
-        recent_steps: 200 * T,
-        ..DdfConfig::default()
-    };
-    let bins = config.validate(T).unwrap();
-    let run_dir = std::env::temp_dir().join(format!("dynagoal-ddf-chain-{}", std::process::id()));
-    std::fs::create_dir_all(&run_dir).unwrap();
-    let mut goals = DdfGoals::new(config, bins, 2, 1, run_dir.clone());
-    let context = CurriculumContext {
-        buffer: &buffer,
-        policy: &policy,
+fn chain_context<'a>(buffer: &'a ReplayBuffer, policy: &'a Policy) -> CurriculumContext<'a> {
+    CurriculumContext {
+        buffer,
+        policy,
         env_steps: (200 * T) as u64,
         epoch: 0,
-    };
-    goals.after_cycle(&context, &mut rng);
-    let metrics = goals.take_epoch_metrics();
-    let accuracy = metric(&metrics, "ddf_val_accuracy");
+    }
+}
+
+/// A DDF trained once (one retrain) on 200 chain episodes of `layout`, with what it was
+/// trained on and the epoch metrics of that retrain.
+struct TrainedChain {
+    goals: DdfGoals,
+    metrics: Vec<(String, f64)>,
+    buffer: ReplayBuffer,
+    policy: Policy,
+    run_dir: std::path::PathBuf,
+    rng: ChaCha8Rng,
+}
+
+impl TrainedChain {
+    fn new(layout: ChainLayout, state: DdfState, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let buffer = chain_buffer_with(layout, 200, &mut rng);
+        let policy = small_policy(layout.observation_dim(), 1, &mut rng);
+        let config = DdfConfig {
+            state,
+            hidden: vec![64, 64],
+            batch_size: 256,
+            train_steps: 1500,
+            retrain_every: 1,
+            recent_steps: 200 * T,
+            ..DdfConfig::default()
+        };
+        let bins = config.validate(T).unwrap();
+        let run_dir = std::env::temp_dir().join(format!(
+            "dynagoal-ddf-chain-{}-{seed}-{}-{state:?}",
+            std::process::id(),
+            layout.observation_dim()
+        ));
+        std::fs::create_dir_all(&run_dir).unwrap();
+        let mut goals = DdfGoals::new(config, bins, layout.observation_dim(), 1, run_dir.clone());
+        goals.after_cycle(&chain_context(&buffer, &policy), &mut rng);
+        let metrics = goals.take_epoch_metrics();
+        Self {
+            goals,
+            metrics,
+            buffer,
+            policy,
+            run_dir,
+            rng,
+        }
+    }
+
+    fn accuracy(&self) -> f64 {
+        metric(&self.metrics, "ddf_val_accuracy")
+    }
+}
+
+impl Drop for TrainedChain {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.run_dir);
+    }
+}
+
+#[test]
+fn ddf_learns_step_distances_on_a_chain() {
+    let mut chain = TrainedChain::new(
+        ChainLayout::PositionInObservation,
+        DdfState::ObservationAndAchievedGoal,
+        5,
+    );
+    let accuracy = chain.accuracy();
     // Log bins of a deterministic chain are learnable up to the pairs right at a bin edge; 0.9
-    // leaves room for those and fails clearly for a DDF that learnt nothing (~0.35 by chance).
+    // leaves room for those and fails clearly for a DDF that learnt nothing (~0.39 by chance,
+    // see the next test).
     assert!(accuracy >= 0.9, "validation accuracy {accuracy}");
-    assert_eq!(metric(&metrics, "ddf_retrains"), 1.0);
-    let confusion =
-        std::fs::read_to_string(run_dir.join(format!("ddf_confusion_{:09}.csv", 200 * T))).unwrap();
+    assert_eq!(metric(&chain.metrics, "ddf_retrains"), 1.0);
+    let confusion = std::fs::read_to_string(
+        chain
+            .run_dir
+            .join(format!("ddf_confusion_{:09}.csv", 200 * T)),
+    )
+    .unwrap();
     assert_eq!(confusion.lines().count(), 2 + 5, "{confusion}");
 
     // From the first state of a chain, the furthest predicted bin is the last one, and the
@@ -137,47 +189,18 @@ fn ddf_learns_step_distances_on_a_chain() {
         achieved_goal: vec![start[0]],
         desired_goal: vec![0.0],
     };
+    let context = chain_context(&chain.buffer, &chain.policy);
     let mut far = 0;
     for _ in 0..20 {
-        let goal = goals
-            .propose(&initial, &context, &mut rng)
+        let goal = chain
+            .goals
+            .propose(&initial, &context, &mut chain.rng)
             .expect("trained DDF proposes");
         far += usize::from(goal[0] - start[0] >= 19.0 * 0.04);
     }
-    let metrics = goals.take_epoch_metrics();
+    let metrics = chain.goals.take_epoch_metrics();
     assert!(far >= 18, "only {far}/20 proposals were >= 19 steps ahead");
     assert!(metric(&metrics, "ddf_bin_4") > 0.9, "{metrics:?}");
-    std::fs::remove_dir_all(&run_dir).unwrap();
-}
-
-/// Trains a DDF with `state` on chains of `layout` and returns its validation accuracy.
-fn chain_accuracy(layout: ChainLayout, state: DdfState, seed: u64) -> f64 {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let buffer = chain_buffer_with(layout, 200, &mut rng);
-    let policy = small_policy(layout.observation_dim(), 1, &mut rng);
-    let config = DdfConfig {
-        state,
-        hidden: vec![64, 64],
-        batch_size: 256,
-        train_steps: 1500,
-        retrain_every: 1,
-        recent_steps: 200 * T,
-        ..DdfConfig::default()
-    };
-    let bins = config.validate(T).unwrap();
-    let run_dir =
-        std::env::temp_dir().join(format!("dynagoal-ddf-layout-{}-{seed}", std::process::id()));
-    std::fs::create_dir_all(&run_dir).unwrap();
-    let mut goals = DdfGoals::new(config, bins, layout.observation_dim(), 1, run_dir.clone());
-    let context = CurriculumContext {
-        buffer: &buffer,
-        policy: &policy,
-        env_steps: (200 * T) as u64,
-        epoch: 0,
-    };
-    goals.after_cycle(&context, &mut rng);
-    std::fs::remove_dir_all(&run_dir).unwrap();
-    metric(&goals.take_epoch_metrics(), "ddf_val_accuracy")
 }
 
 #[test]
@@ -194,30 +217,33 @@ fn the_ddf_sees_a_position_that_only_the_achieved_goal_holds() {
     let pairs: usize = per_bin.iter().sum();
     let chance = *per_bin.iter().max().unwrap() as f64 / pairs as f64;
 
-    let with_goal = chain_accuracy(
+    let with_goal = TrainedChain::new(
         ChainLayout::PositionOnlyInAchievedGoal,
         DdfState::ObservationAndAchievedGoal,
         11,
-    );
+    )
+    .accuracy();
     assert!(
         with_goal >= 0.9,
         "accuracy {with_goal} with the achieved goal"
     );
-    let observation_only = chain_accuracy(
+    let observation_only = TrainedChain::new(
         ChainLayout::PositionOnlyInAchievedGoal,
         DdfState::Observation,
         11,
-    );
+    )
+    .accuracy();
     assert!(
         observation_only <= chance + 0.05,
         "observation-only accuracy {observation_only} beats chance {chance}: the chain leaks position"
     );
     // Where the observation holds the position, the observation alone suffices.
-    let fetch_like = chain_accuracy(
+    let fetch_like = TrainedChain::new(
         ChainLayout::PositionInObservation,
         DdfState::Observation,
         11,
-    );
+    )
+    .accuracy();
     assert!(
         fetch_like >= 0.9,
         "accuracy {fetch_like} from the observation alone"
