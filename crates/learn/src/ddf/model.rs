@@ -250,10 +250,10 @@ impl DistanceClassifier {
             (Some(_), Some(_)) | (None, None) => {}
             (Some(_), None) => {
                 return Err(
-                    "the checkpoint's DDF takes observation-only states but this run's \
-                            config has ddf.state = \"observation_and_achieved_goal\" (checkpoints \
-                            from before ddf.state existed are observation-only: add \
-                            ddf.state = \"observation\" under [ddf] in the run's config.toml)"
+                    "the checkpoint's DDF takes observation-only states but this run's config has \
+                     ddf.state = \"observation_and_achieved_goal\": the checkpoint was written \
+                     before ddf.state existed, and this version cannot resume it; start the run \
+                     again (with ddf.state = \"observation\" to train as it did)"
                         .into(),
                 );
             }
@@ -415,5 +415,40 @@ mod tests {
         let mut predicted = Vec::new();
         classifier.predict(&firsts, &seconds, &mut predicted);
         assert_eq!(predicted, labels);
+    }
+
+    #[test]
+    fn restoring_a_checkpoint_of_the_other_state_layout_names_ddf_state() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let observation_only_classifier =
+            DistanceClassifier::new(4, &[8], 1e-2, observation_only(3), &mut rng);
+        let with_goal = || StateNormalizer {
+            observation: Normalizer::new(3),
+            achieved_goal: Some(Normalizer::new(2)),
+        };
+        let mut classifier = DistanceClassifier::new(4, &[8], 1e-2, with_goal(), &mut rng);
+        let error = classifier
+            .restore(
+                observation_only_classifier.parameters(),
+                observation_only_classifier.optimizer_state().clone(),
+                observation_only_classifier
+                    .normalizer()
+                    .observation
+                    .state()
+                    .clone(),
+                None,
+            )
+            .unwrap_err();
+        assert!(error.contains("ddf.state"), "{error}");
+        let mut observation_only_classifier = observation_only_classifier;
+        let error = observation_only_classifier
+            .restore(
+                classifier.parameters(),
+                classifier.optimizer_state().clone(),
+                classifier.normalizer().observation.state().clone(),
+                Some(Normalizer::new(2).state().clone()),
+            )
+            .unwrap_err();
+        assert!(error.contains("ddf.state"), "{error}");
     }
 }
