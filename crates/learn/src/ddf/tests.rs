@@ -217,33 +217,23 @@ fn the_ddf_sees_a_position_that_only_the_achieved_goal_holds() {
     let pairs: usize = per_bin.iter().sum();
     let chance = *per_bin.iter().max().unwrap() as f64 / pairs as f64;
 
-    let with_goal = TrainedChain::new(
-        ChainLayout::PositionOnlyInAchievedGoal,
+    let accuracy = |layout, state| TrainedChain::new(layout, state, 11).accuracy();
+    use ChainLayout::{PositionInObservation, PositionOnlyInAchievedGoal};
+    let with_goal = accuracy(
+        PositionOnlyInAchievedGoal,
         DdfState::ObservationAndAchievedGoal,
-        11,
-    )
-    .accuracy();
+    );
     assert!(
         with_goal >= 0.9,
         "accuracy {with_goal} with the achieved goal"
     );
-    let observation_only = TrainedChain::new(
-        ChainLayout::PositionOnlyInAchievedGoal,
-        DdfState::Observation,
-        11,
-    )
-    .accuracy();
+    let observation_only = accuracy(PositionOnlyInAchievedGoal, DdfState::Observation);
     assert!(
         observation_only <= chance + 0.05,
         "observation-only accuracy {observation_only} beats chance {chance}: the chain leaks position"
     );
     // Where the observation holds the position, the observation alone suffices.
-    let fetch_like = TrainedChain::new(
-        ChainLayout::PositionInObservation,
-        DdfState::Observation,
-        11,
-    )
-    .accuracy();
+    let fetch_like = accuracy(PositionInObservation, DdfState::Observation);
     assert!(
         fetch_like >= 0.9,
         "accuracy {fetch_like} from the observation alone"
