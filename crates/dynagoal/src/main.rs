@@ -6,6 +6,7 @@
 mod commands;
 mod config_file;
 mod runs;
+mod stats;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;

@@ -25,6 +25,8 @@ pub struct RunInfo {
     /// reports only label and group by it, and must read runs of methods this build lacks.
     pub goals: String,
     pub seed: u64,
+    /// Evaluation episodes per epoch (`schedule.eval_episodes`), when the config says.
+    pub eval_episodes: Option<u64>,
     pub metrics: Metrics,
 }
 
@@ -34,6 +36,19 @@ pub struct RunConfig {
     pub env_id: String,
     pub goals: String,
     pub seed: u64,
+    #[serde(default)]
+    pub config: Option<RunTrainConfig>,
+}
+
+/// The parts of `config.toml`'s `[config]` table that reports read.
+#[derive(Clone, Debug, Deserialize)]
+pub struct RunTrainConfig {
+    pub schedule: Option<RunSchedule>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct RunSchedule {
+    pub eval_episodes: Option<u64>,
 }
 
 impl RunConfig {
@@ -54,6 +69,10 @@ impl RunInfo {
             env_id: config.env_id,
             goals: config.goals,
             seed: config.seed,
+            eval_episodes: config
+                .config
+                .and_then(|config| config.schedule)
+                .and_then(|schedule| schedule.eval_episodes),
             metrics,
         })
     }
@@ -271,18 +290,6 @@ pub fn common_epochs(runs: &[RunInfo]) -> (usize, usize) {
     (rows.clone().min().unwrap_or(0), rows.max().unwrap_or(0))
 }
 
-/// Mean and population standard deviation (ddof = 0, as numpy's `std`) of `values`.
-pub fn mean_std(values: &[f64]) -> (f64, f64) {
-    let count = values.len() as f64;
-    let mean = values.iter().sum::<f64>() / count;
-    let variance = values
-        .iter()
-        .map(|value| (value - mean).powi(2))
-        .sum::<f64>()
-        / count;
-    (mean, variance.sqrt())
-}
-
 /// The synthetic run directories of the plot/report tests, shared with `tests/plot_report.rs`.
 #[cfg(test)]
 #[path = "../tests/plot_report/fixture.rs"]
@@ -319,11 +326,5 @@ mod tests {
             .to_string();
         assert!(error.contains("line 2: expected 2 fields"), "{error}");
         assert_eq!(Metrics::parse("").unwrap().rows(), 0);
-    }
-
-    #[test]
-    fn mean_std_is_the_population_std() {
-        assert_eq!(mean_std(&[1.0, 3.0]), (2.0, 1.0));
-        assert_eq!(mean_std(&[0.25]), (0.25, 0.0));
     }
 }

@@ -170,7 +170,7 @@ fn report_rows_equal_the_hand_computed_numbers() {
             assert!(lines.contains(&row), "missing {row:?} in\n{section}");
         }
         assert!(
-            section.contains("*Final test success*: mean ± std"),
+            section.contains("*Final test success*: mean over seeds"),
             "definitions under each table"
         );
     }
@@ -189,7 +189,7 @@ fn report_rows_equal_the_hand_computed_numbers() {
     );
     assert!(
         strict.contains(
-            "| env | 2 | 5 | 0.950 ± 0.050 | 5,000 (1/2 seeds) | 5,000 (1/2 seeds) | 5.5 min |"
+            "| env | 2 | 5 | 0.950 [0.900, 1.000] | 0.950 [0.900, 1.000] | 0.620 [0.560, 0.680] | 5,000 (1/2 seeds) | 5,000 (1/2 seeds) | 5.5 min |"
         ),
         "{strict}"
     );

@@ -19,7 +19,7 @@ pub use goals::plot_goals;
 
 #[derive(Subcommand)]
 pub enum PlotCommand {
-    /// Test success against env steps (mean ± std over seeds), one panel per env, one colour per
+    /// Test success against env steps (mean over seeds, 95% bootstrap band), one panel per env, one colour per
     /// goal method; writes curves.png and curves.svg.
     Curves(CurvesArgs),
     /// The goals proposed by a `--goals ddf` run (its goals.csv); writes goals.png into the run.

@@ -3,6 +3,7 @@
 //! the contract; [`render`] implements exactly them.
 
 use crate::runs::{self, RunInfo};
+use crate::stats;
 use anyhow::{Context, ensure};
 use clap::Args;
 use std::fmt::Write;
@@ -55,47 +56,62 @@ pub fn render(inputs: &[PathBuf], thresholds: [f64; 2]) -> anyhow::Result<String
         "# Training report\n\n{count} runs from {}.",
         sources.join(", ")
     )?;
+    // Each cell's bootstrap gets its own stream, so a cell's interval depends only on its data.
+    let mut stream = 0;
     for (env_id, methods) in &groups {
         writeln!(out, "\n## {env_id}\n")?;
         writeln!(
             out,
-            "| method | seeds | epochs | final test success | env steps to {low} | env steps to {high} | wall time |"
+            "| method | seeds | epochs | final test success | final test success, IQM | area under curve | env steps to {low} | env steps to {high} | wall time |"
         )?;
-        writeln!(out, "|---|---|---|---|---|---|---|")?;
+        writeln!(out, "|---|---|---|---|---|---|---|---|---|")?;
         for (method, seeds) in methods {
-            let row = MethodRow::of(seeds, thresholds)?;
+            let row = MethodRow::of(seeds, thresholds, &mut stream)?;
             writeln!(
                 out,
-                "| {method} | {} | {} | {} | {} | {} | {} |",
+                "| {method} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 seeds.len(),
                 row.epochs,
                 row.final_success,
+                row.final_iqm,
+                row.area,
                 row.steps_to[0],
                 row.steps_to[1],
                 row.wall_time
             )?;
         }
-        writeln!(
-            out,
-            "\n*Final test success*: mean ± std (population, ddof 0) over seeds of `test_success` at the last \
-             epoch all seeds reached (*epochs*: how many that is). *Env steps to X*: `env_steps` of a seed's first \
-             epoch with `test_success` ≥ X, over its whole run, averaged over the k of n seeds that reached X \
-             (— if none). *Wall time*: mean over seeds of `wall_time_s` in each run's last row."
-        )?;
+        writeln!(out, "\n{DEFINITIONS}")?;
     }
     Ok(out)
 }
+
+/// What every number in the table means; printed under each table.
+const DEFINITIONS: &str = "*Final test success*: mean over seeds of `test_success` at the last epoch all seeds \
+    reached (*epochs*: how many that is), with a 95% percentile-bootstrap confidence interval over seeds \
+    (10,000 resamples); for a single run, the 95% Wilson interval over its evaluation episodes. *IQM*: the \
+    interquartile mean over seeds (rliable's; the plain mean below 4 seeds), same interval. *Area under \
+    curve*: a seed's mean `test_success` over those epochs (1 = solved from the first evaluation), mean \
+    and interval over seeds. *Env steps to X*: `env_steps` of a seed's first epoch with `test_success` ≥ X, \
+    over its whole run; mean and interval over the k of n seeds that reached X (the others never did; — if \
+    none). *Wall time*: mean over seeds of `wall_time_s` in each run's last row. Success is Gymnasium's \
+    `is_success` at an episode's last step.";
 
 /// The cells of one method's row, formatted.
 struct MethodRow {
     epochs: String,
     final_success: String,
+    final_iqm: String,
+    area: String,
     steps_to: [String; 2],
     wall_time: String,
 }
 
 impl MethodRow {
-    fn of(seeds: &[RunInfo], thresholds: [f64; 2]) -> anyhow::Result<Self> {
+    fn of(seeds: &[RunInfo], thresholds: [f64; 2], stream: &mut u64) -> anyhow::Result<Self> {
+        let mut interval = |values: &[f64], statistic: fn(&[f64]) -> f64| {
+            *stream += 1;
+            stats::bootstrap_95(values, statistic, *stream)
+        };
         let (common, longest) = runs::common_epochs(seeds);
         let epochs = if common == longest {
             common.to_string()
@@ -108,26 +124,50 @@ impl MethodRow {
             .iter()
             .map(|run| Ok(run.column("test_success")?[common - 1]))
             .collect::<anyhow::Result<Vec<f64>>>()?;
-        let (mean, std) = runs::mean_std(&finals);
-        let final_success = format!("{mean:.3} ± {std:.3}");
+        let (final_success, final_iqm) =
+            match (seeds, seeds.first().and_then(|run| run.eval_episodes)) {
+                ([_], Some(episodes)) if episodes > 0 => {
+                    let successes = (finals[0] * episodes as f64).round() as u64;
+                    let wilson = stats::wilson(successes, episodes, stats::Z_95).format(3);
+                    (format!("{wilson} ({episodes} episodes)"), "—".to_string())
+                }
+                _ => (
+                    interval(&finals, stats::mean).format(3),
+                    interval(&finals, stats::interquartile_mean).format(3),
+                ),
+            };
+
+        let areas = seeds
+            .iter()
+            .map(|run| {
+                Ok(stats::area_under_curve(
+                    &run.column("test_success")?[..common],
+                ))
+            })
+            .collect::<anyhow::Result<Vec<f64>>>()?;
+        let area = interval(&areas, stats::mean).format(3);
 
         let mut steps_to = [String::new(), String::new()];
         for (cell, threshold) in steps_to.iter_mut().zip(thresholds) {
             let mut reached = Vec::new();
             for run in seeds {
-                let success = run.column("test_success")?;
-                if let Some(epoch) = success.iter().position(|&value| value >= threshold) {
+                if let Some(epoch) = stats::first_reaching(run.column("test_success")?, threshold) {
                     reached.push(run.column("env_steps")?[epoch]);
                 }
             }
-            *cell = match reached.is_empty() {
-                true => "—".to_string(),
-                false => format!(
-                    "{} ({}/{} seeds)",
-                    group_thousands(runs::mean_std(&reached).0),
-                    reached.len(),
-                    seeds.len()
-                ),
+            let of_seeds = format!("({}/{} seeds)", reached.len(), seeds.len());
+            *cell = match reached.len() {
+                0 => format!("— (0/{} seeds)", seeds.len()),
+                1 => format!("{} {of_seeds}", group_thousands(reached[0])),
+                _ => {
+                    let steps = interval(&reached, stats::mean);
+                    format!(
+                        "{} [{}, {}] {of_seeds}",
+                        group_thousands(steps.estimate),
+                        group_thousands(steps.low),
+                        group_thousands(steps.high)
+                    )
+                }
             };
         }
 
@@ -135,10 +175,12 @@ impl MethodRow {
             .iter()
             .map(|run| Ok(*run.column("wall_time_s")?.last().context("no rows")?))
             .collect::<anyhow::Result<Vec<f64>>>()?;
-        let wall_time = format!("{:.1} min", runs::mean_std(&wall_times).0 / 60.0);
+        let wall_time = format!("{:.1} min", stats::mean(&wall_times) / 60.0);
         Ok(Self {
             epochs,
             final_success,
+            final_iqm,
+            area,
             steps_to,
             wall_time,
         })
@@ -228,7 +270,7 @@ mod tests {
         for section in [push_section, reach_section] {
             assert!(section.contains(fixture::REPORT_HEADER), "{section}");
             assert!(
-                section.contains("*Final test success*: mean ± std"),
+                section.contains("*Final test success*: mean over seeds"),
                 "{section}"
             );
         }
@@ -253,7 +295,7 @@ mod tests {
         );
         assert!(
             strict.contains(
-                "| env | 2 | 5 | 0.950 ± 0.050 | 5,000 (1/2 seeds) | 5,000 (1/2 seeds) | 5.5 min |"
+                "| env | 2 | 5 | 0.950 [0.900, 1.000] | 0.950 [0.900, 1.000] | 0.620 [0.560, 0.680] | 5,000 (1/2 seeds) | 5,000 (1/2 seeds) | 5.5 min |"
             ),
             "{strict}"
         );
@@ -262,6 +304,26 @@ mod tests {
                 .unwrap_err()
                 .to_string()
                 .contains("threshold 90")
+        );
+    }
+
+    #[test]
+    fn a_single_run_gets_the_wilson_interval_of_its_evaluation_episodes() {
+        let root = fixture::temp_dir("unit-report-single");
+        let run = root.join("FetchReach-v4__env__seed0");
+        fixture::write_run(&run, &fixture::RUNS[1]);
+        let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
+        std::fs::write(
+            run.join("config.toml"),
+            format!("{config}\n[config.schedule]\neval_episodes = 10\n"),
+        )
+        .unwrap();
+        // RUNS[1] ends at 0.9: 9 of 10 episodes. Wilson 95%: centre (0.9 + 1.9208 / 10) / 1.38415
+        // = 0.7890, half-width 1.41600 * sqrt(0.009 + 0.0096037) = 0.1932 -> [0.596, 0.982].
+        let report = render(std::slice::from_ref(&run), [0.5, 0.9]).unwrap();
+        assert!(
+            report.contains("| env | 1 | 5 | 0.900 [0.596, 0.982] (10 episodes) | — |"),
+            "{report}"
         );
     }
 }

@@ -127,21 +127,25 @@ const fn run(
     }
 }
 
-/// The report's table rows for the runs above, computed by hand:
-/// - final test success: mean ± population std of the last common epoch, e.g. Push/ddf at row 3:
-///   (0.7 + 0.8) / 2 = 0.75, std 0.05; Reach/env at row 4: (1.0 + 0.9) / 2 = 0.95, std 0.05.
-/// - steps to 50%: Reach/env reaches 0.5 at rows 1 and 2: (2000 + 3000) / 2 = 2500; Push/env
-///   only seed 0, at row 4: 25000 (1/2). Steps to 90%: Push/ddf only seed 0 (row 4, 25000).
+/// The report's table rows for the runs above, computed by hand. With two seeds a percentile
+/// bootstrap of the mean resamples {a, a}, {a, b}, {b, b} with probabilities 1/4, 1/2, 1/4, so its
+/// 95% interval is exactly [min, max]; the IQM of two values is their mean.
+/// - final test success at the last common epoch, e.g. Push/ddf at row 3: 0.7 and 0.8 -> 0.75
+///   [0.7, 0.8]; Reach/env at row 4: 1.0 and 0.9 -> 0.95 [0.9, 1.0].
+/// - area under curve over the common epochs, e.g. Push/ddf: (0.1 + 0.3 + 0.5 + 0.7) / 4 = 0.4
+///   and (0.2 + 0.4 + 0.6 + 0.8) / 4 = 0.5; Push/env (5 epochs): 0.26 and 0.16.
+/// - steps to 50%: Reach/env reaches 0.5 at rows 1 and 2: 2000 and 3000 -> 2500 [2000, 3000];
+///   Push/env only seed 0, at row 4: 25000 (1/2). Steps to 90%: Push/ddf only seed 0 (25000).
 /// - wall time: Push/ddf 5 * 120 = 600 s and 4 * 120 * 1.2 = 576 s, mean 588 s = 9.8 min;
 ///   Reach/ddf 5 * 72 = 360 and 432, mean 396 s = 6.6 min.
-pub const REPORT_HEADER: &str = "| method | seeds | epochs | final test success | env steps to 50% | env steps to 90% | wall time |";
+pub const REPORT_HEADER: &str = "| method | seeds | epochs | final test success | final test success, IQM | area under curve | env steps to 50% | env steps to 90% | wall time |";
 pub const REPORT_PUSH_ROWS: [&str; 2] = [
-    "| ddf | 2 | 4 (runs: 4–5) | 0.750 ± 0.050 | 15,000 (2/2 seeds) | 25,000 (1/2 seeds) | 9.8 min |",
-    "| env | 2 | 5 | 0.500 ± 0.100 | 25,000 (1/2 seeds) | — | 11.0 min |",
+    "| ddf | 2 | 4 (runs: 4–5) | 0.750 [0.700, 0.800] | 0.750 [0.700, 0.800] | 0.450 [0.400, 0.500] | 15,000 [15,000, 15,000] (2/2 seeds) | 25,000 (1/2 seeds) | 9.8 min |",
+    "| env | 2 | 5 | 0.500 [0.400, 0.600] | 0.500 [0.400, 0.600] | 0.210 [0.160, 0.260] | 25,000 (1/2 seeds) | — (0/2 seeds) | 11.0 min |",
 ];
 pub const REPORT_REACH_ROWS: [&str; 2] = [
-    "| ddf | 2 | 5 | 1.000 ± 0.000 | 1,500 (2/2 seeds) | 3,000 (2/2 seeds) | 6.6 min |",
-    "| env | 2 | 5 | 0.950 ± 0.050 | 2,500 (2/2 seeds) | 4,500 (2/2 seeds) | 5.5 min |",
+    "| ddf | 2 | 5 | 1.000 [1.000, 1.000] | 1.000 [1.000, 1.000] | 0.780 [0.760, 0.800] | 1,500 [1,000, 2,000] (2/2 seeds) | 3,000 [3,000, 3,000] (2/2 seeds) | 6.6 min |",
+    "| env | 2 | 5 | 0.950 [0.900, 1.000] | 0.950 [0.900, 1.000] | 0.620 [0.560, 0.680] | 2,500 [2,000, 3,000] (2/2 seeds) | 4,500 [4,000, 5,000] (2/2 seeds) | 5.5 min |",
 ];
 
 /// A fresh, empty directory under the system temp dir.

@@ -1,12 +1,13 @@
 //! `plot curves`: test success against env steps, one panel per env, one curve per goal method.
 //!
-//! A curve is the mean over seeds with a ±1 std band (population std), seeds aligned by epoch
-//! index (row of `metrics.csv`). A group whose seeds ran different numbers of epochs is cut to
+//! A curve is the mean over seeds with its 95% percentile-bootstrap confidence band over seeds
+//! (the report's interval, recomputed per epoch), seeds aligned by epoch index (row of `metrics.csv`). A group whose seeds ran different numbers of epochs is cut to
 //! the epochs all of them have; the cut is reported as a note and in the legend.
 
 use super::raster::PngBackend;
 use super::style::{FONT, METHOD_COLOURS, format_steps_axis, register_fonts};
 use crate::runs::{self, Groups, RunInfo};
+use crate::stats::{self, Interval};
 use anyhow::Context;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -67,8 +68,9 @@ struct Panel {
 struct Curve {
     label: String,
     colour: RGBColor,
-    /// (env steps, mean test success, std), one per common epoch with a finite mean.
-    points: Vec<(f64, f64, f64)>,
+    /// (env steps, mean test success with its interval), one per common epoch with a finite
+    /// mean.
+    points: Vec<(f64, Interval)>,
 }
 
 fn panels(groups: &Groups, notes: &mut Vec<String>) -> anyhow::Result<Vec<Panel>> {
@@ -116,29 +118,28 @@ fn panels(groups: &Groups, notes: &mut Vec<String>) -> anyhow::Result<Vec<Panel>
     Ok(panels)
 }
 
-fn curve_points(seeds: &[RunInfo], epochs: usize) -> anyhow::Result<Vec<(f64, f64, f64)>> {
+fn curve_points(seeds: &[RunInfo], epochs: usize) -> anyhow::Result<Vec<(f64, Interval)>> {
     let columns = |name: &str| -> anyhow::Result<Vec<&[f64]>> {
         seeds.iter().map(|run| run.column(name)).collect()
     };
     let (steps, success) = (columns("env_steps")?, columns("test_success")?);
     let mut points = Vec::with_capacity(epochs);
     for epoch in 0..epochs {
-        let (env_steps, _) =
-            runs::mean_std(&steps.iter().map(|column| column[epoch]).collect::<Vec<_>>());
-        let (mean, std) = runs::mean_std(
-            &success
+        let at_epoch = |columns: &[&[f64]]| {
+            columns
                 .iter()
                 .map(|column| column[epoch])
-                .collect::<Vec<_>>(),
-        );
-        if env_steps.is_finite() && mean.is_finite() {
-            points.push((env_steps, mean, std));
+                .collect::<Vec<_>>()
+        };
+        let env_steps = stats::mean(&at_epoch(&steps));
+        let success = stats::bootstrap_95(&at_epoch(&success), stats::mean, epoch as u64);
+        if env_steps.is_finite() && success.estimate.is_finite() {
+            points.push((env_steps, success));
         }
     }
     Ok(points)
 }
 
-/// (columns, rows) for `panels` panels: side by side up to three, two by two for four.
 fn grid(panels: usize) -> (usize, usize) {
     let columns = match panels {
         0 => 1,
@@ -184,15 +185,12 @@ where
             .draw()?;
         // Bands first, so that no band covers another method's mean line.
         for curve in &panel.curves {
-            let upper = curve
-                .points
-                .iter()
-                .map(|&(x, mean, std)| (x, (mean + std).min(1.0)));
+            let upper = curve.points.iter().map(|&(x, success)| (x, success.high));
             let lower = curve
                 .points
                 .iter()
                 .rev()
-                .map(|&(x, mean, std)| (x, (mean - std).max(0.0)));
+                .map(|&(x, success)| (x, success.low));
             let band: Vec<(f64, f64)> = upper.chain(lower).collect();
             chart.draw_series(std::iter::once(Polygon::new(
                 band,
@@ -203,7 +201,10 @@ where
             let colour = curve.colour;
             chart
                 .draw_series(LineSeries::new(
-                    curve.points.iter().map(|&(x, mean, _)| (x, mean)),
+                    curve
+                        .points
+                        .iter()
+                        .map(|&(x, success)| (x, success.estimate)),
                     colour.stroke_width(2),
                 ))?
                 .label(&curve.label)
@@ -211,8 +212,12 @@ where
                     PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(3))
                 });
             // A lone epoch has no line to draw: mark it.
-            if let [(x, mean, _)] = curve.points[..] {
-                chart.draw_series(std::iter::once(Circle::new((x, mean), 4, colour.filled())))?;
+            if let [(x, success)] = curve.points[..] {
+                chart.draw_series(std::iter::once(Circle::new(
+                    (x, success.estimate),
+                    4,
+                    colour.filled(),
+                )))?;
             }
         }
         chart
@@ -237,8 +242,10 @@ fn legend_corner(curves: &[Curve], x_max: f64) -> SeriesLabelPosition {
             for sample in 0..SAMPLES_PER_SEGMENT {
                 let t = sample as f64 / SAMPLES_PER_SEGMENT as f64;
                 let x = (pair[0].0 + t * (pair[1].0 - pair[0].0)) / x_max;
-                for level in [-1.0, 0.0, 1.0] {
-                    let at = |point: &(f64, f64, f64)| point.1 + level * point.2;
+                let levels: [fn(&Interval) -> f64; 3] =
+                    [|band| band.low, |band| band.estimate, |band| band.high];
+                for level in levels {
+                    let at = |point: &(f64, Interval)| level(&point.1);
                     let y = at(&pair[0]) + t * (at(&pair[1]) - at(&pair[0]));
                     lower_right += usize::from(x > 0.5 && y < 0.3);
                     upper_left += usize::from(x < 0.5 && y > 0.7);
