@@ -62,6 +62,14 @@ const OVERLAYS: &[(&str, &str)] = &[
         "paper_ddf",
         include_str!("../../../configs/presets/paper_ddf.toml"),
     ),
+    (
+        "ddf_balanced",
+        include_str!("../../../configs/presets/ddf_balanced.toml"),
+    ),
+    (
+        "ddf_competence",
+        include_str!("../../../configs/presets/ddf_competence.toml"),
+    ),
 ];
 
 /// `FetchPickAndPlaceDense-v4` -> `fetch_pick_and_place`.

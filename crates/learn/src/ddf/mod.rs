@@ -8,9 +8,13 @@
 
 mod bins;
 mod model;
+mod pairs;
+mod selection;
 
 pub use bins::{BinsError, DistanceBins};
 pub use model::{DistanceClassifier, StateNormalizer, softmax_cross_entropy};
+pub use pairs::{PairDistance, PairSampling};
+pub use selection::{Competence, CompetenceState, SoftScore, select_by_quantile};
 
 use crate::checkpoint::ProposerState;
 use crate::curriculum::{CurriculumContext, GoalProposer};
@@ -25,14 +29,21 @@ use std::num::NonZeroUsize;
 use std::path::PathBuf;
 use std::time::Instant;
 
-/// Which predicted bin the generator takes its goal from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// Which candidates the generator takes its goal from (one of them, uniformly).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum TargetBin {
-    /// The furthest bin present among the candidates (the paper).
+    /// Those whose most likely bin is the furthest bin present among the candidates (the paper).
     Furthest,
-    /// Any candidate whose bin is in `low..=high` (0-based); env goal when none is.
+    /// Those whose most likely bin is in `low..=high` (0-based); env goal when none is.
     Band { low: usize, high: usize },
+    /// Those ranked, by `score` of their predicted distribution, in the band `quantile ± width / 2`
+    /// of all candidates (e.g. quantile 0.9, width 0.2: the 80th to 100th percentile).
+    Quantile {
+        score: SoftScore,
+        quantile: f64,
+        width: f64,
+    },
 }
 
 /// Where candidate goal states come from.
@@ -94,7 +105,19 @@ pub struct DdfConfig {
     /// Candidate states scored per proposal (B).
     pub candidates: usize,
     pub candidate_source: CandidateSource,
+    /// Only candidates from episodes whose first achieved goal lies within this distance of the
+    /// new episode's (the DDF is trained on pairs from one episode; across different starts its
+    /// "distance from s0" is an extrapolation); all candidates when absent (the paper).
+    pub candidate_start_radius: Option<f64>,
+    /// How training pairs are drawn.
+    pub pairs: PairSampling,
     pub target: TargetBin,
+    /// Move the target out (in) while the success rate on proposed goals is high (low); a fixed
+    /// target when absent (the paper). Needs a band or quantile target.
+    pub competence: Option<Competence>,
+    /// Env steps before the first retrain (then one every `retrain_every`), so that an early
+    /// phase exists; `retrain_every` when absent (the paper).
+    pub first_retrain_at: Option<usize>,
     /// Record a goal snapshot (goals.csv) every this many epochs; none when absent.
     pub snapshot_every: Option<NonZeroUsize>,
     /// Goals proposed per snapshot.
@@ -118,7 +141,11 @@ impl Default for DdfConfig {
             validation_pairs: 4096,
             candidates: 1024,
             candidate_source: CandidateSource::Buffer,
+            candidate_start_radius: None,
+            pairs: PairSampling::default(),
             target: TargetBin::Furthest,
+            competence: None,
+            first_retrain_at: None,
             snapshot_every: NonZeroUsize::new(5),
             snapshot_goals: 100,
         }
@@ -206,12 +233,72 @@ impl DdfConfig {
             &self.candidates,
             "must be at least 1",
         )?;
-        if let TargetBin::Band { low, high } = self.target {
-            check(
+        match self.target {
+            TargetBin::Furthest => {}
+            TargetBin::Band { low, high } => check(
                 low <= high && high < self.bins,
                 "target.band",
                 &format!("{low}..={high}"),
                 "needs low <= high < bins",
+            )?,
+            TargetBin::Quantile {
+                quantile, width, ..
+            } => {
+                check(
+                    (0.0..=1.0).contains(&quantile),
+                    "target.quantile.quantile",
+                    &quantile,
+                    "must be in [0, 1]",
+                )?;
+                check(
+                    (0.0..=1.0).contains(&width),
+                    "target.quantile.width",
+                    &width,
+                    "must be in [0, 1]",
+                )?;
+            }
+        }
+        check(
+            (0.0..=1.0).contains(&self.pairs.anchored_share),
+            "pairs.anchored_share",
+            &self.pairs.anchored_share,
+            "must be in [0, 1]",
+        )?;
+        if let Some(radius) = self.candidate_start_radius {
+            check(
+                radius.is_finite() && radius > 0.0,
+                "candidate_start_radius",
+                &radius,
+                "must be > 0 (leave it out to keep every candidate)",
+            )?;
+        }
+        if let Some(first) = self.first_retrain_at {
+            check(first > 0, "first_retrain_at", &first, "must be at least 1")?;
+        }
+        if let Some(rule) = &self.competence {
+            check(
+                self.target != TargetBin::Furthest,
+                "competence",
+                &"set",
+                "needs a target that can move: target = { band = ... } or { quantile = ... }",
+            )?;
+            check(
+                0.0 <= rule.low && rule.low < rule.high && rule.high <= 1.0,
+                "competence.low",
+                &format!("{}..{}", rule.low, rule.high),
+                "needs 0 <= low < high <= 1",
+            )?;
+            check(
+                rule.window > 0,
+                "competence.window",
+                &rule.window,
+                "must be at least 1",
+            )?;
+            check(
+                rule.step.is_finite() && rule.step > 0.0,
+                "competence.step",
+                &rule.step,
+                "must be > 0",
             )?;
         }
         Ok(bins)
@@ -250,6 +337,9 @@ struct SavedState {
     /// The classifier's achieved-goal normaliser, when its states have achieved goals.
     #[serde(default)]
     classifier_achieved_goal: Option<NormalizerState>,
+    /// Where the competence rule has moved the target (absent in older checkpoints: unmoved).
+    #[serde(default)]
+    competence: CompetenceState,
 }
 
 const CLASSIFIER_PARAMETERS: &str = "classifier.parameters";
@@ -270,7 +360,13 @@ pub struct DdfGoals {
     candidate_states: Vec<f32>,
     firsts: Vec<f32>,
     predicted: Vec<usize>,
+    /// Predicted distributions and soft scores of the candidates (quantile targets).
+    probabilities: Vec<f32>,
+    scores: Vec<f32>,
+    /// The candidates that pass the start-radius filter, as indices into `candidates`.
+    eligible: Vec<usize>,
     chosen: Vec<usize>,
+    competence: CompetenceState,
     pair_firsts: Vec<f32>,
     pair_seconds: Vec<f32>,
     labels: Vec<usize>,
@@ -292,7 +388,7 @@ impl DdfGoals {
             ..Default::default()
         };
         Self {
-            next_retrain_at: config.retrain_every as u64,
+            next_retrain_at: config.first_retrain_at.unwrap_or(config.retrain_every) as u64,
             config,
             bins,
             observation_dim,
@@ -303,7 +399,11 @@ impl DdfGoals {
             candidate_states: Vec::new(),
             firsts: Vec::new(),
             predicted: Vec::new(),
+            probabilities: Vec::new(),
+            scores: Vec::new(),
+            eligible: Vec::new(),
             chosen: Vec::new(),
+            competence: CompetenceState::default(),
             pair_firsts: Vec::new(),
             pair_seconds: Vec::new(),
             labels: Vec::new(),
@@ -338,8 +438,8 @@ impl DdfGoals {
         }
     }
 
-    /// Samples `count` pairs `(s_i, s_j)`, `i < j` uniform over the pairs of a uniformly chosen
-    /// episode among `episodes`, labelled `bin(j - i)`.
+    /// Samples `count` pairs `(s_i, s_j)`, `i < j`, of uniformly chosen episodes among `episodes`
+    /// as `ddf.pairs` says, labelled `bin(j - i)`.
     fn sample_pairs(
         &mut self,
         source: &impl EpisodeSource,
@@ -356,13 +456,7 @@ impl DdfGoals {
         self.labels.clear();
         for _ in 0..count {
             let episode = source.episode(episodes[rng.random_range(0..episodes.len())]);
-            let states = episode.len() + 1;
-            let a = rng.random_range(0..states);
-            let mut b = rng.random_range(0..states - 1);
-            if b >= a {
-                b += 1;
-            }
-            let (i, j) = (a.min(b), a.max(b));
+            let (i, j) = self.config.pairs.sample(&self.bins, episode.len(), rng);
             self.push_state(
                 episode.observation(i),
                 episode.achieved_goal(i),
@@ -466,8 +560,44 @@ impl DdfGoals {
         }
     }
 
-    /// Picks a goal for `initial`: `(goal, chosen bin)`, or `None` before the first retrain or
-    /// when no candidate is in the target band.
+    /// The target after the competence rule's moves.
+    fn effective_target(&self) -> TargetBin {
+        let shift = self.competence.shift;
+        match self.config.target {
+            TargetBin::Furthest => TargetBin::Furthest,
+            TargetBin::Band { low, high } => {
+                // `shift_bounds` keeps the moved band inside 0..bins.
+                let moved = |bin: usize| (bin as f64 + shift.round()) as usize;
+                TargetBin::Band {
+                    low: moved(low),
+                    high: moved(high),
+                }
+            }
+            TargetBin::Quantile {
+                score,
+                quantile,
+                width,
+            } => TargetBin::Quantile {
+                score,
+                quantile: (quantile + shift).clamp(0.0, 1.0),
+                width,
+            },
+        }
+    }
+
+    /// How far the competence rule may move the target, and one move.
+    fn shift_bounds_and_step(&self, rule: &Competence) -> ((f64, f64), f64) {
+        match self.config.target {
+            TargetBin::Furthest => ((0.0, 0.0), 0.0),
+            TargetBin::Band { low, high } => {
+                ((-(low as f64), (self.bins.count() - 1 - high) as f64), 1.0)
+            }
+            TargetBin::Quantile { quantile, .. } => ((-quantile, 1.0 - quantile), rule.step),
+        }
+    }
+
+    /// Picks a goal for `initial`: `(goal, most likely bin of the pick)`, or `None` before the
+    /// first retrain or when no candidate is in the target.
     fn choose(
         &mut self,
         initial: &GoalObservation,
@@ -476,18 +606,38 @@ impl DdfGoals {
     ) -> Option<(Vec<f64>, usize)> {
         self.classifier.as_ref()?;
         let count = self.config.candidates;
+        let mut eligible = std::mem::take(&mut self.eligible);
+        let radius = self.config.candidate_start_radius;
         let sampled = match self.config.candidate_source {
             CandidateSource::Buffer => {
-                context
+                let sampled = context
                     .buffer
-                    .sample_states(count, rng, &mut self.candidates)
+                    .sample_states(count, rng, &mut self.candidates);
+                if sampled.is_ok() {
+                    collect_eligible(
+                        context.buffer,
+                        &self.candidates,
+                        initial,
+                        radius,
+                        &mut eligible,
+                    );
+                }
+                sampled
             }
-            CandidateSource::Recent => context
-                .buffer
-                .recent_episodes(self.config.recent_steps)
-                .sample_states(count, rng, &mut self.candidates),
+            CandidateSource::Recent => {
+                let window = context.buffer.recent_episodes(self.config.recent_steps);
+                let sampled = window.sample_states(count, rng, &mut self.candidates);
+                if sampled.is_ok() {
+                    collect_eligible(&window, &self.candidates, initial, radius, &mut eligible);
+                }
+                sampled
+            }
         };
+        self.eligible = eligible;
         sampled.ok()?;
+        if self.eligible.is_empty() {
+            return None;
+        }
         let initial_observation: Vec<f32> = initial.observation.iter().map(|&v| v as f32).collect();
         let initial_achieved_goal: Vec<f32> =
             initial.achieved_goal.iter().map(|&v| v as f32).collect();
@@ -498,24 +648,46 @@ impl DdfGoals {
         firsts.clear();
         candidate_states.clear();
         let (observation_dim, goal_dim) = (self.observation_dim, self.goal_dim);
-        for (observation, achieved_goal) in self
-            .candidates
-            .observations
-            .chunks_exact(observation_dim)
-            .zip(self.candidates.achieved_goals.chunks_exact(goal_dim))
-        {
+        for &candidate in &self.eligible {
             self.push_state(&initial_observation, &initial_achieved_goal, &mut firsts);
-            self.push_state(observation, achieved_goal, &mut candidate_states);
+            self.push_state(
+                &self.candidates.observations[candidate * observation_dim..][..observation_dim],
+                &self.candidates.achieved_goals[candidate * goal_dim..][..goal_dim],
+                &mut candidate_states,
+            );
         }
+        let target = self.effective_target();
+        let bins = self.bins.count();
         let classifier = self.classifier.as_mut().expect("checked above");
-        classifier.predict(&firsts, &candidate_states, &mut self.predicted);
+        match target {
+            TargetBin::Furthest | TargetBin::Band { .. } => {
+                classifier.predict(&firsts, &candidate_states, &mut self.predicted);
+                select_candidates(&self.predicted, target, &mut self.chosen);
+            }
+            TargetBin::Quantile {
+                score,
+                quantile,
+                width,
+            } => {
+                classifier.predict_distribution(
+                    &firsts,
+                    &candidate_states,
+                    &mut self.probabilities,
+                );
+                score.scores(&self.probabilities, bins, &mut self.scores);
+                select_by_quantile(&self.scores, quantile, width, &mut self.chosen);
+                self.predicted.clear();
+                self.predicted
+                    .extend(self.probabilities.chunks_exact(bins).map(most_likely));
+            }
+        }
         (self.firsts, self.candidate_states) = (firsts, candidate_states);
-        select_candidates(&self.predicted, self.config.target, &mut self.chosen);
         if self.chosen.is_empty() {
             return None;
         }
         let pick = self.chosen[rng.random_range(0..self.chosen.len())];
-        let goal = self.candidates.achieved_goals[pick * self.goal_dim..(pick + 1) * self.goal_dim]
+        let candidate = self.eligible[pick];
+        let goal = self.candidates.achieved_goals[candidate * goal_dim..][..goal_dim]
             .iter()
             .map(|&v| f64::from(v))
             .collect();
@@ -523,8 +695,48 @@ impl DdfGoals {
     }
 }
 
+/// The index of the largest probability (the first of equals).
+fn most_likely(distribution: &[f32]) -> usize {
+    distribution
+        .iter()
+        .enumerate()
+        .fold((0, f32::NEG_INFINITY), |best, (k, &p)| {
+            if p > best.1 { (k, p) } else { best }
+        })
+        .0
+}
+
+/// The candidates of `sample` (drawn from `source`) whose episode started within `radius` of
+/// `initial`'s achieved goal; all of them without a radius.
+fn collect_eligible(
+    source: &impl EpisodeSource,
+    sample: &StateSample,
+    initial: &GoalObservation,
+    radius: Option<f64>,
+    eligible: &mut Vec<usize>,
+) {
+    eligible.clear();
+    let count = sample.episode_indices.len();
+    let Some(radius) = radius else {
+        eligible.extend(0..count);
+        return;
+    };
+    eligible.extend((0..count).filter(|&candidate| {
+        let start = source
+            .episode(sample.episode_indices[candidate])
+            .achieved_goal(0);
+        let squared: f64 = start
+            .iter()
+            .zip(&initial.achieved_goal)
+            .map(|(&a, &b)| (f64::from(a) - b).powi(2))
+            .sum();
+        squared.sqrt() <= radius
+    }));
+}
+
 /// The indices of the candidates whose predicted bin is the target: the furthest bin present,
-/// or any bin of a band. The generator then picks one of them uniformly.
+/// or any bin of a band. The generator then picks one of them uniformly. A quantile target ranks
+/// distributions, not bins ([`select_by_quantile`]), and selects nothing here.
 pub fn select_candidates(predicted_bins: &[usize], target: TargetBin, chosen: &mut Vec<usize>) {
     chosen.clear();
     let (low, high) = match target {
@@ -533,6 +745,10 @@ pub fn select_candidates(predicted_bins: &[usize], target: TargetBin, chosen: &m
             None => return,
         },
         TargetBin::Band { low, high } => (low, high),
+        TargetBin::Quantile { .. } => {
+            debug_assert!(false, "quantile targets are selected by select_by_quantile");
+            return;
+        }
     };
     chosen.extend((0..predicted_bins.len()).filter(|&i| (low..=high).contains(&predicted_bins[i])));
 }
@@ -567,6 +783,10 @@ impl GoalProposer for DdfGoals {
     fn record_outcome(&mut self, proposed: bool, final_success: bool) {
         self.stats.episodes += 1;
         self.stats.proposed_successes += u64::from(proposed && final_success);
+        if let (true, Some(rule)) = (proposed, self.config.competence.as_ref()) {
+            let (bounds, step) = self.shift_bounds_and_step(rule);
+            self.competence.record(rule, step, bounds, final_success);
+        }
     }
 
     fn snapshot(
@@ -612,6 +832,7 @@ impl GoalProposer for DdfGoals {
                 .as_ref()
                 .and_then(|c| c.normalizer().achieved_goal.as_ref())
                 .map(|normalizer| normalizer.state().clone()),
+            competence: self.competence.clone(),
         };
         let tensors = self
             .classifier
@@ -687,6 +908,7 @@ impl GoalProposer for DdfGoals {
             }
         };
         self.next_retrain_at = saved.next_retrain_at;
+        self.competence = saved.competence;
         self.report = saved.report;
         self.stats = saved.stats;
         Ok(())
@@ -738,6 +960,9 @@ impl GoalProposer for DdfGoals {
         ];
         for (bin, &count) in stats.chosen_bins.iter().enumerate() {
             metrics.push((format!("ddf_bin_{bin}"), ratio(count, stats.proposals)));
+        }
+        if self.config.competence.is_some() {
+            metrics.push(("ddf_target_shift".to_string(), self.competence.shift));
         }
         metrics
     }

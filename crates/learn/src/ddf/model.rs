@@ -223,6 +223,28 @@ impl DistanceClassifier {
         }));
     }
 
+    /// The predicted distribution over bins of each pair (softmax of the logits), `bins` values
+    /// a pair, into `probabilities_out`.
+    pub fn predict_distribution(
+        &mut self,
+        firsts: &[f32],
+        seconds: &[f32],
+        probabilities_out: &mut Vec<f32>,
+    ) {
+        self.write_input(firsts, seconds);
+        let logits = self.network.forward(&self.input, &mut self.workspace);
+        probabilities_out.clear();
+        for row in logits.chunks_exact(self.bins) {
+            let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            let start = probabilities_out.len();
+            probabilities_out.extend(row.iter().map(|&z| (z - max).exp()));
+            let total: f32 = probabilities_out[start..].iter().sum();
+            for p in &mut probabilities_out[start..] {
+                *p /= total;
+            }
+        }
+    }
+
     pub fn parameters(&self) -> &[f32] {
         self.network.parameters()
     }

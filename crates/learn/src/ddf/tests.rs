@@ -311,3 +311,218 @@ fn no_goal_before_the_first_retrain_and_config_errors_name_the_field() {
             .contains("ddf.target.band")
     );
 }
+
+fn chain_start(start: f64) -> GoalObservation {
+    GoalObservation {
+        observation: vec![start, 0.3],
+        achieved_goal: vec![start],
+        desired_goal: vec![0.0],
+    }
+}
+
+#[test]
+fn quantile_targets_rank_by_the_predicted_distribution() {
+    let mut chain = TrainedChain::new(
+        ChainLayout::PositionInObservation,
+        DdfState::ObservationAndAchievedGoal,
+        5,
+    );
+    let initial = chain_start(-0.5);
+    let mean_distance = |goals: &mut DdfGoals, rng: &mut ChaCha8Rng, target| {
+        goals.config.target = target;
+        let context = chain_context(&chain.buffer, &chain.policy);
+        let distances: Vec<f64> = (0..40)
+            .map(|_| {
+                let goal = goals.propose(&initial, &context, rng).expect("trained");
+                goal[0] - initial.achieved_goal[0]
+            })
+            .collect();
+        distances.iter().sum::<f64>() / distances.len() as f64
+    };
+    let quantile = |score, quantile| TargetBin::Quantile {
+        score,
+        quantile,
+        width: 0.1,
+    };
+    for score in [SoftScore::ExpectedBin, SoftScore::FurthestProbability] {
+        let far = mean_distance(&mut chain.goals, &mut chain.rng, quantile(score, 0.95));
+        let near = mean_distance(&mut chain.goals, &mut chain.rng, quantile(score, 0.05));
+        // The top 10% by predicted distance lie at least ~20 steps (0.8) ahead; the bottom 10%
+        // are states at or behind the start.
+        assert!(far >= 19.0 * 0.04, "{score:?}: far proposals {far}");
+        assert!(near < 0.2, "{score:?}: near proposals {near}");
+    }
+}
+
+#[test]
+fn a_start_radius_keeps_candidates_from_episodes_that_began_nearby() {
+    let mut chain = TrainedChain::new(
+        ChainLayout::PositionInObservation,
+        DdfState::ObservationAndAchievedGoal,
+        5,
+    );
+    let initial = chain_start(-0.5);
+    let context = chain_context(&chain.buffer, &chain.policy);
+    chain.goals.config.candidate_start_radius = Some(0.05);
+    for _ in 0..20 {
+        chain.goals.propose(&initial, &context, &mut chain.rng);
+        for &candidate in &chain.goals.eligible {
+            let episode = chain.goals.candidates.episode_indices[candidate];
+            let start = chain.buffer.episode(episode).achieved_goal(0)[0];
+            assert!((f64::from(start) + 0.5).abs() <= 0.05, "start {start}");
+        }
+        let eligible = chain.goals.eligible.len();
+        assert!(eligible > 0 && eligible < 1024 / 4, "{eligible} eligible");
+    }
+    // Without a radius every candidate is eligible.
+    chain.goals.config.candidate_start_radius = None;
+    chain.goals.propose(&initial, &context, &mut chain.rng);
+    assert_eq!(chain.goals.eligible.len(), 1024);
+}
+
+/// A generator over a small chain buffer, not yet trained.
+fn untrained(config: DdfConfig) -> (DdfGoals, ReplayBuffer, Policy, ChaCha8Rng) {
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let buffer = chain_buffer(8, &mut rng);
+    let policy = small_policy(2, 1, &mut rng);
+    let bins = config.validate(T).unwrap();
+    let goals = DdfGoals::new(config, bins, 2, 1, std::env::temp_dir());
+    (goals, buffer, policy, rng)
+}
+
+#[test]
+fn the_first_retrain_can_come_early() {
+    let config = DdfConfig {
+        first_retrain_at: Some(100),
+        retrain_every: 1_000_000,
+        train_steps: 2,
+        batch_size: 16,
+        validation_pairs: 16,
+        ..DdfConfig::default()
+    };
+    let (mut goals, buffer, policy, mut rng) = untrained(config);
+    let at = |env_steps| CurriculumContext {
+        buffer: &buffer,
+        policy: &policy,
+        env_steps,
+        epoch: 0,
+    };
+    goals.after_cycle(&at(50), &mut rng);
+    assert_eq!(metric(&goals.take_epoch_metrics(), "ddf_retrains"), 0.0);
+    goals.after_cycle(&at(100), &mut rng);
+    assert_eq!(metric(&goals.take_epoch_metrics(), "ddf_retrains"), 1.0);
+    assert_eq!(
+        goals.next_retrain_at,
+        100 + 1_000_000,
+        "then every retrain_every"
+    );
+    // The default waits for `retrain_every`.
+    let (goals, ..) = untrained(DdfConfig::default());
+    assert_eq!(goals.next_retrain_at, 50_000);
+}
+
+#[test]
+fn competence_moves_the_target_and_survives_a_checkpoint() {
+    let config = DdfConfig {
+        target: TargetBin::Quantile {
+            score: SoftScore::ExpectedBin,
+            quantile: 0.5,
+            width: 0.2,
+        },
+        competence: Some(Competence::default()),
+        ..DdfConfig::default()
+    };
+    let (mut goals, ..) = untrained(config.clone());
+    for _ in 0..10 {
+        goals.record_outcome(true, true);
+    }
+    // Episodes with the env's goal do not count.
+    for _ in 0..10 {
+        goals.record_outcome(false, false);
+    }
+    let TargetBin::Quantile { quantile, .. } = goals.effective_target() else {
+        panic!("a quantile target");
+    };
+    assert!((quantile - 0.6).abs() < 1e-12, "{quantile}");
+    assert!((metric(&goals.take_epoch_metrics(), "ddf_target_shift") - 0.1).abs() < 1e-12);
+    let saved = goals.save_state();
+    let (mut restored, ..) = untrained(config);
+    restored.load_state(saved).unwrap();
+    assert_eq!(restored.competence, goals.competence);
+
+    // A band moves one bin a step and stays inside the bins.
+    let (mut banded, ..) = untrained(DdfConfig {
+        target: TargetBin::Band { low: 1, high: 2 },
+        competence: Some(Competence::default()),
+        ..DdfConfig::default()
+    });
+    for _ in 0..10 {
+        banded.record_outcome(true, true);
+    }
+    assert_eq!(
+        banded.effective_target(),
+        TargetBin::Band { low: 2, high: 3 }
+    );
+    for _ in 0..50 {
+        banded.record_outcome(true, true);
+    }
+    assert_eq!(
+        banded.effective_target(),
+        TargetBin::Band { low: 3, high: 4 }
+    );
+    for _ in 0..100 {
+        banded.record_outcome(true, false);
+    }
+    assert_eq!(
+        banded.effective_target(),
+        TargetBin::Band { low: 0, high: 1 }
+    );
+}
+
+#[test]
+fn variant_config_errors_name_the_field() {
+    let error = |config: DdfConfig| config.validate(T).unwrap_err().to_string();
+    let message = error(DdfConfig {
+        competence: Some(Competence::default()),
+        ..DdfConfig::default()
+    });
+    assert!(
+        message.contains("ddf.competence") && message.contains("band"),
+        "{message}"
+    );
+    let message = error(DdfConfig {
+        pairs: PairSampling {
+            anchored_share: 1.5,
+            ..PairSampling::default()
+        },
+        ..DdfConfig::default()
+    });
+    assert!(message.contains("ddf.pairs.anchored_share"), "{message}");
+    let message = error(DdfConfig {
+        target: TargetBin::Quantile {
+            score: SoftScore::ExpectedBin,
+            quantile: 1.5,
+            width: 0.1,
+        },
+        ..DdfConfig::default()
+    });
+    assert!(
+        message.contains("ddf.target.quantile.quantile"),
+        "{message}"
+    );
+    let message = error(DdfConfig {
+        candidate_start_radius: Some(0.0),
+        ..DdfConfig::default()
+    });
+    assert!(message.contains("ddf.candidate_start_radius"), "{message}");
+    let message = error(DdfConfig {
+        competence: Some(Competence {
+            low: 0.8,
+            high: 0.2,
+            ..Competence::default()
+        }),
+        target: TargetBin::Band { low: 0, high: 1 },
+        ..DdfConfig::default()
+    });
+    assert!(message.contains("ddf.competence.low"), "{message}");
+}
