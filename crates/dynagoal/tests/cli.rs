@@ -272,8 +272,8 @@ fn ddf_run_on_fetch_reach_writes_diagnostics_and_goal_snapshots() {
         "ddf.train_steps=20",
         "ddf.batch_size=64",
         "ddf.candidates=64",
-        "ddf.snapshot_every=1",
-        "ddf.snapshot_goals=10",
+        "snapshots.every=1",
+        "snapshots.goals=10",
     ];
     let mut args = vec![
         "train",
@@ -475,7 +475,7 @@ const RESUME_SETTINGS: [&str; 6] = [
     "agent.updates_per_cycle=10",
     "ddf.retrain_every=250",
     "ddf.train_steps=10",
-    "ddf.snapshot_every=1",
+    "snapshots.every=1",
 ];
 
 /// Waits until a running train has logged `epochs` rows (and, with `checkpoint`, written a

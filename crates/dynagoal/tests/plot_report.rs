@@ -212,7 +212,7 @@ fn bad_input_is_an_error_naming_the_file() {
         dynagoal([OsStr::new("plot"), OsStr::new("goals"), empty.as_os_str()]),
         &empty.join("goals.csv"),
     );
-    assert!(message.contains("--goals ddf"), "{message}");
+    assert!(message.contains("snapshots.every"), "{message}");
 
     let run = root.join("run");
     fixture::write_run(&run, &fixture::RUNS[0]);

@@ -88,6 +88,9 @@ pub struct Progress {
     pub test_success: Option<f64>,
     /// The epoch whose policy was saved last, if any.
     pub last_saved_epoch: Option<usize>,
+    /// The half-finished epoch's goal diagnostics (absent in checkpoints from before them).
+    #[serde(default)]
+    pub goals: crate::curriculum::GoalDiagnostics,
 }
 
 /// A proposer's state: JSON for small values, named f32 tensors for large ones.

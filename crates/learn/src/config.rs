@@ -2,6 +2,8 @@
 //! with one worker), `deny_unknown_fields` everywhere, validated once into a [`ResolvedConfig`]
 //! that is saved in every run directory.
 
+use crate::curriculum::SnapshotConfig;
+use crate::curriculum::mega::MegaConfig;
 use crate::ddf::{DdfConfig, DistanceBins};
 use crate::ddpg::DdpgConfig;
 use crate::replay::Relabel;
@@ -18,6 +20,10 @@ pub struct TrainConfig {
     pub schedule: ScheduleConfig,
     /// The DDF goal generator (`--goals ddf` only).
     pub ddf: DdfConfig,
+    /// MEGA and OMEGA (`--goals mega`, `--goals omega` only).
+    pub mega: MegaConfig,
+    /// Goal snapshots (`goals.csv`), for every goal source.
+    pub snapshots: SnapshotConfig,
 }
 
 /// How the TD discount is chosen.
@@ -111,15 +117,26 @@ pub enum GoalSource {
     Env,
     /// The DDF goal generator (the paper's method).
     Ddf,
+    /// MEGA (Pitis et al. 2020): the least dense achieved goal the critic deems reachable.
+    Mega,
+    /// OMEGA: MEGA mixed with the env's goals by the alpha rule of Pitis et al. 2020.
+    Omega,
 }
 
 impl GoalSource {
-    pub const ALL: [GoalSource; 2] = [GoalSource::Env, GoalSource::Ddf];
+    pub const ALL: [GoalSource; 4] = [
+        GoalSource::Env,
+        GoalSource::Ddf,
+        GoalSource::Mega,
+        GoalSource::Omega,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
             GoalSource::Env => "env",
             GoalSource::Ddf => "ddf",
+            GoalSource::Mega => "mega",
+            GoalSource::Omega => "omega",
         }
     }
 }
@@ -136,6 +153,8 @@ pub enum ConfigError {
     Ddpg(String),
     #[error(transparent)]
     Ddf(#[from] crate::ddf::DdfConfigError),
+    #[error(transparent)]
+    Mega(#[from] crate::curriculum::mega::MegaConfigError),
 }
 
 fn check(
@@ -290,9 +309,19 @@ impl TrainConfig {
         let (reward_low, reward_high) = spec.reward.reward_range();
         let horizon = 1.0 / (1.0 - discount);
         let bound = |r: f64| (agent.clip_target && r.is_finite()).then_some(r * horizon);
+        check(
+            self.snapshots.goals > 0,
+            "snapshots.goals",
+            self.snapshots.goals,
+            "must be at least 1",
+        )?;
         let ddf_bins = match goals {
             GoalSource::Ddf => Some(self.ddf.validate(spec.max_episode_steps)?),
             GoalSource::Env => None,
+            GoalSource::Mega | GoalSource::Omega => {
+                self.mega.validate()?;
+                None
+            }
         };
         let derived = Derived {
             discount,

@@ -860,5 +860,80 @@ fn write_critic_input(
     }
 }
 
+/// The agent's value of pursuing a goal, `Q(s, g, pi(s, g))` with the online actor and critic,
+/// for curricula (MEGA's reachability cutoff). Read-only: it borrows the agent and the policy's
+/// normalisers, and every buffer it needs is the caller's [`GoalValueScratch`].
+#[derive(Clone, Copy)]
+pub struct GoalValues<'a> {
+    actor: &'a Mlp,
+    critic: &'a Mlp,
+    policy: &'a crate::policy::Policy,
+}
+
+/// Buffers for [`GoalValues::evaluate`], grown to the largest batch seen.
+#[derive(Debug, Clone, Default)]
+pub struct GoalValueScratch {
+    inputs: Vec<f32>,
+    actor: Option<MlpWorkspace>,
+    critic: Option<MlpWorkspace>,
+}
+
+impl Ddpg {
+    /// `Q(s, g, pi(s, g))` of this agent, on raw observations and goals normalised by `policy`.
+    pub fn goal_values<'a>(&'a self, policy: &'a crate::policy::Policy) -> GoalValues<'a> {
+        GoalValues {
+            actor: &self.actor,
+            critic: &self.critic,
+            policy,
+        }
+    }
+}
+
+impl GoalValues<'_> {
+    /// `q_out[i] = Q(s_i, g_i, pi(s_i, g_i))` for the rows of raw `observations`
+    /// (`batch x observation_dim`) and `goals` (`batch x goal_dim`).
+    ///
+    /// # Panics
+    /// If the widths do not match the policy's or the row counts differ.
+    pub fn evaluate(
+        &self,
+        observations: &[f32],
+        goals: &[f32],
+        scratch: &mut GoalValueScratch,
+        q_out: &mut Vec<f32>,
+    ) {
+        let policy = self.policy;
+        let (observation_dim, goal_dim) = (policy.observation_dim(), policy.goal_dim());
+        let batch = observations.len() / observation_dim;
+        assert_eq!(goals.len(), batch * goal_dim, "one goal per observation");
+        let width = observation_dim + goal_dim;
+        scratch.inputs.resize(batch * width, 0.0);
+        policy
+            .observation_normalizer
+            .normalize_into_columns(observations, &mut scratch.inputs, width, 0)
+            .expect("observation width matches the policy");
+        policy
+            .goal_normalizer
+            .normalize_into_columns(goals, &mut scratch.inputs, width, observation_dim)
+            .expect("goal width matches the policy");
+        let actor_workspace = scratch.actor.get_or_insert_with(|| self.actor.workspace());
+        let critic_workspace = scratch
+            .critic
+            .get_or_insert_with(|| self.critic.workspace());
+        // As in the update: the actor's tanh output is already pi / max_u, the critic's input.
+        let policy_action = self.actor.forward(&scratch.inputs, actor_workspace);
+        let action_dim = self.actor.output_dim();
+        write_critic_input(
+            critic_workspace.input_mut(batch),
+            &scratch.inputs,
+            policy_action,
+            (width, action_dim),
+            1.0,
+        );
+        q_out.clear();
+        q_out.extend_from_slice(self.critic.forward_prepared(critic_workspace));
+    }
+}
+
 #[cfg(test)]
 mod tests;

@@ -13,13 +13,15 @@
 
 use crate::checkpoint::{CHECKPOINT_FILE, CheckpointError, Mean, Progress, TrainState};
 use crate::config::ResolvedConfig;
-use crate::curriculum::{CurriculumContext, GOALS_FILE, GoalProposer, GoalSnapshots};
+use crate::curriculum::{
+    CurriculumContext, EpisodeReport, GOALS_FILE, GoalProposer, GoalSnapshots,
+};
 use crate::ddpg::{Ddpg, DdpgError, TransitionBatch, UpdateStats};
 use crate::metrics::{EpochMetrics, MetricSink};
 use crate::policy::{Policy, PolicyError, PolicyScratch};
 use crate::replay::{Episode, EpisodeSource, ReplayBuffer, ReplayError, TransitionSample};
 use dynagoal_core::{
-    EnvError, EnvSpec, GoalEnv, GoalObservation, ResetOptions, SeedTree, SimWarning,
+    EnvError, EnvSpec, GoalEnv, GoalObservation, GoalReward, ResetOptions, SeedTree, SimWarning,
 };
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -90,6 +92,8 @@ impl Worker {
 #[derive(Clone, Copy, Debug, Default)]
 struct EpisodeOutcome {
     final_success: bool,
+    /// `is_success` at some step: the goal was reached at least once.
+    reached_once: bool,
     sim_warnings: u64,
     /// The simulator went unstable (and reset itself): the episode was cut short and its
     /// recording dropped, since its last transition is a teleport.
@@ -147,6 +151,7 @@ fn run_episode(
             }
             return Ok(outcome);
         }
+        outcome.reached_once |= step.is_success;
         if let Some(episode) = episode.as_deref_mut() {
             episode.push_step_from(&worker.action, &worker.observation, step.terminated)?;
         }
@@ -301,6 +306,175 @@ pub struct RunControl<'a> {
     pub stop: &'a AtomicBool,
 }
 
+/// Everything the loop changes as it runs besides the proposer: exactly what a checkpoint holds.
+struct LoopState {
+    ddpg: Ddpg,
+    policy: Policy,
+    buffer: ReplayBuffer,
+    replay_rng: ChaCha8Rng,
+    curriculum_rng: ChaCha8Rng,
+    progress: Progress,
+}
+
+impl LoopState {
+    /// A fresh run: initial networks, empty buffer, RNGs derived from the seed.
+    fn new(config: &ResolvedConfig, spec: &EnvSpec, seeds: &SeedTree) -> Result<Self, TrainError> {
+        let input_dim = spec.observation_dim + spec.goal_dim;
+        let ddpg = Ddpg::new(
+            &config.config.ddpg,
+            input_dim,
+            spec.action_dim,
+            &mut seeds.rng("init"),
+        )
+        .map_err(TrainError::Setup)?;
+        let mut actor_layers = vec![input_dim];
+        actor_layers.extend(&config.config.ddpg.hidden);
+        actor_layers.push(spec.action_dim);
+        let policy = Policy::from_ddpg(&ddpg, spec.observation_dim, spec.goal_dim, &actor_layers);
+        Ok(Self {
+            ddpg,
+            policy,
+            buffer: ReplayBuffer::for_spec(spec, config.config.replay.capacity_transitions)?,
+            replay_rng: seeds.rng("replay"),
+            curriculum_rng: seeds.rng("curriculum"),
+            progress: Progress {
+                epoch: 0,
+                cycle: 0,
+                env_steps: 0,
+                episode_index: 0,
+                wall_time_s: 0.0,
+                epoch_wall_time_s: 0.0,
+                epoch_start_steps: 0,
+                train_success: Mean::default(),
+                critic_loss: Mean::default(),
+                actor_loss: Mean::default(),
+                mean_q: Mean::default(),
+                sim_warnings: 0,
+                test_success: None,
+                last_saved_epoch: None,
+                goals: Default::default(),
+            },
+        })
+    }
+
+    /// Continues from a checkpoint (the proposer restores its own part).
+    fn restore(
+        &mut self,
+        state: TrainState,
+        proposer: &mut dyn GoalProposer,
+    ) -> Result<(), TrainError> {
+        let invalid =
+            |what: &str, message: String| TrainError::Resume(format!("{what}: {message}"));
+        self.ddpg.restore(&state.ddpg).map_err(TrainError::Setup)?;
+        self.policy.sync_actor(&self.ddpg);
+        self.policy
+            .observation_normalizer
+            .restore(state.observation_normalizer)
+            .map_err(|e| invalid("observation normaliser", e.to_string()))?;
+        self.policy
+            .goal_normalizer
+            .restore(state.goal_normalizer)
+            .map_err(|e| invalid("goal normaliser", e.to_string()))?;
+        self.buffer = ReplayBuffer::from_state(state.replay)
+            .map_err(|e| invalid("replay buffer", e.to_string()))?;
+        proposer
+            .load_state(state.proposer)
+            .map_err(|e| invalid("goal proposer", e))?;
+        self.replay_rng = state.replay_rng;
+        self.curriculum_rng = state.curriculum_rng;
+        self.progress = state.progress;
+        Ok(())
+    }
+
+    /// The checkpoint of this state and `proposer`'s, for the run `env_id` / `config_toml`.
+    fn checkpoint(
+        &self,
+        env_id: &str,
+        config_toml: &str,
+        proposer: &dyn GoalProposer,
+    ) -> TrainState {
+        TrainState {
+            env_id: env_id.to_string(),
+            config_toml: config_toml.to_string(),
+            progress: self.progress.clone(),
+            ddpg: self.ddpg.snapshot(),
+            observation_normalizer: self.policy.observation_normalizer.state().clone(),
+            goal_normalizer: self.policy.goal_normalizer.state().clone(),
+            replay: self.buffer.state().clone(),
+            replay_rng: self.replay_rng.clone(),
+            curriculum_rng: self.curriculum_rng.clone(),
+            proposer: proposer.save_state(),
+        }
+    }
+}
+
+/// What a proposer may read: the buffer, the actor, the critic; never anything to write.
+fn curriculum_context<'a>(
+    ddpg: &'a Ddpg,
+    policy: &'a Policy,
+    buffer: &'a ReplayBuffer,
+    progress: &Progress,
+) -> CurriculumContext<'a> {
+    CurriculumContext {
+        buffer,
+        policy,
+        goal_values: ddpg.goal_values(policy),
+        env_steps: progress.env_steps,
+        epoch: progress.epoch,
+    }
+}
+
+/// The result of an evaluation.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Evaluation {
+    /// Share of episodes that ended in success (`is_success` at the last step).
+    pub success: f64,
+    /// MuJoCo warnings seen.
+    pub sim_warnings: u64,
+}
+
+/// The one evaluation: `episodes` episodes of the deterministic `policy` on the env's own goals,
+/// episode `i` reset with `reset_seed(i)`, in waves of one episode per worker.
+fn evaluate_on(
+    workers: &mut [Worker],
+    policy: &Policy,
+    episodes: usize,
+    reset_seed: impl Fn(usize) -> u64,
+) -> Result<Evaluation, TrainError> {
+    let mut success = Mean::default();
+    let mut sim_warnings = 0;
+    let mut index = 0;
+    while index < episodes {
+        let wave = workers.len().min(episodes - index);
+        for worker in &mut workers[..wave] {
+            worker.reset(reset_seed(index))?;
+            index += 1;
+        }
+        let outcomes = run_wave(&mut workers[..wave], vec![(); wave], |worker, ()| {
+            run_episode(worker, policy, None, None)
+        })?;
+        for outcome in outcomes {
+            success.add(f64::from(u8::from(outcome.final_success)));
+            sim_warnings += outcome.sim_warnings;
+        }
+    }
+    Ok(Evaluation {
+        success: success.get(),
+        sim_warnings,
+    })
+}
+
+fn workers_for(envs: Vec<Box<dyn GoalEnv>>, policy: &Policy) -> Vec<Worker> {
+    envs.into_iter()
+        .map(|env| Worker {
+            observation: GoalObservation::for_spec(env.spec()),
+            action: vec![0.0; env.spec().action_dim],
+            scratch: policy.scratch(),
+            env,
+        })
+        .collect()
+}
+
 /// Trains on `envs` (one per rollout thread, all the same task) and writes the policy,
 /// checkpoints and metrics into `run_dir`.
 pub fn train(
@@ -322,69 +496,12 @@ pub fn train(
     let (agent, schedule) = (&config.config.agent, &config.config.schedule);
     let derived = &config.derived;
     let seeds = SeedTree::new(config.seed);
-    let input_dim = spec.observation_dim + spec.goal_dim;
 
-    let mut ddpg = Ddpg::new(
-        &config.config.ddpg,
-        input_dim,
-        spec.action_dim,
-        &mut seeds.rng("init"),
-    )
-    .map_err(TrainError::Setup)?;
-    let mut actor_layers = vec![input_dim];
-    actor_layers.extend(&config.config.ddpg.hidden);
-    actor_layers.push(spec.action_dim);
-    let mut policy = Policy::from_ddpg(&ddpg, spec.observation_dim, spec.goal_dim, &actor_layers);
-    let mut buffer = ReplayBuffer::for_spec(&spec, config.config.replay.capacity_transitions)?;
-    let mut replay_rng = seeds.rng("replay");
-    let mut curriculum_rng = seeds.rng("curriculum");
-    let mut progress = Progress {
-        epoch: 0,
-        cycle: 0,
-        env_steps: 0,
-        episode_index: 0,
-        wall_time_s: 0.0,
-        epoch_wall_time_s: 0.0,
-        epoch_start_steps: 0,
-        train_success: Mean::default(),
-        critic_loss: Mean::default(),
-        actor_loss: Mean::default(),
-        mean_q: Mean::default(),
-        sim_warnings: 0,
-        test_success: None,
-        last_saved_epoch: None,
-    };
-    if let Some(state) = control.resume {
-        ddpg.restore(&state.ddpg).map_err(TrainError::Setup)?;
-        policy.sync_actor(&ddpg);
-        let invalid =
-            |what: &str, message: String| TrainError::Resume(format!("{what}: {message}"));
-        policy
-            .observation_normalizer
-            .restore(state.observation_normalizer)
-            .map_err(|e| invalid("observation normaliser", e.to_string()))?;
-        policy
-            .goal_normalizer
-            .restore(state.goal_normalizer)
-            .map_err(|e| invalid("goal normaliser", e.to_string()))?;
-        buffer = ReplayBuffer::from_state(state.replay)
-            .map_err(|e| invalid("replay buffer", e.to_string()))?;
-        proposer
-            .load_state(state.proposer)
-            .map_err(|e| invalid("goal proposer", e))?;
-        replay_rng = state.replay_rng;
-        curriculum_rng = state.curriculum_rng;
-        progress = state.progress;
+    let mut state = LoopState::new(config, &spec, &seeds)?;
+    if let Some(checkpoint) = control.resume {
+        state.restore(checkpoint, proposer)?;
     }
-    let mut workers: Vec<Worker> = envs
-        .into_iter()
-        .map(|env| Worker {
-            observation: GoalObservation::for_spec(env.spec()),
-            env,
-            scratch: policy.scratch(),
-            action: vec![0.0; spec.action_dim],
-        })
-        .collect();
+    let mut workers = workers_for(envs, &state.policy);
     let exploration = Exploration {
         gaussian_noise: agent.gaussian_noise,
         random_action_probability: agent.random_action_probability,
@@ -404,8 +521,8 @@ pub fn train(
     let mut normalizer_sample = TransitionSample::default();
     let policy_path: PathBuf = run_dir.join(POLICY_FILE);
     let checkpoint_path: PathBuf = run_dir.join(CHECKPOINT_FILE);
-    let mut snapshots = if progress.epoch > 0 || progress.cycle > 0 {
-        GoalSnapshots::resume(run_dir.join(GOALS_FILE), progress.epoch)
+    let mut snapshots = if state.progress.epoch > 0 || state.progress.cycle > 0 {
+        GoalSnapshots::resume(run_dir.join(GOALS_FILE), state.progress.epoch)
             .map_err(TrainError::Snapshots)?
     } else {
         GoalSnapshots::new(run_dir.join(GOALS_FILE))
@@ -419,192 +536,190 @@ pub fn train(
 
     // Wall time is the only state that is not restored exactly: it restarts from here.
     let session_start = Instant::now();
-    let session_wall_offset = progress.wall_time_s;
+    let session_wall_offset = state.progress.wall_time_s;
     let mut epoch_start =
-        Instant::now() - std::time::Duration::from_secs_f64(progress.epoch_wall_time_s);
-    let checkpoint = |progress: &mut Progress,
+        Instant::now() - std::time::Duration::from_secs_f64(state.progress.epoch_wall_time_s);
+    let checkpoint = |state: &mut LoopState,
                       epoch_start: &Instant,
-                      ddpg: &Ddpg,
-                      policy: &Policy,
-                      buffer: &ReplayBuffer,
-                      replay_rng: &ChaCha8Rng,
-                      curriculum_rng: &ChaCha8Rng,
                       proposer: &dyn GoalProposer|
      -> Result<(), TrainError> {
-        progress.wall_time_s = session_wall_offset + session_start.elapsed().as_secs_f64();
-        progress.epoch_wall_time_s = epoch_start.elapsed().as_secs_f64();
-        let state = TrainState {
-            env_id: spec.id.clone(),
-            config_toml: control.config_toml.to_string(),
-            progress: progress.clone(),
-            ddpg: ddpg.snapshot(),
-            observation_normalizer: policy.observation_normalizer.state().clone(),
-            goal_normalizer: policy.goal_normalizer.state().clone(),
-            replay: buffer.state().clone(),
-            replay_rng: replay_rng.clone(),
-            curriculum_rng: curriculum_rng.clone(),
-            proposer: proposer.save_state(),
-        };
-        state.save(&checkpoint_path).map_err(TrainError::Checkpoint)
+        state.progress.wall_time_s = session_wall_offset + session_start.elapsed().as_secs_f64();
+        state.progress.epoch_wall_time_s = epoch_start.elapsed().as_secs_f64();
+        state
+            .checkpoint(&spec.id, control.config_toml, proposer)
+            .save(&checkpoint_path)
+            .map_err(TrainError::Checkpoint)
     };
 
-    while progress.epoch < schedule.epochs {
-        let epoch = progress.epoch;
-        while progress.cycle < schedule.cycles_per_epoch {
+    while state.progress.epoch < schedule.epochs {
+        let epoch = state.progress.epoch;
+        while state.progress.cycle < schedule.cycles_per_epoch {
             if control.stop.load(Ordering::Relaxed) {
-                checkpoint(
-                    &mut progress,
-                    &epoch_start,
-                    &ddpg,
-                    &policy,
-                    &buffer,
-                    &replay_rng,
-                    &curriculum_rng,
-                    proposer,
-                )?;
+                checkpoint(&mut state, &epoch_start, proposer)?;
                 return Err(TrainError::Interrupted {
                     epoch,
-                    cycle: progress.cycle,
+                    cycle: state.progress.cycle,
                 });
             }
             // 1. Collect: waves of one episode per worker. Resets and goal proposals happen here,
             // in episode order, so they are deterministic; the episodes then run in parallel.
             for wave in episodes.chunks_mut(workers.len()) {
                 let mut jobs = Vec::with_capacity(wave.len());
-                let mut proposed = Vec::with_capacity(wave.len());
+                // Per episode: whether its goal was proposed, and the goal distances.
+                let mut goal_records = Vec::with_capacity(wave.len());
                 for (worker, episode) in workers.iter_mut().zip(wave.iter_mut()) {
-                    let episode_index = progress.episode_index;
+                    let episode_index = state.progress.episode_index;
                     let reset_seed = seeds.derive_seed(&format!("train/reset/{episode_index}"));
                     worker.reset(reset_seed)?;
-                    let context = CurriculumContext {
-                        buffer: &buffer,
-                        policy: &policy,
-                        env_steps: progress.env_steps,
-                        epoch,
-                    };
+                    let context = curriculum_context(
+                        &state.ddpg,
+                        &state.policy,
+                        &state.buffer,
+                        &state.progress,
+                    );
                     let proposal =
-                        proposer.propose(&worker.observation, &context, &mut curriculum_rng);
+                        proposer.propose(&worker.observation, &context, &mut state.curriculum_rng);
+                    let initial = &worker.observation.achieved_goal;
+                    let env_goal_distance =
+                        GoalReward::distance(&worker.observation.desired_goal, initial);
+                    goal_records.push(match &proposal {
+                        Some(goal) => (
+                            true,
+                            GoalReward::distance(goal, initial),
+                            Some(env_goal_distance),
+                        ),
+                        None => (false, env_goal_distance, None),
+                    });
                     if let Some(goal) = &proposal {
                         worker.env.set_goal(goal, &mut worker.observation)?;
                     }
-                    proposed.push(proposal.is_some());
                     jobs.push((
                         episode,
                         seeds.rng(&format!("train/exploration/{episode_index}")),
                     ));
-                    progress.episode_index += 1;
+                    state.progress.episode_index += 1;
                 }
+                let policy = &state.policy;
                 let outcomes = run_wave(&mut workers, jobs, |worker, (episode, mut rng)| {
-                    run_episode(
-                        worker,
-                        &policy,
-                        Some((exploration, &mut rng)),
-                        Some(episode),
-                    )
+                    run_episode(worker, policy, Some((exploration, &mut rng)), Some(episode))
                 })?;
-                for (outcome, proposed) in outcomes.into_iter().zip(proposed) {
+                for (outcome, (proposed, goal_distance, replaced_distance)) in
+                    outcomes.into_iter().zip(goal_records)
+                {
+                    let progress = &mut state.progress;
                     progress
                         .train_success
                         .add(f64::from(u8::from(outcome.final_success)));
                     progress.sim_warnings += outcome.sim_warnings;
-                    proposer.record_outcome(proposed, outcome.final_success);
+                    let report = EpisodeReport {
+                        proposed,
+                        reached_once: outcome.reached_once,
+                        final_success: outcome.final_success,
+                    };
+                    progress
+                        .goals
+                        .record(goal_distance, replaced_distance, &report);
+                    proposer.record_outcome(&report);
                 }
             }
             // 2. Store, and update the normalisers from HER samples of the new episodes.
             // Episodes dropped for instability are empty and skipped.
             episodes.retain(|episode| !episode.is_empty());
             for episode in &episodes {
-                buffer.store(episode)?;
-                progress.env_steps += episode.len() as u64;
+                state.buffer.store(episode)?;
+                state.progress.env_steps += episode.len() as u64;
             }
             if !episodes.is_empty() {
                 update_normalizers(
-                    &mut policy,
+                    &mut state.policy,
                     &episodes,
                     config,
                     &spec,
                     &mut normalizer_sample,
-                    &mut replay_rng,
+                    &mut state.replay_rng,
                 )?;
             }
             episodes.resize_with(schedule.episodes_per_cycle, || Episode::for_spec(&spec));
             // 3. Update: DDPG on HER batches from the whole buffer, then the target networks.
             for _ in 0..agent.updates_per_cycle {
-                let training_batch =
-                    batch.sample(&buffer, config, &spec, &policy, &mut replay_rng)?;
-                let stats: UpdateStats = ddpg
+                let training_batch = batch.sample(
+                    &state.buffer,
+                    config,
+                    &spec,
+                    &state.policy,
+                    &mut state.replay_rng,
+                )?;
+                let stats: UpdateStats = state
+                    .ddpg
                     .update(&training_batch, discount, target_clip)
                     .map_err(|source| TrainError::Diverged {
                         epoch,
-                        last_saved: last_saved(&progress),
+                        last_saved: last_saved(&state.progress),
                         source,
                     })?;
+                let progress = &mut state.progress;
                 progress.critic_loss.add(f64::from(stats.critic_loss));
                 progress.actor_loss.add(f64::from(stats.actor_loss));
                 progress.mean_q.add(f64::from(stats.mean_q));
             }
-            ddpg.update_target();
-            policy.sync_actor(&ddpg);
-            let context = CurriculumContext {
-                buffer: &buffer,
-                policy: &policy,
-                env_steps: progress.env_steps,
-                epoch,
-            };
-            proposer.after_cycle(&context, &mut curriculum_rng);
-            progress.cycle += 1;
-            sink.cycle(epoch, progress.cycle - 1);
+            state.ddpg.update_target();
+            state.policy.sync_actor(&state.ddpg);
+            // 4. The proposer's per-cycle refit (the DDF retrains, MEGA refits its density).
+            let context =
+                curriculum_context(&state.ddpg, &state.policy, &state.buffer, &state.progress);
+            proposer.after_cycle(&context, &mut state.curriculum_rng);
+            state.progress.cycle += 1;
+            sink.cycle(epoch, state.progress.cycle - 1);
         }
 
-        // 4. Evaluate the deterministic policy on the env's own goals.
-        let mut test = Mean::default();
-        let mut eval_index = 0;
-        while eval_index < schedule.eval_episodes {
-            let wave = workers.len().min(schedule.eval_episodes - eval_index);
-            for worker in &mut workers[..wave] {
-                let reset_seed = seeds.derive_seed(&format!("eval/reset/{epoch}/{eval_index}"));
-                worker.reset(reset_seed)?;
-                eval_index += 1;
-            }
-            let outcomes = run_wave(&mut workers[..wave], vec![(); wave], |worker, ()| {
-                run_episode(worker, &policy, None, None)
-            })?;
-            for outcome in outcomes {
-                test.add(f64::from(u8::from(outcome.final_success)));
-                progress.sim_warnings += outcome.sim_warnings;
-            }
-        }
-        let test_success = test.get();
-        progress.test_success = test_success.is_finite().then_some(test_success);
+        // 5. Evaluate the deterministic policy on the env's own goals.
+        let evaluation = evaluate_on(
+            &mut workers,
+            &state.policy,
+            schedule.eval_episodes,
+            |index| seeds.derive_seed(&format!("eval/reset/{epoch}/{index}")),
+        )?;
+        state.progress.sim_warnings += evaluation.sim_warnings;
+        let test_success = evaluation.success;
+        state.progress.test_success = test_success.is_finite().then_some(test_success);
 
-        // 5. Goal snapshot (the paper's Figures 4-5): goals proposed from one fixed initial state.
-        let worker = &mut workers[0];
-        worker.reset(snapshot_seed)?;
-        let context = CurriculumContext {
-            buffer: &buffer,
-            policy: &policy,
-            env_steps: progress.env_steps,
-            epoch,
-        };
-        let goals = proposer.snapshot(
-            epoch,
-            &worker.observation,
-            &context,
-            &mut seeds.rng(&format!("snapshot/{epoch}")),
-        );
-        if !goals.is_empty() {
-            snapshots.append(
-                epoch,
-                progress.env_steps,
+        // 6. Goal snapshot (the paper's Figures 4-5): from one fixed initial state, the goals the
+        // proposer would give, beside the env's own goals of as many resets.
+        let snapshot_config = &config.config.snapshots;
+        if snapshot_config.due(epoch) {
+            let count = snapshot_config.goals;
+            let worker = &mut workers[0];
+            let mut env_goals = Vec::with_capacity(count);
+            for index in 0..count {
+                worker.reset(seeds.derive_seed(&format!("snapshot/env/{epoch}/{index}")))?;
+                env_goals.push(worker.observation.desired_goal.clone());
+            }
+            worker.reset(snapshot_seed)?;
+            let context =
+                curriculum_context(&state.ddpg, &state.policy, &state.buffer, &state.progress);
+            let proposed = proposer.snapshot(
                 &worker.observation,
-                spec.effector_position.clone(),
-                &goals,
-            )?;
+                &context,
+                count,
+                &mut seeds.rng(&format!("snapshot/{epoch}")),
+            );
+            snapshots
+                .append(
+                    (epoch, state.progress.env_steps),
+                    &worker.observation,
+                    spec.effector_position.clone(),
+                    &env_goals,
+                    &proposed,
+                )
+                .map_err(TrainError::Snapshots)?;
         }
 
-        // 6. Save, log, and checkpoint.
-        policy.save(&policy_path, &spec.id)?;
+        // 7. Save, log, and checkpoint.
+        state.policy.save(&policy_path, &spec.id)?;
+        let progress = &mut state.progress;
         progress.last_saved_epoch = Some(epoch);
+        let mut extra = progress.goals.take_metrics();
+        extra.extend(proposer.take_epoch_metrics());
         let metrics = EpochMetrics {
             epoch,
             env_steps: progress.env_steps,
@@ -617,7 +732,7 @@ pub fn train(
             env_steps_per_s: (progress.env_steps - progress.epoch_start_steps) as f64
                 / epoch_start.elapsed().as_secs_f64(),
             sim_warnings: progress.sim_warnings,
-            extra: proposer.take_epoch_metrics(),
+            extra,
         };
         sink.epoch(&metrics).map_err(TrainError::Metrics)?;
         progress.epoch += 1;
@@ -633,49 +748,31 @@ pub fn train(
             .checkpoint_every
             .is_some_and(|every| progress.epoch.is_multiple_of(every.get()));
         if due || progress.epoch == schedule.epochs {
-            checkpoint(
-                &mut progress,
-                &epoch_start,
-                &ddpg,
-                &policy,
-                &buffer,
-                &replay_rng,
-                &curriculum_rng,
-                proposer,
-            )?;
+            checkpoint(&mut state, &epoch_start, proposer)?;
         }
     }
     Ok(TrainSummary {
         epochs: schedule.epochs,
-        env_steps: progress.env_steps,
-        final_test_success: progress.test_success.unwrap_or(f64::NAN),
+        env_steps: state.progress.env_steps,
+        final_test_success: state.progress.test_success.unwrap_or(f64::NAN),
         wall_time_s: session_wall_offset + session_start.elapsed().as_secs_f64(),
     })
 }
 
-/// Success rate of a saved policy over `episodes` episodes on the env's own goals.
+/// A saved policy on the env's own goals: the loop's evaluation over `episodes` episodes (one
+/// per env at a time), reset seeds derived from `seed`.
 pub fn evaluate(
     policy: &Policy,
-    env: &mut dyn GoalEnv,
+    envs: Vec<Box<dyn GoalEnv>>,
     episodes: usize,
     seed: u64,
-) -> Result<f64, TrainError> {
-    let seeds = SeedTree::new(seed);
-    let mut observation = GoalObservation::for_spec(env.spec());
-    let mut scratch = policy.scratch();
-    let mut action = vec![0.0; env.spec().action_dim];
-    let mut successes = 0;
-    for index in 0..episodes {
-        let reset_seed = seeds.derive_seed(&format!("evaluate/reset/{index}"));
-        env.reset(&ResetOptions::seeded(reset_seed), &mut observation)?;
-        loop {
-            policy.act(&observation, &mut scratch, &mut action);
-            let step = env.step(&action, &mut observation)?;
-            if step.terminated || step.truncated {
-                successes += usize::from(step.is_success);
-                break;
-            }
-        }
+) -> Result<Evaluation, TrainError> {
+    if envs.is_empty() {
+        return Err(TrainError::Envs("no environments".into()));
     }
-    Ok(successes as f64 / episodes.max(1) as f64)
+    let seeds = SeedTree::new(seed);
+    let mut workers = workers_for(envs, policy);
+    evaluate_on(&mut workers, policy, episodes, |index| {
+        seeds.derive_seed(&format!("evaluate/reset/{index}"))
+    })
 }

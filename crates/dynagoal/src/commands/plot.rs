@@ -3,7 +3,7 @@
 //!
 //! - `plot curves DIR...`: test success against env steps, one panel per env, one colour per
 //!   goal method, the mean over seeds with a ±1 std band -> `curves.png` and `curves.svg`.
-//! - `plot goals RUN_DIR`: the goals a `--goals ddf` curriculum proposed (`goals.csv`), top and
+//! - `plot goals RUN_DIR`: the goals a curriculum proposed, or the env's (`goals.csv`), top and
 //!   side view, coloured by epoch -> `goals.png` in the run directory.
 
 mod curves;
@@ -22,7 +22,8 @@ pub enum PlotCommand {
     /// Test success against env steps (mean ± std over seeds), one panel per env, one colour per
     /// goal method; writes curves.png and curves.svg.
     Curves(CurvesArgs),
-    /// The goals proposed by a `--goals ddf` run (its goals.csv); writes goals.png into the run.
+    /// The goals a run's curriculum proposed, or the env's own for `--goals env` (its goals.csv);
+    /// writes goals.png into the run.
     Goals(GoalsArgs),
 }
 
@@ -38,7 +39,7 @@ pub struct CurvesArgs {
 
 #[derive(Args)]
 pub struct GoalsArgs {
-    /// A run directory trained with `--goals ddf`.
+    /// A run directory.
     run_dir: PathBuf,
 }
 
@@ -171,7 +172,7 @@ mod tests {
         );
         assert!(
             error.contains(&empty.join("goals.csv").display().to_string())
-                && error.contains("--goals ddf"),
+                && error.contains("snapshots.every"),
             "{error}"
         );
 

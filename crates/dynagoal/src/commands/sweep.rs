@@ -22,7 +22,7 @@ pub struct SweepArgs {
     /// Env ids, comma-separated.
     #[arg(long, value_delimiter = ',', required = true)]
     envs: Vec<String>,
-    /// Goal sources, comma-separated (env, ddf).
+    /// Goal sources, comma-separated (env, ddf, mega, omega).
     #[arg(long, value_enum, value_delimiter = ',', default_value = "env")]
     goals: Vec<GoalsArg>,
     /// Seeds: a range `0-3`, a list `0,2,5`, or both `0-2,7`.

@@ -6,8 +6,7 @@ use clap::Args;
 use dynagoal_envs::AssetDir;
 use dynagoal_learn::checkpoint::{CHECKPOINT_FILE, TrainState};
 use dynagoal_learn::config::{GoalSource, ResolvedConfig, TrainConfig};
-use dynagoal_learn::curriculum::{EnvGoals, GoalProposer};
-use dynagoal_learn::ddf::DdfGoals;
+use dynagoal_learn::curriculum::build_proposer;
 use dynagoal_learn::metrics::{CsvSink, EpochMetrics, MetricSink};
 use dynagoal_learn::policy::{Policy, write_atomically};
 use dynagoal_learn::tensorboard::TensorBoardSink;
@@ -68,6 +67,10 @@ pub enum GoalsArg {
     Env,
     /// Goals from the dynamical-distance goal generator (the paper's method).
     Ddf,
+    /// MEGA: the least dense achieved goal the critic deems reachable (Pitis et al. 2020).
+    Mega,
+    /// OMEGA: MEGA mixed with the env's goals (Pitis et al. 2020).
+    Omega,
 }
 
 impl From<GoalsArg> for GoalSource {
@@ -75,6 +78,8 @@ impl From<GoalsArg> for GoalSource {
         match value {
             GoalsArg::Env => GoalSource::Env,
             GoalsArg::Ddf => GoalSource::Ddf,
+            GoalsArg::Mega => GoalSource::Mega,
+            GoalsArg::Omega => GoalSource::Omega,
         }
     }
 }
@@ -132,7 +137,8 @@ fn prepare_run_dir(path: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The progress bar: one tick per cycle, the last epoch's test success in the message.
+/// The progress bar: one tick per cycle, the last epoch's test success and training-goal
+/// distance in the message.
 struct ProgressSink {
     bar: ProgressBar,
     cycles_per_epoch: usize,
@@ -140,20 +146,35 @@ struct ProgressSink {
 
 impl MetricSink for ProgressSink {
     fn epoch(&mut self, metrics: &EpochMetrics) -> std::io::Result<()> {
-        let ddf = metrics
-            .extra
-            .iter()
-            .find(|(name, _)| name == "ddf_val_accuracy")
-            .map_or(String::new(), |(_, accuracy)| {
-                format!(" ddf acc {accuracy:.2} |")
-            });
+        let extra = |name: &str| {
+            metrics
+                .extra
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, value)| *value)
+        };
+        let ddf = extra("ddf_val_accuracy").map_or(String::new(), |accuracy| {
+            format!(" ddf acc {accuracy:.2} |")
+        });
+        let cutoff =
+            extra("mega_cutoff").map_or(String::new(), |cutoff| format!("  cutoff {cutoff:.1}"));
+        let goal_distance = extra("goals_distance_p50").unwrap_or(f64::NAN);
         self.bar.set_message(format!(
-            "test {:.3} train {:.3} |{ddf} {:.0} steps/s",
+            "test {:.3} train {:.3} |{ddf} goal d50 {goal_distance:.3} | {:.0} steps/s",
             metrics.test_success, metrics.train_success, metrics.env_steps_per_s
         ));
         self.bar.println(format!(
-            "epoch {:>3}  env_steps {:>8}  test_success {:.3}  train_success {:.3}  critic_loss {:.4}  mean_q {:.2}",
-            metrics.epoch, metrics.env_steps, metrics.test_success, metrics.train_success, metrics.critic_loss, metrics.mean_q
+            "epoch {:>3}  env_steps {:>8}  test_success {:.3}  train_success {:.3}  critic_loss {:.4}  mean_q {:.2}  goal_d50 {:.3} (env {:.3})  proposed {:.2}  reached_once {:.2}{cutoff}",
+            metrics.epoch,
+            metrics.env_steps,
+            metrics.test_success,
+            metrics.train_success,
+            metrics.critic_loss,
+            metrics.mean_q,
+            goal_distance,
+            extra("goals_replaced_distance_p50").unwrap_or(f64::NAN),
+            extra("goals_proposed_fraction").unwrap_or(f64::NAN),
+            extra("goals_reached_once").unwrap_or(f64::NAN),
         ));
         Ok(())
     }
@@ -300,17 +321,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         .map(|_| dynagoal_envs::make(&resolved.env_id, &assets))
         .collect::<Result<Vec<_>, _>>()?;
 
-    let mut proposer: Box<dyn GoalProposer> =
-        match (resolved.goals, resolved.derived.ddf_bins.clone()) {
-            (GoalSource::Ddf, Some(bins)) => Box::new(DdfGoals::new(
-                resolved.config.ddf.clone(),
-                bins,
-                resolved.derived.observation_dim,
-                resolved.derived.goal_dim,
-                run_dir.clone(),
-            )),
-            _ => Box::new(EnvGoals),
-        };
+    let mut proposer = build_proposer(&resolved, &run_dir)?;
     let metrics_path = run_dir.join(METRICS_FILE);
     let csv = match &resume {
         Some(state) => CsvSink::resume(&metrics_path, state.progress.epoch)?,
@@ -412,11 +423,11 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
 pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     let (resolved, _) = read_resolved(&args.run_dir)?;
     let policy = Policy::load(&args.run_dir.join(POLICY_FILE), &resolved.env_id)?;
-    let mut env = dynagoal_envs::make(&resolved.env_id, &AssetDir::locate())?;
+    let env = dynagoal_envs::make(&resolved.env_id, &AssetDir::locate())?;
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    let success = evaluate(&policy, env.as_mut(), args.episodes, args.seed)?;
+    let success = evaluate(&policy, vec![env], args.episodes, args.seed)?.success;
     println!(
         "{}: success rate {success:.3} over {} episodes (env goals, deterministic policy)",
         resolved.env_id, args.episodes

@@ -13,7 +13,7 @@ pub use bins::{BinsError, DistanceBins};
 pub use model::{DistanceClassifier, StateNormalizer, softmax_cross_entropy};
 
 use crate::checkpoint::ProposerState;
-use crate::curriculum::{CurriculumContext, GoalProposer};
+use crate::curriculum::{CurriculumContext, EpisodeReport, GoalProposer};
 use crate::normalizer::{Normalizer, NormalizerState};
 use crate::replay::{EpisodeSource, StateSample};
 use dynagoal_core::GoalObservation;
@@ -21,7 +21,6 @@ use rand::Rng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use std::num::NonZeroUsize;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -95,10 +94,6 @@ pub struct DdfConfig {
     pub candidates: usize,
     pub candidate_source: CandidateSource,
     pub target: TargetBin,
-    /// Record a goal snapshot (goals.csv) every this many epochs; none when absent.
-    pub snapshot_every: Option<NonZeroUsize>,
-    /// Goals proposed per snapshot.
-    pub snapshot_goals: usize,
 }
 
 impl Default for DdfConfig {
@@ -119,8 +114,6 @@ impl Default for DdfConfig {
             candidates: 1024,
             candidate_source: CandidateSource::Buffer,
             target: TargetBin::Furthest,
-            snapshot_every: NonZeroUsize::new(5),
-            snapshot_goals: 100,
         }
     }
 }
@@ -564,26 +557,19 @@ impl GoalProposer for DdfGoals {
         }
     }
 
-    fn record_outcome(&mut self, proposed: bool, final_success: bool) {
+    fn record_outcome(&mut self, report: &EpisodeReport) {
         self.stats.episodes += 1;
-        self.stats.proposed_successes += u64::from(proposed && final_success);
+        self.stats.proposed_successes += u64::from(report.proposed && report.final_success);
     }
 
     fn snapshot(
         &mut self,
-        epoch: usize,
         initial: &GoalObservation,
         context: &CurriculumContext<'_>,
+        count: usize,
         rng: &mut ChaCha8Rng,
     ) -> Vec<Vec<f64>> {
-        let due = self
-            .config
-            .snapshot_every
-            .is_some_and(|every| (epoch + 1).is_multiple_of(every.get()));
-        if !due {
-            return Vec::new();
-        }
-        (0..self.config.snapshot_goals)
+        (0..count)
             .filter_map(|_| self.choose(initial, context, rng).map(|(goal, _)| goal))
             .collect()
     }

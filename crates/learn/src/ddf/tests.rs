@@ -77,28 +77,36 @@ fn chain_buffer_with(layout: ChainLayout, episodes: usize, rng: &mut ChaCha8Rng)
     buffer
 }
 
-fn small_policy(observation_dim: usize, goal_dim: usize, rng: &mut ChaCha8Rng) -> Policy {
+/// A small agent: what a curriculum context borrows.
+struct Agent {
+    ddpg: Ddpg,
+    policy: Policy,
+}
+
+fn small_policy(observation_dim: usize, goal_dim: usize, rng: &mut ChaCha8Rng) -> Agent {
     let config = DdpgConfig {
         hidden: vec![4],
         ..DdpgConfig::default()
     };
     let ddpg = Ddpg::new(&config, observation_dim + goal_dim, 1, rng).unwrap();
-    Policy::from_ddpg(
+    let policy = Policy::from_ddpg(
         &ddpg,
         observation_dim,
         goal_dim,
         &[observation_dim + goal_dim, 4, 1],
-    )
+    );
+    Agent { ddpg, policy }
 }
 
 fn metric(metrics: &[(String, f64)], name: &str) -> f64 {
     metrics.iter().find(|(n, _)| n == name).unwrap().1
 }
 
-fn chain_context<'a>(buffer: &'a ReplayBuffer, policy: &'a Policy) -> CurriculumContext<'a> {
+fn chain_context<'a>(buffer: &'a ReplayBuffer, agent: &'a Agent) -> CurriculumContext<'a> {
     CurriculumContext {
         buffer,
-        policy,
+        policy: &agent.policy,
+        goal_values: agent.ddpg.goal_values(&agent.policy),
         env_steps: (200 * T) as u64,
         epoch: 0,
     }
@@ -110,7 +118,7 @@ struct TrainedChain {
     goals: DdfGoals,
     metrics: Vec<(String, f64)>,
     buffer: ReplayBuffer,
-    policy: Policy,
+    policy: Agent,
     run_dir: std::path::PathBuf,
     rng: ChaCha8Rng,
 }
@@ -271,10 +279,8 @@ fn no_goal_before_the_first_retrain_and_config_errors_name_the_field() {
     let bins = config.validate(T).unwrap();
     let mut goals = DdfGoals::new(config, bins, 2, 1, std::env::temp_dir());
     let context = CurriculumContext {
-        buffer: &buffer,
-        policy: &policy,
         env_steps: 200,
-        epoch: 0,
+        ..chain_context(&buffer, &policy)
     };
     goals.after_cycle(&context, &mut rng);
     let initial = GoalObservation {

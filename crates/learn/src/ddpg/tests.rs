@@ -452,6 +452,58 @@ fn act_and_q_values_are_the_online_networks() {
 }
 
 #[test]
+fn goal_values_are_the_critic_of_the_policy_action_on_normalised_inputs() {
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    let agent = agent_with_distinct_targets(&mut rng);
+    let (observation_dim, goal_dim) = (3, INPUT_DIM - 3);
+    let mut layers = vec![INPUT_DIM];
+    layers.extend(&agent.config().hidden);
+    layers.push(ACTION_DIM);
+    let mut policy = crate::policy::Policy::from_ddpg(&agent, observation_dim, goal_dim, &layers);
+    // Non-trivial normalisers, so that raw and normalised inputs differ.
+    let observations = random_values(&mut rng, BATCH * observation_dim, -3.0, 3.0);
+    let goals = random_values(&mut rng, BATCH * goal_dim, 0.5, 2.0);
+    policy.observation_normalizer.update(&observations).unwrap();
+    policy.goal_normalizer.update(&goals).unwrap();
+    policy.observation_normalizer.recompute_stats();
+    policy.goal_normalizer.recompute_stats();
+
+    let mut inputs = vec![0.0; BATCH * INPUT_DIM];
+    policy
+        .observation_normalizer
+        .normalize_into_columns(&observations, &mut inputs, INPUT_DIM, 0)
+        .unwrap();
+    policy
+        .goal_normalizer
+        .normalize_into_columns(&goals, &mut inputs, INPUT_DIM, observation_dim)
+        .unwrap();
+    let mut inference = agent.clone();
+    let mut actions = vec![0.0; BATCH * ACTION_DIM];
+    inference.act(&inputs, &mut actions).unwrap();
+    let mut expected = vec![0.0; BATCH];
+    inference
+        .q_values(&inputs, &actions, &mut expected)
+        .unwrap();
+
+    let mut scratch = GoalValueScratch::default();
+    let mut q = Vec::new();
+    agent
+        .goal_values(&policy)
+        .evaluate(&observations, &goals, &mut scratch, &mut q);
+    let expected: Vec<f64> = expected.iter().map(|&v| f64::from(v)).collect();
+    assert!(max_relative_error(&q, &expected, 1e-3) < 1e-5);
+    // The scratch is reused for another batch size.
+    agent.goal_values(&policy).evaluate(
+        &observations[..observation_dim],
+        &goals[..goal_dim],
+        &mut scratch,
+        &mut q,
+    );
+    assert_eq!(q.len(), 1);
+    assert!(max_relative_error(&q, &expected[..1], 1e-3) < 1e-5);
+}
+
+#[test]
 fn snapshot_round_trips_and_rejects_wrong_lengths() {
     let mut rng = ChaCha8Rng::seed_from_u64(16);
     let mut agent = Ddpg::new(&small_config(), INPUT_DIM, ACTION_DIM, &mut rng).expect("valid");

@@ -18,7 +18,7 @@ pub const CURVES_ROW_HEIGHT: u32 = 450;
 /// Panels per row, at most.
 const MAX_COLUMNS: usize = 3;
 /// Goal methods in colour order: the HER baseline first, then the curriculum.
-const KNOWN_METHODS: [&str; 2] = ["env", "ddf"];
+const KNOWN_METHODS: [&str; 4] = ["env", "ddf", "mega", "omega"];
 
 pub struct CurvesWritten {
     pub png: PathBuf,

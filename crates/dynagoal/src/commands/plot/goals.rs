@@ -1,8 +1,10 @@
-//! `plot goals`: where a `--goals ddf` curriculum put its goals, from the run's `goals.csv`.
+//! `plot goals`: where a curriculum put its goals, from the run's `goals.csv`.
 //!
 //! `goals.csv` (header `epoch,env_steps,kind,x,y,z`) holds snapshots appended during training:
 //! the goals proposed at one epoch share that epoch, and the `initial_gripper` /
-//! `initial_achieved_goal` rows give the start state they were proposed from. `z` is empty for
+//! `initial_achieved_goal` rows give the start state they were proposed from; `env_goal` rows
+//! are the env's own goals at the same epoch. The proposed goals are drawn, or the env's goals
+//! for a run that proposes none (`--goals env`). `z` is empty for
 //! 2-D goal spaces. The figure has a top view (x-y) and, for 3-D goals, a side view (x-z), with
 //! equal scales on both axes, the goals coloured from the first to the last snapshot's epoch.
 
@@ -29,6 +31,7 @@ const Y_LABEL_AREA: u32 = 68;
 enum GoalKind {
     InitialGripper,
     InitialAchievedGoal,
+    EnvGoal,
     ProposedGoal,
 }
 
@@ -37,6 +40,7 @@ impl GoalKind {
         match text {
             "initial_gripper" => Some(Self::InitialGripper),
             "initial_achieved_goal" => Some(Self::InitialAchievedGoal),
+            "env_goal" => Some(Self::EnvGoal),
             "proposed_goal" => Some(Self::ProposedGoal),
             _ => None,
         }
@@ -51,11 +55,13 @@ struct GoalRow {
     position: Vec<f64>,
 }
 
-/// The rows of a `goals.csv`; the proposed goals all have `dimension` (2 or 3) coordinates.
+/// The rows of a `goals.csv`; the goals all have `dimension` (2 or 3) coordinates.
 #[derive(Debug)]
 struct GoalSnapshots {
     rows: Vec<GoalRow>,
     dimension: usize,
+    /// The goals drawn: the proposed ones, or the env's when none were proposed.
+    plotted: GoalKind,
 }
 
 impl GoalSnapshots {
@@ -63,7 +69,7 @@ impl GoalSnapshots {
         let text = match std::fs::read_to_string(path) {
             Ok(text) => text,
             Err(error) if error.kind() == std::io::ErrorKind::NotFound => bail!(
-                "{}: not found; only runs trained with --goals ddf write goal snapshots (run with --goals ddf)",
+                "{}: not found; runs write goal snapshots every snapshots.every epochs (run with --set snapshots.every=1)",
                 path.display()
             ),
             Err(error) => {
@@ -93,7 +99,7 @@ impl GoalSnapshots {
             };
             let kind = GoalKind::parse(row.fields[kind]).with_context(|| {
                 format!(
-                    "line {}: kind {:?} is none of initial_gripper, initial_achieved_goal, proposed_goal",
+                    "line {}: kind {:?} is none of initial_gripper, initial_achieved_goal, env_goal, proposed_goal",
                     row.line, row.fields[kind]
                 )
             })?;
@@ -102,12 +108,13 @@ impl GoalSnapshots {
                 position.push(number(z)?);
             }
             // The initial rows may differ (a 3-D gripper in a 2-D goal space): views skip them.
-            match dimension.filter(|_| kind == GoalKind::ProposedGoal) {
-                None if kind == GoalKind::ProposedGoal => dimension = Some(position.len()),
+            let is_goal = matches!(kind, GoalKind::ProposedGoal | GoalKind::EnvGoal);
+            match dimension.filter(|_| is_goal) {
+                None if is_goal => dimension = Some(position.len()),
                 None => {}
                 Some(dimension) if dimension != position.len() => {
                     bail!(
-                        "line {}: z is given on some proposed goals and empty on others",
+                        "line {}: z is given on some goals and empty on others",
                         row.line
                     )
                 }
@@ -126,12 +133,17 @@ impl GoalSnapshots {
                 position,
             });
         }
-        if !rows.iter().any(|row| row.kind == GoalKind::ProposedGoal) {
-            bail!("no proposed_goal rows");
-        }
+        let plotted = if rows.iter().any(|row| row.kind == GoalKind::ProposedGoal) {
+            GoalKind::ProposedGoal
+        } else if rows.iter().any(|row| row.kind == GoalKind::EnvGoal) {
+            GoalKind::EnvGoal
+        } else {
+            bail!("no proposed_goal or env_goal rows");
+        };
         Ok(Self {
             rows,
             dimension: dimension.unwrap_or(2),
+            plotted,
         })
     }
 
@@ -181,12 +193,16 @@ pub fn plot_goals(run_dir: &Path) -> anyhow::Result<PathBuf> {
     };
     // The title only names the run; a run directory without a readable config still plots.
     let config = RunConfig::read(run_dir).ok();
-    let title = match &config {
-        Some(config) => format!(
+    let title = match (&config, snapshots.plotted) {
+        (Some(config), GoalKind::ProposedGoal) => format!(
             "{}: goals proposed by the {} curriculum (seed {})",
             config.env_id, config.goals, config.seed
         ),
-        None => format!("{}: proposed goals", run_dir.display()),
+        (Some(config), _) => format!(
+            "{}: the env's own goals, {} run (seed {})",
+            config.env_id, config.goals, config.seed
+        ),
+        (None, _) => format!("{}: goals", run_dir.display()),
     };
     // Mazes get their walls under the goals.
     let walls = config
@@ -221,7 +237,7 @@ where
     let (plots, colour_bar) = body.split_horizontally(body_width.saturating_sub(COLOUR_BAR_WIDTH));
 
     let epochs: Vec<u64> = snapshots
-        .of_kind(GoalKind::ProposedGoal)
+        .of_kind(snapshots.plotted)
         .map(|row| row.epoch)
         .collect();
     let (first, last) = (
@@ -233,7 +249,11 @@ where
         ramp((epoch - first) as f64 / span)
     };
     // Later snapshots are drawn over earlier ones.
-    let mut proposed: Vec<&GoalRow> = snapshots.of_kind(GoalKind::ProposedGoal).collect();
+    let mut proposed: Vec<&GoalRow> = snapshots.of_kind(snapshots.plotted).collect();
+    let goals_name = match snapshots.plotted {
+        GoalKind::ProposedGoal => "proposed goals",
+        _ => "env goals",
+    };
     proposed.sort_by_key(|row| row.epoch);
 
     for (view, area) in views.iter().zip(plots.split_evenly((1, views.len()))) {
@@ -309,7 +329,7 @@ where
                     colour_of(row.epoch).mix(0.85).filled(),
                 ))
             }))?
-            .label(format!("proposed goals (epochs {first}–{last})"))
+            .label(format!("{goals_name} (epochs {first}–{last})"))
             .legend(move |(x, y)| Circle::new((x + 10, y), 4, middle.filled()));
         // With a gripper elsewhere the achieved goal is an object's position (Push, Slide, ...);
         // otherwise it is the agent's own (Reach, mazes). The gripper is drawn last, on top.
@@ -490,7 +510,18 @@ mod tests {
             no_goals
                 .unwrap_err()
                 .to_string()
-                .contains("no proposed_goal rows")
+                .contains("no proposed_goal or env_goal rows")
+        );
+        // An env-goals run draws the env's goals; a curriculum run its proposals.
+        let env_only = "epoch,env_steps,kind,x,y,z\n0,1,env_goal,1,2,3\n";
+        assert_eq!(
+            GoalSnapshots::parse(env_only).unwrap().plotted,
+            GoalKind::EnvGoal
+        );
+        let both = "epoch,env_steps,kind,x,y,z\n0,1,env_goal,1,2,3\n0,1,proposed_goal,1,2,3\n";
+        assert_eq!(
+            GoalSnapshots::parse(both).unwrap().plotted,
+            GoalKind::ProposedGoal
         );
     }
 
