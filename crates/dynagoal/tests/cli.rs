@@ -495,11 +495,25 @@ fn wait_for_epochs(run_dir: &std::path::Path, epochs: usize, checkpoint: bool) {
 }
 
 fn resume_test_run(run_dir: &std::path::Path) -> std::process::Command {
+    resume_test_run_with(run_dir, "ddf")
+}
+
+/// The resume test's run with another goal source.
+fn resume_test_run_with(run_dir: &std::path::Path, goals: &str) -> std::process::Command {
     let mut command = Command::new(env!("CARGO_BIN_EXE_dynagoal"));
-    command.args(RESUME_ARGS).arg("--run-dir").arg(run_dir);
+    let mut args = RESUME_ARGS;
+    args[4] = goals;
+    command.args(args).arg("--run-dir").arg(run_dir);
     for setting in RESUME_SETTINGS {
         command.args(["--set", setting]);
     }
+    // Small densities keep the MEGA runs fast; the DDF ignores these.
+    command.args([
+        "--set",
+        "mega.density_samples=1000",
+        "--set",
+        "mega.alpha_desired_goal_samples=200",
+    ]);
     command
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped());
@@ -549,6 +563,58 @@ fn same_seed_gives_the_same_metrics_and_a_killed_run_resumes_exactly() {
     );
     for dir in [reference, again, killed] {
         std::fs::remove_dir_all(dir).unwrap();
+    }
+}
+
+#[test]
+fn killed_mega_and_omega_runs_resume_exactly() {
+    for goals in ["mega", "omega"] {
+        let reference = temp_dir(&format!("resume-{goals}-reference"));
+        let killed = temp_dir(&format!("resume-{goals}-killed"));
+        assert!(
+            resume_test_run_with(&reference, goals)
+                .status()
+                .unwrap()
+                .success()
+        );
+        let expected = metrics_without_wall_clock(&reference);
+        assert_eq!(expected.len(), 6);
+        let header = std::fs::read_to_string(reference.join("metrics.csv")).unwrap();
+        let header = header.lines().next().unwrap();
+        for column in [
+            "goals_distance_p50",
+            "goals_replaced_distance_p50",
+            "mega_cutoff",
+        ] {
+            assert!(header.contains(column), "{goals}: no {column} in {header}");
+        }
+        assert_eq!(header.contains("omega_alpha"), goals == "omega");
+
+        let mut child = resume_test_run_with(&killed, goals).spawn().unwrap();
+        wait_for_epochs(&killed, 3, true);
+        child.kill().unwrap();
+        child.wait().unwrap();
+        assert!(
+            !killed.join("summary.json").exists(),
+            "the {goals} run finished before it was killed; the test proves nothing"
+        );
+        let output = dynagoal(
+            &["train", "--resume", killed.to_str().unwrap(), "--quiet"],
+            None,
+        );
+        assert!(output.status.success(), "{}", stderr(&output));
+        assert_eq!(
+            metrics_without_wall_clock(&killed),
+            expected,
+            "resumed {goals} run differs from the uninterrupted one"
+        );
+        let goals_csv =
+            |dir: &std::path::Path| std::fs::read_to_string(dir.join("goals.csv")).unwrap();
+        assert_eq!(goals_csv(&killed), goals_csv(&reference));
+        assert!(goals_csv(&reference).contains(",proposed_goal,"));
+        for dir in [reference, killed] {
+            std::fs::remove_dir_all(dir).unwrap();
+        }
     }
 }
 
