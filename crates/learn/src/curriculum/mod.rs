@@ -142,3 +142,31 @@ impl GoalProposer for EnvGoals {
         None
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::TrainConfig;
+    use dynagoal_core::GoalEnv;
+    use dynagoal_core::point::PointReach;
+
+    #[test]
+    fn every_goal_source_builds_its_proposer_and_a_missing_input_is_an_error() {
+        let spec = PointReach::new().spec().clone();
+        for goals in GoalSource::ALL {
+            let resolved = TrainConfig::default().resolve(&spec, goals, 0).unwrap();
+            assert!(build_proposer(&resolved, &std::env::temp_dir()).is_ok());
+            // The name is the one configs and run directories use.
+            let toml = toml::to_string(&resolved).unwrap();
+            assert!(toml.contains(&format!("goals = \"{}\"", goals.name())));
+        }
+        let mut ddf = TrainConfig::default()
+            .resolve(&spec, GoalSource::Ddf, 0)
+            .unwrap();
+        ddf.derived.ddf_bins = None;
+        assert_eq!(
+            build_proposer(&ddf, &std::env::temp_dir()).err(),
+            Some(CurriculumError::MissingDdfBins)
+        );
+    }
+}
