@@ -210,6 +210,9 @@ impl MegaConfig {
     }
 }
 
+/// Kernel terms this far (in log) below the nearest sample's are left out of a density.
+const NEGLIGIBLE_EXPONENT: f64 = -40.0;
+
 /// A Gaussian kernel density on standardised points, as scikit-learn's
 /// `KernelDensity(kernel="gaussian", bandwidth=h)` fitted on `(x - mean) / scale`:
 /// `log p(z) = log(1/n sum_i exp(-|z - z_i|^2 / (2 h^2))) - d/2 log(2 pi) - d log h`.
@@ -314,8 +317,12 @@ impl KernelDensity {
             .map(squared_distance)
             .fold(f64::INFINITY, f64::min);
         let two_h2 = 2.0 * self.bandwidth * self.bandwidth;
+        // Terms below e^-40 of the nearest one's change the sum by under 1e-13 relative (even
+        // 10^5 of them): skipping their exp is most of the speed with a narrow kernel.
         let sum: f64 = rows
-            .map(|row| ((nearest - squared_distance(row)) / two_h2).exp())
+            .map(|row| (nearest - squared_distance(row)) / two_h2)
+            .filter(|&exponent| exponent > NEGLIGIBLE_EXPONENT)
+            .map(f64::exp)
             .sum();
         let n = (self.standardized.len() / self.dim) as f64;
         let d = self.dim as f64;
