@@ -4,8 +4,13 @@
 //! Per epoch: `cycles_per_epoch` x [collect `episodes_per_cycle` episodes with the exploring
 //! policy (goals from the proposer, else the env), store them and update the normalisers from
 //! HER samples of just those episodes, run `updates_per_cycle` DDPG updates, update the target
-//! networks], then evaluate the deterministic policy on the env's own goals, save the policy and
-//! log a row.
+//! networks, let the proposer refit], then evaluate the deterministic policy on the env's own
+//! goals, snapshot the goals, save the policy and log a row (with the `goals_*` diagnostics the
+//! loop measures for every goal source).
+//!
+//! Everything the loop changes lives in one `LoopState` (besides the proposer, which keeps its
+//! own state), so a checkpoint and a restore are one call each. The proposer sees the agent only
+//! through a read-only [`CurriculumContext`].
 //!
 //! Determinism: every episode's reset seed and exploration stream are derived from the run seed
 //! and the episode's index, and workers' results are gathered in episode order, so the metrics
