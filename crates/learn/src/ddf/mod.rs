@@ -17,7 +17,7 @@ pub use pairs::{PairDistance, PairSampling};
 pub use selection::{Competence, CompetenceState, SoftScore, select_by_quantile};
 
 use crate::checkpoint::ProposerState;
-use crate::curriculum::{CurriculumContext, GoalProposer};
+use crate::curriculum::{CurriculumContext, EpisodeReport, GoalProposer};
 use crate::normalizer::{Normalizer, NormalizerState};
 use crate::replay::{EpisodeSource, StateSample};
 use dynagoal_core::GoalObservation;
@@ -25,7 +25,6 @@ use rand::Rng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use std::num::NonZeroUsize;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -118,10 +117,6 @@ pub struct DdfConfig {
     /// Env steps before the first retrain (then one every `retrain_every`), so that an early
     /// phase exists; `retrain_every` when absent (the paper).
     pub first_retrain_at: Option<usize>,
-    /// Record a goal snapshot (goals.csv) every this many epochs; none when absent.
-    pub snapshot_every: Option<NonZeroUsize>,
-    /// Goals proposed per snapshot.
-    pub snapshot_goals: usize,
 }
 
 impl Default for DdfConfig {
@@ -146,8 +141,6 @@ impl Default for DdfConfig {
             target: TargetBin::Furthest,
             competence: None,
             first_retrain_at: None,
-            snapshot_every: NonZeroUsize::new(5),
-            snapshot_goals: 100,
         }
     }
 }
@@ -780,30 +773,24 @@ impl GoalProposer for DdfGoals {
         }
     }
 
-    fn record_outcome(&mut self, proposed: bool, final_success: bool) {
+    fn record_outcome(&mut self, report: &EpisodeReport) {
         self.stats.episodes += 1;
-        self.stats.proposed_successes += u64::from(proposed && final_success);
-        if let (true, Some(rule)) = (proposed, self.config.competence.as_ref()) {
+        self.stats.proposed_successes += u64::from(report.proposed && report.final_success);
+        if let (true, Some(rule)) = (report.proposed, self.config.competence.as_ref()) {
             let (bounds, step) = self.shift_bounds_and_step(rule);
-            self.competence.record(rule, step, bounds, final_success);
+            self.competence
+                .record(rule, step, bounds, report.final_success);
         }
     }
 
     fn snapshot(
         &mut self,
-        epoch: usize,
         initial: &GoalObservation,
         context: &CurriculumContext<'_>,
+        count: usize,
         rng: &mut ChaCha8Rng,
     ) -> Vec<Vec<f64>> {
-        let due = self
-            .config
-            .snapshot_every
-            .is_some_and(|every| (epoch + 1).is_multiple_of(every.get()));
-        if !due {
-            return Vec::new();
-        }
-        (0..self.config.snapshot_goals)
+        (0..count)
             .filter_map(|_| self.choose(initial, context, rng).map(|(goal, _)| goal))
             .collect()
     }

@@ -77,28 +77,36 @@ fn chain_buffer_with(layout: ChainLayout, episodes: usize, rng: &mut ChaCha8Rng)
     buffer
 }
 
-fn small_policy(observation_dim: usize, goal_dim: usize, rng: &mut ChaCha8Rng) -> Policy {
+/// A small agent: what a curriculum context borrows.
+struct Agent {
+    ddpg: Ddpg,
+    policy: Policy,
+}
+
+fn small_policy(observation_dim: usize, goal_dim: usize, rng: &mut ChaCha8Rng) -> Agent {
     let config = DdpgConfig {
         hidden: vec![4],
         ..DdpgConfig::default()
     };
     let ddpg = Ddpg::new(&config, observation_dim + goal_dim, 1, rng).unwrap();
-    Policy::from_ddpg(
+    let policy = Policy::from_ddpg(
         &ddpg,
         observation_dim,
         goal_dim,
         &[observation_dim + goal_dim, 4, 1],
-    )
+    );
+    Agent { ddpg, policy }
 }
 
 fn metric(metrics: &[(String, f64)], name: &str) -> f64 {
     metrics.iter().find(|(n, _)| n == name).unwrap().1
 }
 
-fn chain_context<'a>(buffer: &'a ReplayBuffer, policy: &'a Policy) -> CurriculumContext<'a> {
+fn chain_context<'a>(buffer: &'a ReplayBuffer, agent: &'a Agent) -> CurriculumContext<'a> {
     CurriculumContext {
         buffer,
-        policy,
+        policy: &agent.policy,
+        goal_values: agent.ddpg.goal_values(&agent.policy),
         env_steps: (200 * T) as u64,
         epoch: 0,
     }
@@ -110,7 +118,7 @@ struct TrainedChain {
     goals: DdfGoals,
     metrics: Vec<(String, f64)>,
     buffer: ReplayBuffer,
-    policy: Policy,
+    policy: Agent,
     run_dir: std::path::PathBuf,
     rng: ChaCha8Rng,
 }
@@ -271,10 +279,8 @@ fn no_goal_before_the_first_retrain_and_config_errors_name_the_field() {
     let bins = config.validate(T).unwrap();
     let mut goals = DdfGoals::new(config, bins, 2, 1, std::env::temp_dir());
     let context = CurriculumContext {
-        buffer: &buffer,
-        policy: &policy,
         env_steps: 200,
-        epoch: 0,
+        ..chain_context(&buffer, &policy)
     };
     goals.after_cycle(&context, &mut rng);
     let initial = GoalObservation {
@@ -380,8 +386,17 @@ fn a_start_radius_keeps_candidates_from_episodes_that_began_nearby() {
     assert_eq!(chain.goals.eligible.len(), 1024);
 }
 
+/// A training episode's report: whether its goal was proposed, and reached at the end.
+fn outcome(proposed: bool, final_success: bool) -> crate::curriculum::EpisodeReport {
+    crate::curriculum::EpisodeReport {
+        proposed,
+        reached_once: final_success,
+        final_success,
+    }
+}
+
 /// A generator over a small chain buffer, not yet trained.
-fn untrained(config: DdfConfig) -> (DdfGoals, ReplayBuffer, Policy, ChaCha8Rng) {
+fn untrained(config: DdfConfig) -> (DdfGoals, ReplayBuffer, Agent, ChaCha8Rng) {
     let mut rng = ChaCha8Rng::seed_from_u64(6);
     let buffer = chain_buffer(8, &mut rng);
     let policy = small_policy(2, 1, &mut rng);
@@ -402,10 +417,8 @@ fn the_first_retrain_can_come_early() {
     };
     let (mut goals, buffer, policy, mut rng) = untrained(config);
     let at = |env_steps| CurriculumContext {
-        buffer: &buffer,
-        policy: &policy,
         env_steps,
-        epoch: 0,
+        ..chain_context(&buffer, &policy)
     };
     goals.after_cycle(&at(50), &mut rng);
     assert_eq!(metric(&goals.take_epoch_metrics(), "ddf_retrains"), 0.0);
@@ -434,11 +447,11 @@ fn competence_moves_the_target_and_survives_a_checkpoint() {
     };
     let (mut goals, ..) = untrained(config.clone());
     for _ in 0..10 {
-        goals.record_outcome(true, true);
+        goals.record_outcome(&outcome(true, true));
     }
     // Episodes with the env's goal do not count.
     for _ in 0..10 {
-        goals.record_outcome(false, false);
+        goals.record_outcome(&outcome(false, false));
     }
     let TargetBin::Quantile { quantile, .. } = goals.effective_target() else {
         panic!("a quantile target");
@@ -457,21 +470,21 @@ fn competence_moves_the_target_and_survives_a_checkpoint() {
         ..DdfConfig::default()
     });
     for _ in 0..10 {
-        banded.record_outcome(true, true);
+        banded.record_outcome(&outcome(true, true));
     }
     assert_eq!(
         banded.effective_target(),
         TargetBin::Band { low: 2, high: 3 }
     );
     for _ in 0..50 {
-        banded.record_outcome(true, true);
+        banded.record_outcome(&outcome(true, true));
     }
     assert_eq!(
         banded.effective_target(),
         TargetBin::Band { low: 3, high: 4 }
     );
     for _ in 0..100 {
-        banded.record_outcome(true, false);
+        banded.record_outcome(&outcome(true, false));
     }
     assert_eq!(
         banded.effective_target(),
