@@ -465,6 +465,7 @@ struct SavedState {
 }
 
 const DENSITY_SAMPLES: &str = "density.samples";
+const ENV_GOALS: &str = "omega.env_goals";
 
 /// What one scoring of candidates chose.
 struct Choice {
@@ -485,6 +486,10 @@ pub struct MegaGoals {
     /// OMEGA's probability of keeping the env's goal; 0 before its first fit (mrl's start).
     alpha: f64,
     density: Option<KernelDensity>,
+    /// OMEGA: the env's own goal of each training episode, oldest first, as many as the buffer
+    /// holds episodes. The buffer stores the goals trained on (proposals included); alpha
+    /// compares the achieved goals with the env's goals (mrl's `dg`, not its `bg`).
+    env_goals: VecDeque<Vec<f32>>,
     next_density_refit_at: u64,
     next_alpha_refit_at: u64,
     stats: EpochStats,
@@ -509,6 +514,7 @@ impl MegaGoals {
             cutoff: Cutoff::new(&config, discount, max_episode_steps),
             alpha: 0.0,
             density: None,
+            env_goals: VecDeque::new(),
             next_density_refit_at: config.density_refit_every,
             next_alpha_refit_at: config.alpha_refit_every,
             config,
@@ -619,27 +625,21 @@ impl MegaGoals {
         ));
     }
 
-    /// OMEGA: fits a density of desired goals drawn from the buffer (standardised as the
-    /// achieved-goal density) and sets alpha from the two densities on those goals.
-    fn refit_alpha(&mut self, buffer: &ReplayBuffer, rng: &mut ChaCha8Rng) {
+    /// OMEGA: fits a density of the env's desired goals (drawn from those of the episodes the
+    /// buffer holds, standardised as the achieved-goal density) and sets alpha from the two
+    /// densities on those goals.
+    fn refit_alpha(&mut self, rng: &mut ChaCha8Rng) {
         let Some(achieved) = self.density.as_ref() else {
             return;
         };
-        let episodes = buffer.episode_count();
-        if episodes == 0 {
+        if self.env_goals.is_empty() {
             return;
         }
         let mut desired =
             Vec::with_capacity(self.config.alpha_desired_goal_samples * self.goal_dim);
         for _ in 0..self.config.alpha_desired_goal_samples {
-            let episode = buffer.episode(rng.random_range(0..episodes));
-            if episode.is_empty() {
-                continue;
-            }
-            desired.extend_from_slice(episode.desired_goal(rng.random_range(0..episode.len())));
-        }
-        if desired.is_empty() {
-            return;
+            let index = rng.random_range(0..self.env_goals.len());
+            desired.extend_from_slice(&self.env_goals[index]);
         }
         let desired_density = KernelDensity::fit_scaled(
             desired,
@@ -666,6 +666,13 @@ impl GoalProposer for MegaGoals {
         rng: &mut ChaCha8Rng,
     ) -> Option<Vec<f64>> {
         let start = Instant::now();
+        if self.variant == Variant::Omega {
+            if self.env_goals.len() >= context.buffer.capacity_episodes() {
+                self.env_goals.pop_front();
+            }
+            self.env_goals
+                .push_back(initial.desired_goal.iter().map(|&v| v as f32).collect());
+        }
         let choice = self.choose(initial, context, rng, true);
         let result = choice.and_then(|choice| {
             if let Some(env_goal_q) = choice.env_goal_q {
@@ -696,7 +703,7 @@ impl GoalProposer for MegaGoals {
             }
         }
         if self.variant == Variant::Omega && context.env_steps >= self.next_alpha_refit_at {
-            self.refit_alpha(context.buffer, rng);
+            self.refit_alpha(rng);
             while self.next_alpha_refit_at <= context.env_steps {
                 self.next_alpha_refit_at += self.config.alpha_refit_every;
             }
@@ -730,35 +737,55 @@ impl GoalProposer for MegaGoals {
             next_alpha_refit_at: self.next_alpha_refit_at,
             stats: self.stats.clone(),
         };
+        let mut tensors: Vec<(String, Vec<f32>)> = self
+            .density
+            .iter()
+            .map(|density| (DENSITY_SAMPLES.to_string(), density.samples().to_vec()))
+            .collect();
+        if self.variant == Variant::Omega {
+            tensors.push((
+                ENV_GOALS.to_string(),
+                self.env_goals.iter().flatten().copied().collect(),
+            ));
+        }
         ProposerState {
             meta: serde_json::to_value(saved).expect("plain data"),
-            tensors: self
-                .density
-                .iter()
-                .map(|density| (DENSITY_SAMPLES.to_string(), density.samples().to_vec()))
-                .collect(),
+            tensors,
         }
     }
 
     fn load_state(&mut self, state: ProposerState) -> Result<(), String> {
         let saved: SavedState =
             serde_json::from_value(state.meta).map_err(|e| format!("MEGA state: {e}"))?;
-        self.density = match state
-            .tensors
-            .into_iter()
-            .find(|(name, _)| name == DENSITY_SAMPLES)
-        {
+        let tensor = |name: &str| {
+            state
+                .tensors
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, values)| values.clone())
+        };
+        let env_goals = tensor(ENV_GOALS).unwrap_or_default();
+        if !env_goals.len().is_multiple_of(self.goal_dim) {
+            return Err(format!(
+                "OMEGA state: {} env goal values for {}-D goals",
+                env_goals.len(),
+                self.goal_dim
+            ));
+        }
+        self.env_goals = env_goals
+            .chunks_exact(self.goal_dim)
+            .map(<[f32]>::to_vec)
+            .collect();
+        self.density = match tensor(DENSITY_SAMPLES) {
             None => None,
-            Some((_, samples))
-                if samples.is_empty() || !samples.len().is_multiple_of(self.goal_dim) =>
-            {
+            Some(samples) if samples.is_empty() || !samples.len().is_multiple_of(self.goal_dim) => {
                 return Err(format!(
                     "MEGA state: {} density samples for {}-D goals",
                     samples.len(),
                     self.goal_dim
                 ));
             }
-            Some((_, samples)) => Some(KernelDensity::fit(
+            Some(samples) => Some(KernelDensity::fit(
                 samples,
                 self.goal_dim,
                 self.config.bandwidth,

@@ -337,18 +337,30 @@ fn omega_keeps_the_env_goal_with_probability_alpha() {
         alpha_desired_goal_samples: 50,
         alpha_refit_every: 1,
         initial_cutoff: -1e9,
-        lowest_cutoff_horizon_fraction: 1e9,
         ..MegaConfig::default()
     };
-    let mut omega = MegaGoals::new(config, Variant::Omega, 2, 0.98, T);
-    assert_eq!(omega.alpha(), 0.0, "mrl starts at alpha = 0: always MEGA");
-    omega.after_cycle(&context, &mut rng);
-    // Every desired goal is (1, 1), far outside the achieved goals: a large gap, small alpha.
+    let omega_with_env_goal = |desired_goal: Vec<f64>, rng: &mut ChaCha8Rng| {
+        let mut omega = MegaGoals::new(config.clone(), Variant::Omega, 2, 0.98, T);
+        assert_eq!(omega.alpha(), 0.0, "mrl starts at alpha = 0: always MEGA");
+        let initial = GoalObservation {
+            desired_goal,
+            ..initial()
+        };
+        // The first episodes keep the env's goal (no density yet) and show OMEGA the env's goals.
+        for _ in 0..5 {
+            assert_eq!(omega.propose(&initial, &context, rng), None);
+        }
+        omega.after_cycle(&context, rng);
+        (omega, initial)
+    };
+    // The env's goal (1, 1) lies outside every achieved goal: a large gap, a small alpha.
+    let (mut omega, far) = omega_with_env_goal(vec![1.0, 1.0], &mut rng);
     let alpha = omega.alpha();
     assert!(alpha > 0.0 && alpha < 0.2, "{alpha}");
+    omega.take_epoch_metrics();
     let episodes = 2000;
     for _ in 0..episodes {
-        omega.propose(&initial(), &context, &mut rng);
+        omega.propose(&far, &context, &mut rng);
     }
     let metrics = omega.take_epoch_metrics();
     let kept = metrics
@@ -362,6 +374,19 @@ fn omega_keeps_the_env_goal_with_probability_alpha() {
         (kept - alpha).abs() < tolerance,
         "kept {kept}, alpha {alpha}"
     );
+
+    // An env goal at the walks' common start is well covered: alpha = 1, although every goal
+    // the buffer stores is (1, 1): alpha compares with the env's goals, not the trained ones.
+    let (near, _) = omega_with_env_goal(vec![0.0, 0.0], &mut rng);
+    assert_eq!(near.alpha(), 1.0);
+
+    // The env goals are part of the checkpoint.
+    let mut restored = MegaGoals::new(config.clone(), Variant::Omega, 2, 0.98, T);
+    restored.load_state(omega.save_state()).unwrap();
+    let mut rng_copy = rng.clone();
+    restored.after_cycle(&context, &mut rng_copy);
+    omega.after_cycle(&context, &mut rng);
+    assert_eq!(restored.alpha(), omega.alpha());
 }
 
 #[test]
