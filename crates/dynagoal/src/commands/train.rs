@@ -163,16 +163,18 @@ impl MetricSink for ProgressSink {
             "test {:.3} train {:.3} |{ddf} goal d50 {goal_distance:.3} | {:.0} steps/s",
             metrics.test_success, metrics.train_success, metrics.env_steps_per_s
         ));
+        // The replaced env goals' distance only exists when something was proposed.
+        let replaced = extra("goals_replaced_distance_p50")
+            .filter(|distance| distance.is_finite())
+            .map_or(String::new(), |distance| format!(" (env {distance:.3})"));
         self.bar.println(format!(
-            "epoch {:>3}  env_steps {:>8}  test_success {:.3}  train_success {:.3}  critic_loss {:.4}  mean_q {:.2}  goal_d50 {:.3} (env {:.3})  proposed {:.2}  reached_once {:.2}{cutoff}",
+            "epoch {:>3}  env_steps {:>8}  test_success {:.3}  train_success {:.3}  critic_loss {:.4}  mean_q {:.2}  goal_d50 {goal_distance:.3}{replaced}  proposed {:.2}  reached_once {:.2}{cutoff}",
             metrics.epoch,
             metrics.env_steps,
             metrics.test_success,
             metrics.train_success,
             metrics.critic_loss,
             metrics.mean_q,
-            goal_distance,
-            extra("goals_replaced_distance_p50").unwrap_or(f64::NAN),
             extra("goals_proposed_fraction").unwrap_or(f64::NAN),
             extra("goals_reached_once").unwrap_or(f64::NAN),
         ));
