@@ -45,8 +45,8 @@ class Policy:
 
     def __init__(self, path):
         tensors, meta = read_safetensors(path)
-        if meta.get("format") != "dynagoal-policy" or meta.get("format_version") != "1":
-            raise SystemExit(f"{path}: not a version-1 dynagoal policy")
+        if meta.get("format") != "dynagoal-policy" or meta.get("format_version") not in ("1", "2"):
+            raise SystemExit(f"{path}: not a version-1 or -2 dynagoal policy")
         self.env_id = meta["env_id"]
         self.max_action = np.float32(float(meta["max_action"]))
         layers = json.loads(meta["actor_layers"])

@@ -653,14 +653,36 @@ fn corrupt_or_mismatched_checkpoints_are_refused_with_a_clear_error() {
     );
     assert!(output.status.success(), "{}", stderr(&output));
     let checkpoint = run_dir.join("checkpoint.safetensors");
+    let previous = run_dir.join("checkpoint.previous.safetensors");
     let bytes = std::fs::read(&checkpoint).unwrap();
+    let previous_bytes = std::fs::read(&previous).unwrap();
 
+    // A truncated latest checkpoint: reported, and the run continues from the previous one.
     std::fs::write(&checkpoint, &bytes[..bytes.len() / 2]).unwrap();
     let output = dynagoal(&["train", "--resume", run, "--quiet"], None);
+    let message = stderr(&output);
     assert!(
-        !output.status.success() && stderr(&output).contains("corrupt or truncated"),
-        "{}",
-        stderr(&output)
+        output.status.success()
+            && message.contains("corrupt or truncated")
+            && message.contains("resuming from the previous checkpoint")
+            && message.contains("checkpoint.previous.safetensors"),
+        "{message}"
+    );
+    // Both damaged: refused, naming both.
+    for (path, good) in [(&checkpoint, &bytes), (&previous, &previous_bytes)] {
+        let mut damaged = good.clone();
+        let middle = damaged.len() / 2;
+        damaged[middle] ^= 0x04;
+        std::fs::write(path, damaged).unwrap();
+    }
+    let output = dynagoal(&["train", "--resume", run, "--quiet"], None);
+    let message = stderr(&output);
+    assert!(
+        !output.status.success()
+            && message.contains("no usable checkpoint")
+            && message.contains("checkpoint.previous.safetensors")
+            && message.contains("new --run-dir"),
+        "{message}"
     );
 
     std::fs::write(&checkpoint, &bytes).unwrap();
@@ -678,6 +700,7 @@ fn corrupt_or_mismatched_checkpoints_are_refused_with_a_clear_error() {
     );
 
     std::fs::remove_file(&checkpoint).unwrap();
+    std::fs::remove_file(&previous).unwrap();
     let output = dynagoal(&["train", "--resume", run, "--quiet"], None);
     assert!(
         !output.status.success() && stderr(&output).contains("has no checkpoint"),
@@ -806,4 +829,105 @@ fn maze_rollout_takes_a_start_and_a_two_value_goal() {
         Some(0.0),
         "sparse maze reward is 0 away from the goal"
     );
+}
+
+/// splitmix64: the torture test's reproducible random moments.
+struct Moments(u64);
+
+impl Moments {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+}
+
+fn torture_run(run_dir: &std::path::Path) -> Command {
+    let resume = run_dir.join("checkpoint.safetensors").exists()
+        || run_dir.join("checkpoint.previous.safetensors").exists();
+    let mut command = Command::new(env!("CARGO_BIN_EXE_dynagoal"));
+    if resume {
+        command.arg("train").arg("--resume").arg(run_dir);
+    } else {
+        // Killed before its first checkpoint: start over, as a sweep does.
+        let _ = std::fs::remove_dir_all(run_dir);
+        command.args([
+            "train",
+            "--env",
+            "PointReach-v0",
+            "--seed",
+            "5",
+            "--epochs",
+            "60",
+            "--set",
+            "schedule.cycles_per_epoch=2",
+            "--set",
+            "agent.updates_per_cycle=10",
+            "--set",
+            "schedule.eval_episodes=5",
+            "--set",
+            "schedule.checkpoint_every=1",
+        ]);
+        command.arg("--run-dir").arg(run_dir);
+    }
+    command
+        .args(["--quiet", "--no-tensorboard"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null());
+    command
+}
+
+#[test]
+fn a_run_killed_at_random_moments_and_inside_checkpoint_writes_resumes_exactly() {
+    let reference = temp_dir("torture-reference");
+    let killed = temp_dir("torture-killed");
+    assert!(torture_run(&reference).status().unwrap().success());
+    let expected = metrics_without_wall_clock(&reference);
+    assert_eq!(expected.len(), 60);
+
+    let temporary = killed.join(".checkpoint.safetensors.tmp");
+    let mut moments = Moments(16);
+    let (mut kills, mut inside_writes) = (0, 0);
+    while kills < 24 {
+        // A temp file left by an earlier kill would look like a write in progress.
+        let _ = std::fs::remove_file(&temporary);
+        let mut child = torture_run(&killed).spawn().unwrap();
+        if kills % 2 == 0 {
+            // Anywhere: before the first checkpoint, mid-cycle, mid-write of any file; at most
+            // about two epochs in, so the run cannot finish before the last kill.
+            std::thread::sleep(std::time::Duration::from_micros(moments.next() % 100_000));
+        } else {
+            // Inside a checkpoint write: as soon as its temp file appears.
+            let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+            while !temporary.exists() && std::time::Instant::now() < deadline {
+                std::thread::sleep(std::time::Duration::from_micros(20));
+            }
+        }
+        child.kill().unwrap();
+        child.wait().unwrap();
+        assert!(
+            !killed.join("summary.json").exists(),
+            "the run finished before kill {kills}; the test proves less than it says"
+        );
+        if kills % 2 == 1 && temporary.exists() {
+            inside_writes += 1;
+        }
+        kills += 1;
+    }
+    println!("{kills} kills, {inside_writes} inside checkpoint writes");
+    assert!(
+        inside_writes >= 6,
+        "only {inside_writes} of 12 kills landed inside a checkpoint write"
+    );
+    assert!(torture_run(&killed).status().unwrap().success());
+    assert_eq!(
+        metrics_without_wall_clock(&killed),
+        expected,
+        "the run killed {kills} times differs from the uninterrupted one"
+    );
+    for dir in [reference, killed] {
+        std::fs::remove_dir_all(dir).unwrap();
+    }
 }

@@ -2,6 +2,13 @@
 //! safetensors file (`checkpoint.safetensors`) written atomically (temp file, fsync, rename), so
 //! a crash mid-write leaves the previous checkpoint valid.
 //!
+//! Integrity: every tensor and the metadata carry a CRC-32 ([`crate::tensor_file`]), checked on
+//! load, and the file a save replaces is kept as `checkpoint.previous.safetensors`. Resuming
+//! ([`TrainState::load_for_resume`]) uses the latest checkpoint that passes its checks: a corrupt,
+//! truncated or missing latest one is reported and the previous one used; when neither is
+//! usable the run refuses, naming both. Files of format version 1 (before checksums) load with a
+//! warning that they could not be verified; version 2 requires the checksums.
+//!
 //! Large arrays (networks, Adam moments, normaliser sums, the replay buffer's used slots, the
 //! proposer's tensors) are tensors; everything else (counters, RNG states, the resolved config
 //! it was written for) is JSON in the header metadata. The format carries a version; a file of
@@ -10,25 +17,45 @@
 use crate::ddpg::DdpgSnapshot;
 use crate::nn::AdamState;
 use crate::normalizer::NormalizerState;
+use crate::policy::{sync_directory, write_temporary};
 use crate::replay::{EpisodeDims, ReplayBufferState};
-use crate::tensor_file::{TensorReader, TensorWriter};
+use crate::tensor_file::{Integrity, TensorReader, TensorWriter};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 pub const CHECKPOINT_FILE: &str = "checkpoint.safetensors";
+/// The checkpoint before the latest, kept in case the latest is damaged.
+pub const PREVIOUS_CHECKPOINT_FILE: &str = "checkpoint.previous.safetensors";
+/// Where a damaged latest checkpoint is moved when a resume falls back to the previous one, so
+/// the next save does not keep it as "previous".
+pub const DAMAGED_CHECKPOINT_FILE: &str = "checkpoint.damaged.safetensors";
+
+/// The file a save to `latest` keeps the replaced checkpoint in.
+pub fn previous_checkpoint_path(latest: &Path) -> PathBuf {
+    latest.with_file_name(PREVIOUS_CHECKPOINT_FILE)
+}
+
+/// Whether `run_dir` holds a checkpoint file (latest or previous), valid or not.
+pub fn has_checkpoint(run_dir: &Path) -> bool {
+    run_dir.join(CHECKPOINT_FILE).is_file() || run_dir.join(PREVIOUS_CHECKPOINT_FILE).is_file()
+}
 
 /// What a checkpoint must belong to: an env id, and a test its resolved config (TOML) must pass.
 pub type Expected<'a> = (&'a str, &'a dyn Fn(&str) -> bool);
 pub const CHECKPOINT_FORMAT: &str = "dynagoal-checkpoint";
-pub const CHECKPOINT_FORMAT_VERSION: u32 = 1;
+/// 2: checksums required; 1 (before checksums) is still read, unverified.
+pub const CHECKPOINT_FORMAT_VERSION: u32 = 2;
+const UNCHECKED_FORMAT_VERSION: &str = "1";
 
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
-    #[error("cannot write checkpoint {path}: {source}; the previous checkpoint is intact")]
+    #[error("cannot write checkpoint {path}: {source}; {}", describe_kept(.kept))]
     Write {
         path: String,
         source: std::io::Error,
+        /// The file holding the last checkpoint written before this one, if any.
+        kept: Option<String>,
     },
     #[error("cannot read checkpoint {path}: {source}")]
     Read {
@@ -43,6 +70,36 @@ pub enum CheckpointError {
         "checkpoint {path} was written for another {what}; resume only with the config.toml of the run that wrote it"
     )]
     Mismatch { path: String, what: &'static str },
+    #[error(
+        "{run_dir} has no checkpoint (it stopped before its first one); start the run again with a new --run-dir"
+    )]
+    Missing { run_dir: String },
+    #[error(
+        "{run_dir} has no usable checkpoint: {latest}; {previous}. Start the run again with a new --run-dir (a sweep restarts the cell when its run directory is deleted)"
+    )]
+    NoneUsable {
+        run_dir: String,
+        latest: String,
+        previous: String,
+    },
+}
+
+fn describe_kept(kept: &Option<String>) -> String {
+    match kept {
+        Some(path) => format!(
+            "the last checkpoint written, {path}, is unchanged and `train --resume` continues from it"
+        ),
+        None => "no earlier checkpoint of this run exists, so it cannot be resumed yet".into(),
+    }
+}
+
+/// A checkpoint chosen for resuming, with what the caller should tell the user.
+#[derive(Debug)]
+pub struct Resumed {
+    pub state: TrainState,
+    pub path: PathBuf,
+    /// Fallbacks and unverifiable files, one sentence each.
+    pub warnings: Vec<String>,
 }
 
 /// A running mean, kept as sum and count so it can be checkpointed exactly.
@@ -146,9 +203,18 @@ struct Meta {
 
 impl TrainState {
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
+        let previous = previous_checkpoint_path(path);
+        // Evaluated when a step fails, so the message says what is true at that moment.
+        let last_written = || {
+            [path, previous.as_path()]
+                .into_iter()
+                .find(|candidate| candidate.is_file())
+                .map(|found| found.display().to_string())
+        };
         let write_error = |source| CheckpointError::Write {
             path: path.display().to_string(),
             source,
+            kept: last_written(),
         };
         let replay = &self.replay;
         let used_slots = replay.episodes_stored_total.min(replay.slot_count as u64) as usize;
@@ -241,7 +307,99 @@ impl TrainState {
             "state",
             serde_json::to_string(&meta).map_err(|e| write_error(std::io::Error::other(e)))?,
         );
-        file.write(path).map_err(write_error)
+        let bytes = file.to_bytes().map_err(write_error)?;
+        let temporary = write_temporary(path, &bytes).map_err(write_error)?;
+        let rotate = || -> std::io::Result<()> {
+            if path.is_file() {
+                std::fs::rename(path, &previous)?;
+            }
+            std::fs::rename(&temporary, path)
+        };
+        if let Err(error) = rotate() {
+            let _ = std::fs::remove_file(&temporary);
+            return Err(write_error(error));
+        }
+        sync_directory(path);
+        Ok(())
+    }
+
+    /// The state to resume `run_dir` from: its latest checkpoint if that passes every check,
+    /// else the previous one (the damaged latest is moved to [`DAMAGED_CHECKPOINT_FILE`], and a
+    /// warning names both files). A checkpoint of another env or config is an error, never a
+    /// reason to fall back.
+    pub fn load_for_resume(
+        run_dir: &Path,
+        env_id: &str,
+        config_matches: &dyn Fn(&str) -> bool,
+    ) -> Result<Resumed, CheckpointError> {
+        let latest = run_dir.join(CHECKPOINT_FILE);
+        let previous = run_dir.join(PREVIOUS_CHECKPOINT_FILE);
+        if !latest.exists() && !previous.exists() {
+            return Err(CheckpointError::Missing {
+                run_dir: run_dir.display().to_string(),
+            });
+        }
+        let unverified = |path: &Path| {
+            format!(
+                "{} predates checkpoint checksums (format version 1): its data cannot be verified",
+                path.display()
+            )
+        };
+        let problem = |path: &Path, error: CheckpointError| match error {
+            CheckpointError::Read { source, .. }
+                if source.kind() == std::io::ErrorKind::NotFound =>
+            {
+                format!("{} does not exist", path.display())
+            }
+            other => other.to_string(),
+        };
+        let latest_error = match Self::load(&latest, env_id, config_matches) {
+            Ok((state, integrity)) => {
+                let warnings = match integrity {
+                    Integrity::Verified => Vec::new(),
+                    Integrity::Unchecked => vec![unverified(&latest)],
+                };
+                return Ok(Resumed {
+                    state,
+                    path: latest,
+                    warnings,
+                });
+            }
+            Err(mismatch @ CheckpointError::Mismatch { .. }) => return Err(mismatch),
+            Err(error) => problem(&latest, error),
+        };
+        match Self::load(&previous, env_id, config_matches) {
+            Ok((state, integrity)) => {
+                let mut warnings = Vec::new();
+                let moved = latest.is_file()
+                    && std::fs::rename(&latest, run_dir.join(DAMAGED_CHECKPOINT_FILE)).is_ok();
+                let kept = if moved {
+                    format!(" (kept as {DAMAGED_CHECKPOINT_FILE})")
+                } else {
+                    String::new()
+                };
+                warnings.push(format!(
+                    "{latest_error}{kept}; resuming from the previous checkpoint {} (epoch {}, cycle {})",
+                    previous.display(),
+                    state.progress.epoch,
+                    state.progress.cycle
+                ));
+                if integrity == Integrity::Unchecked {
+                    warnings.push(unverified(&previous));
+                }
+                Ok(Resumed {
+                    state,
+                    path: previous,
+                    warnings,
+                })
+            }
+            Err(mismatch @ CheckpointError::Mismatch { .. }) => Err(mismatch),
+            Err(error) => Err(CheckpointError::NoneUsable {
+                run_dir: run_dir.display().to_string(),
+                latest: latest_error,
+                previous: problem(&previous, error),
+            }),
+        }
     }
 
     /// Loads a checkpoint and checks it belongs to `env_id` and to a config that
@@ -251,7 +409,7 @@ impl TrainState {
         path: &Path,
         env_id: &str,
         config_matches: &dyn Fn(&str) -> bool,
-    ) -> Result<Self, CheckpointError> {
+    ) -> Result<(Self, Integrity), CheckpointError> {
         let display = path.display().to_string();
         let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read {
             path: display.clone(),
@@ -262,12 +420,12 @@ impl TrainState {
 
     /// Parses checkpoint bytes; `display` names the source in errors; `expected` is the env id
     /// it must belong to and the test its config must pass (`None` accepts any, for inspection
-    /// and fuzzing). Never panics on bad input.
+    /// and fuzzing). Checks every checksum first; never panics on bad input.
     pub fn from_bytes(
         bytes: &[u8],
         display: &str,
         expected: Option<Expected<'_>>,
-    ) -> Result<Self, CheckpointError> {
+    ) -> Result<(Self, Integrity), CheckpointError> {
         let display = display.to_string();
         let corrupt = |reason: String| CheckpointError::Corrupt {
             path: display.clone(),
@@ -279,9 +437,14 @@ impl TrainState {
             return Err(corrupt("not a dynagoal checkpoint".into()));
         }
         let version = field("format_version")?;
-        if version != CHECKPOINT_FORMAT_VERSION.to_string() {
+        let integrity = file.integrity();
+        if version == CHECKPOINT_FORMAT_VERSION.to_string() {
+            if integrity == Integrity::Unchecked {
+                return Err(corrupt("its checksums are missing".into()));
+            }
+        } else if version != UNCHECKED_FORMAT_VERSION {
             return Err(corrupt(format!(
-                "format version {version}, this build reads {CHECKPOINT_FORMAT_VERSION}"
+                "format version {version}, this build reads {UNCHECKED_FORMAT_VERSION} and {CHECKPOINT_FORMAT_VERSION}"
             )));
         }
         let meta: Meta =
@@ -363,7 +526,7 @@ impl TrainState {
             .iter()
             .map(|name| Ok((name.clone(), f32s(&format!("proposer.{name}"))?)))
             .collect::<Result<Vec<_>, CheckpointError>>()?;
-        Ok(Self {
+        let state = Self {
             env_id: meta.env_id,
             config_toml: meta.config_toml,
             progress: meta.progress,
@@ -385,6 +548,7 @@ impl TrainState {
                 meta: meta.proposer,
                 tensors: proposer_tensors,
             },
-        })
+        };
+        Ok((state, integrity))
     }
 }

@@ -5,18 +5,21 @@
 //! Saved as safetensors (`policy.safetensors`): tensors `actor` (the flat parameters, layout in
 //! [`crate::nn`]) and the normalisers' running sums; metadata holds the format version, the env
 //! id and the network shape. Writes go to a temp file, are fsynced, then renamed, so a crash
-//! mid-write leaves the previous file intact.
+//! mid-write leaves the previous file intact. Every tensor and the metadata carry a CRC-32
+//! checked on load (format version 2); version-1 files, from before checksums, load unverified.
 
 use crate::ddpg::{Ddpg, Network};
 use crate::nn::{Mlp, MlpWorkspace, OutputActivation};
 use crate::normalizer::{Normalizer, NormalizerState};
-use crate::tensor_file::{TensorReader, TensorWriter};
+use crate::tensor_file::{Integrity, TensorReader, TensorWriter};
 use dynagoal_core::GoalObservation;
 use std::io::Write;
 use std::path::Path;
 
 pub const POLICY_FORMAT: &str = "dynagoal-policy";
-pub const POLICY_FORMAT_VERSION: u32 = 1;
+/// 2: checksums required; 1 (before checksums) is still read, unverified.
+pub const POLICY_FORMAT_VERSION: u32 = 2;
+const UNCHECKED_FORMAT_VERSION: &str = "1";
 
 #[derive(Debug, thiserror::Error)]
 pub enum PolicyError {
@@ -165,25 +168,40 @@ impl Policy {
         })
     }
 
-    /// Loads a policy saved by [`Policy::save`], checking it is one for `expected_env_id`.
-    pub fn load(path: &Path, expected_env_id: &str) -> Result<Self, PolicyError> {
+    /// Loads a policy saved by [`Policy::save`], checking its checksums and that it is one for
+    /// `expected_env_id`; [`Integrity::Unchecked`] for a file from before checksums.
+    pub fn load(path: &Path, expected_env_id: &str) -> Result<(Self, Integrity), PolicyError> {
         let display = path.display().to_string();
         let bytes = std::fs::read(path).map_err(|source| PolicyError::Read {
             path: display.clone(),
             source,
         })?;
+        Self::from_bytes(&bytes, &display, expected_env_id)
+    }
+
+    /// Parses policy bytes (`display` names them in errors). Never panics on bad input.
+    pub fn from_bytes(
+        bytes: &[u8],
+        display: &str,
+        expected_env_id: &str,
+    ) -> Result<(Self, Integrity), PolicyError> {
+        let display = display.to_string();
         let corrupt = |reason: String| PolicyError::Corrupt {
             path: display.clone(),
             reason,
         };
-        let file = TensorReader::parse(&bytes).map_err(corrupt)?;
+        let file = TensorReader::parse(bytes).map_err(corrupt)?;
         if file.meta("format").map_err(corrupt)? != POLICY_FORMAT {
             return Err(corrupt("wrong format tag".into()));
         }
         let version = file.meta("format_version").map_err(corrupt)?;
-        if version != POLICY_FORMAT_VERSION.to_string() {
+        if version == POLICY_FORMAT_VERSION.to_string() {
+            if file.integrity() == Integrity::Unchecked {
+                return Err(corrupt("its checksums are missing".into()));
+            }
+        } else if version != UNCHECKED_FORMAT_VERSION {
             return Err(corrupt(format!(
-                "format version {version}, this build reads {POLICY_FORMAT_VERSION}"
+                "format version {version}, this build reads {UNCHECKED_FORMAT_VERSION} and {POLICY_FORMAT_VERSION}"
             )));
         }
         let env_id = file.meta("env_id").map_err(corrupt)?;
@@ -231,17 +249,31 @@ impl Policy {
                 "actor input width does not match the normalisers".into(),
             ));
         }
-        Ok(Self {
+        let policy = Self {
             actor,
             observation_normalizer,
             goal_normalizer,
             max_action,
-        })
+        };
+        Ok((policy, file.integrity()))
     }
 }
 
-/// Writes `bytes` to `path` via a temp file in the same directory, fsync and rename.
+/// Writes `bytes` to `path` via a temp file in the same directory, fsync and rename. On failure
+/// the temp file is removed (a full disk keeps no half-written copy) and `path` is unchanged.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let temporary = write_temporary(path, bytes)?;
+    if let Err(error) = std::fs::rename(&temporary, path) {
+        let _ = std::fs::remove_file(&temporary);
+        return Err(error);
+    }
+    sync_directory(path);
+    Ok(())
+}
+
+/// Writes and fsyncs `bytes` into `.<name>.tmp` beside `path`, returning its path; on failure
+/// removes it.
+pub fn write_temporary(path: &Path, bytes: &[u8]) -> std::io::Result<std::path::PathBuf> {
     let directory = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -250,15 +282,26 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         .file_name()
         .ok_or_else(|| std::io::Error::other("path has no file name"))?;
     let temporary = directory.join(format!(".{}.tmp", file_name.to_string_lossy()));
-    {
-        let mut file = std::fs::File::create(&temporary)?;
+    let written = std::fs::File::create(&temporary).and_then(|mut file| {
         file.write_all(bytes)?;
-        file.sync_all()?;
+        file.sync_all()
+    });
+    match written {
+        Ok(()) => Ok(temporary),
+        Err(error) => {
+            let _ = std::fs::remove_file(&temporary);
+            Err(error)
+        }
     }
-    std::fs::rename(&temporary, path)?;
+}
+
+/// Persists renames in `path`'s directory; not all filesystems allow fsync on a directory.
+pub fn sync_directory(path: &Path) {
+    let directory = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     if let Ok(dir) = std::fs::File::open(directory) {
-        // Persist the rename itself; not all filesystems allow fsync on a directory.
         let _ = dir.sync_all();
     }
-    Ok(())
 }

@@ -1,11 +1,83 @@
 //! The one place that speaks safetensors: named little-endian f32/f64 vectors plus a string map
 //! of metadata, as policies and checkpoints store them. Reading never panics on bad bytes; every
 //! problem comes back as a message for the caller's "corrupt file" error.
+//!
+//! Integrity: every file written carries, in the metadata entry `checksums`, a CRC-32 of each
+//! tensor (its name, dtype, shape and bytes) and one of the rest of the metadata; parsing checks
+//! all of them, so a flipped or truncated byte anywhere is an error, never data. Files written
+//! before checksums existed have no such entry: they parse as [`Integrity::Unchecked`] and the
+//! caller decides (its format version says whether the entry is required). CRC-32 (`crc32fast`,
+//! already in the dependency tree) was the fastest of crc32c, xxh3, blake3 and crc32fast on a
+//! full replay buffer (docs/implementation-notes.md has the numbers); it detects every burst
+//! error up to 32 bits and misses random damage with probability 2^-32, which is what a
+//! corruption check needs (it is not a defence against a forger).
 
 use crate::policy::write_atomically;
 use safetensors::tensor::{Dtype, TensorView};
-use std::collections::HashMap;
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
+
+/// The metadata entry holding the checksums.
+pub const CHECKSUMS_KEY: &str = "checksums";
+const CHECKSUM_ALGORITHM: &str = "crc32";
+
+/// Whether a parsed file's checksums were checked.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Integrity {
+    /// Every tensor and the metadata matched their checksums.
+    Verified,
+    /// The file has no checksums (written before they existed); nothing could be checked.
+    Unchecked,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Checksums {
+    algorithm: String,
+    /// Of every metadata entry but this one, in key order.
+    metadata: String,
+    tensors: BTreeMap<String, String>,
+}
+
+fn hex(checksum: u32) -> String {
+    format!("{checksum:08x}")
+}
+
+fn dtype_name(dtype: Dtype) -> String {
+    format!("{dtype:?}")
+}
+
+/// Each field is length-prefixed so that moving bytes between fields changes the checksum.
+fn update_field(hasher: &mut crc32fast::Hasher, bytes: &[u8]) {
+    hasher.update(&(bytes.len() as u64).to_le_bytes());
+    hasher.update(bytes);
+}
+
+fn tensor_checksum(name: &str, dtype: Dtype, shape: &[usize], bytes: &[u8]) -> String {
+    let mut hasher = crc32fast::Hasher::new();
+    update_field(&mut hasher, name.as_bytes());
+    update_field(&mut hasher, dtype_name(dtype).as_bytes());
+    for &extent in shape {
+        hasher.update(&(extent as u64).to_le_bytes());
+    }
+    update_field(&mut hasher, bytes);
+    hex(hasher.finalize())
+}
+
+fn metadata_checksum(metadata: &HashMap<String, String>) -> String {
+    let mut entries: Vec<(&String, &String)> = metadata
+        .iter()
+        .filter(|(key, _)| key.as_str() != CHECKSUMS_KEY)
+        .collect();
+    entries.sort();
+    let mut hasher = crc32fast::Hasher::new();
+    for (key, value) in entries {
+        update_field(&mut hasher, key.as_bytes());
+        update_field(&mut hasher, value.as_bytes());
+    }
+    hex(hasher.finalize())
+}
 
 /// Collects tensors and metadata, then writes them atomically.
 #[derive(Default)]
@@ -29,21 +101,41 @@ impl TensorWriter {
         self.metadata.insert(key.to_string(), value.into());
     }
 
-    /// Serialises and writes to `path` (temp file, fsync, rename).
-    pub fn write(self, path: &Path) -> std::io::Result<()> {
+    /// The file's bytes, checksums included.
+    pub fn to_bytes(mut self) -> std::io::Result<Vec<u8>> {
+        let width = |dtype: Dtype| if dtype == Dtype::F32 { 4 } else { 8 };
+        let checksums = Checksums {
+            algorithm: CHECKSUM_ALGORITHM.to_string(),
+            metadata: metadata_checksum(&self.metadata),
+            tensors: self
+                .tensors
+                .iter()
+                .map(|(name, dtype, bytes)| {
+                    let shape = [bytes.len() / width(*dtype)];
+                    (name.clone(), tensor_checksum(name, *dtype, &shape, bytes))
+                })
+                .collect(),
+        };
+        self.metadata.insert(
+            CHECKSUMS_KEY.to_string(),
+            serde_json::to_string(&checksums).map_err(std::io::Error::other)?,
+        );
         let views: Vec<(String, TensorView<'_>)> = self
             .tensors
             .iter()
             .map(|(name, dtype, bytes)| {
-                let width = if *dtype == Dtype::F32 { 4 } else { 8 };
-                let view = TensorView::new(*dtype, vec![bytes.len() / width], bytes)
+                let view = TensorView::new(*dtype, vec![bytes.len() / width(*dtype)], bytes)
                     .expect("the shape is the byte length over the width");
                 (name.clone(), view)
             })
             .collect();
-        let bytes = safetensors::serialize(views, Some(self.metadata))
-            .map_err(|e| std::io::Error::other(e.to_string()))?;
-        write_atomically(path, &bytes)
+        safetensors::serialize(views, Some(self.metadata))
+            .map_err(|e| std::io::Error::other(e.to_string()))
+    }
+
+    /// Serialises and writes to `path` (temp file, fsync, rename).
+    pub fn write(self, path: &Path) -> std::io::Result<()> {
+        write_atomically(path, &self.to_bytes()?)
     }
 }
 
@@ -51,15 +143,32 @@ impl TensorWriter {
 pub struct TensorReader<'a> {
     tensors: safetensors::SafeTensors<'a>,
     metadata: HashMap<String, String>,
+    integrity: Integrity,
 }
 
 impl<'a> TensorReader<'a> {
+    /// Parses and checks every checksum the file carries.
     pub fn parse(bytes: &'a [u8]) -> Result<Self, String> {
         let (_, header) =
             safetensors::SafeTensors::read_metadata(bytes).map_err(|e| e.to_string())?;
         let tensors = safetensors::SafeTensors::deserialize(bytes).map_err(|e| e.to_string())?;
         let metadata = header.metadata().clone().ok_or("no metadata")?;
-        Ok(Self { tensors, metadata })
+        let integrity = match metadata.get(CHECKSUMS_KEY) {
+            None => Integrity::Unchecked,
+            Some(text) => {
+                verify(&tensors, &metadata, text)?;
+                Integrity::Verified
+            }
+        };
+        Ok(Self {
+            tensors,
+            metadata,
+            integrity,
+        })
+    }
+
+    pub fn integrity(&self) -> Integrity {
+        self.integrity
     }
 
     pub fn meta(&self, key: &str) -> Result<&str, String> {
@@ -98,4 +207,42 @@ impl<'a> TensorReader<'a> {
             .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
             .collect())
     }
+}
+
+/// Checks the metadata and every tensor against `checksums_text`; the file must hold exactly
+/// the tensors it lists.
+fn verify(
+    tensors: &safetensors::SafeTensors<'_>,
+    metadata: &HashMap<String, String>,
+    checksums_text: &str,
+) -> Result<(), String> {
+    let checksums: Checksums = serde_json::from_str(checksums_text)
+        .map_err(|e| format!("unreadable {CHECKSUMS_KEY} entry: {e}"))?;
+    if checksums.algorithm != CHECKSUM_ALGORITHM {
+        return Err(format!(
+            "checksum algorithm {:?}, this build checks {CHECKSUM_ALGORITHM}",
+            checksums.algorithm
+        ));
+    }
+    if metadata_checksum(metadata) != checksums.metadata {
+        return Err("the metadata does not match its checksum".into());
+    }
+    let names = tensors.names();
+    if names.len() != checksums.tensors.len() {
+        return Err(format!(
+            "{} tensors, but checksums for {}",
+            names.len(),
+            checksums.tensors.len()
+        ));
+    }
+    for (name, expected) in &checksums.tensors {
+        let view = tensors
+            .tensor(name)
+            .map_err(|_| format!("no tensor {name}"))?;
+        let actual = tensor_checksum(name, view.dtype(), view.shape(), view.data());
+        if &actual != expected {
+            return Err(format!("tensor {name} does not match its checksum"));
+        }
+    }
+    Ok(())
 }

@@ -10,7 +10,7 @@
 use super::train::{CONFIG_FILE, GoalsArg, SUMMARY_FILE};
 use anyhow::{Context, bail};
 use clap::Args;
-use dynagoal_learn::checkpoint::CHECKPOINT_FILE;
+use dynagoal_learn::checkpoint::has_checkpoint;
 use dynagoal_learn::config::GoalSource;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -110,7 +110,7 @@ pub fn cell_state(run_dir: &Path) -> CellState {
         CellState::Finished {
             epochs: epochs as usize,
         }
-    } else if run_dir.join(CHECKPOINT_FILE).is_file() {
+    } else if has_checkpoint(run_dir) {
         CellState::Interrupted
     } else if run_dir.join(CONFIG_FILE).exists() {
         CellState::Unfinished
@@ -327,6 +327,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use dynagoal_learn::checkpoint::CHECKPOINT_FILE;
 
     #[test]
     fn seeds_parse_ranges_and_lists() {

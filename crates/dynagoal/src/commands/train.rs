@@ -4,12 +4,13 @@ use crate::config_file;
 use anyhow::{Context, bail};
 use clap::Args;
 use dynagoal_envs::AssetDir;
-use dynagoal_learn::checkpoint::{CHECKPOINT_FILE, TrainState};
+use dynagoal_learn::checkpoint::TrainState;
 use dynagoal_learn::config::{GoalSource, ResolvedConfig, TrainConfig};
 use dynagoal_learn::curriculum::{EnvGoals, GoalProposer};
 use dynagoal_learn::ddf::DdfGoals;
 use dynagoal_learn::metrics::{CsvSink, EpochMetrics, MetricSink};
 use dynagoal_learn::policy::{Policy, write_atomically};
+use dynagoal_learn::tensor_file::Integrity;
 use dynagoal_learn::tensorboard::TensorBoardSink;
 use dynagoal_learn::train::{POLICY_FILE, RunControl, TrainError, evaluate, train};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -21,7 +22,6 @@ pub const CONFIG_FILE: &str = "config.toml";
 pub const METRICS_FILE: &str = "metrics.csv";
 /// Written when a run finishes; its presence marks a finished run (the sweep skips those).
 pub const SUMMARY_FILE: &str = "summary.json";
-
 #[derive(Args)]
 pub struct TrainArgs {
     /// Gymnasium id, e.g. FetchPush-v4.
@@ -187,20 +187,17 @@ fn prepare_resume(
     args: &TrainArgs,
 ) -> anyhow::Result<(ResolvedConfig, String, TrainState)> {
     let (mut resolved, mut text) = read_resolved(run_dir)?;
-    let checkpoint_path = run_dir.join(CHECKPOINT_FILE);
-    if !checkpoint_path.exists() {
-        bail!(
-            "{} has no checkpoint (it stopped before its first one); start the run again with a new --run-dir",
-            run_dir.display()
-        );
-    }
     // The checkpoint may differ from config.toml in the resume settings (an extension can be
     // interrupted before its first checkpoint); in nothing else.
     let config_matches = |written: &str| {
         toml::from_str::<ResolvedConfig>(written)
             .is_ok_and(|written| written.same_run_as(&resolved))
     };
-    let state = TrainState::load(&checkpoint_path, &resolved.env_id, &config_matches)?;
+    let resumed = TrainState::load_for_resume(run_dir, &resolved.env_id, &config_matches)?;
+    for warning in &resumed.warnings {
+        eprintln!("warning: {warning}");
+    }
+    let state = resumed.state;
     let mut overrides = args.overrides.clone();
     if let Some(epochs) = args.epochs {
         overrides.push(format!("schedule.epochs={epochs}"));
@@ -411,7 +408,14 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
 
 pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     let (resolved, _) = read_resolved(&args.run_dir)?;
-    let policy = Policy::load(&args.run_dir.join(POLICY_FILE), &resolved.env_id)?;
+    let policy_path = args.run_dir.join(POLICY_FILE);
+    let (policy, integrity) = Policy::load(&policy_path, &resolved.env_id)?;
+    if integrity == Integrity::Unchecked {
+        eprintln!(
+            "warning: {} predates policy checksums (format version 1): its data cannot be verified",
+            policy_path.display()
+        );
+    }
     let mut env = dynagoal_envs::make(&resolved.env_id, &AssetDir::locate())?;
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
