@@ -34,8 +34,9 @@ enum Command {
     },
     /// A Markdown summary of run directories.
     Report(commands::report::ReportArgs),
-    /// Train a grid of envs x goal sources x seeds, one process per cell.
-    Sweep(commands::sweep::SweepArgs),
+    /// Train a grid of envs x goal sources x seeds, one process (or Slurm task) per cell;
+    /// `sweep status DIR` reports on one.
+    Sweep(Box<commands::sweep::SweepArgs>),
     /// Inspect and cross-check environments.
     Env {
         #[command(subcommand)]
@@ -63,7 +64,7 @@ fn try_main() -> anyhow::Result<()> {
     match cli.command {
         Command::Train(args) => commands::train::run_train(args),
         Command::Eval(args) => commands::train::run_eval(args),
-        Command::Sweep(args) => commands::sweep::run(args),
+        Command::Sweep(args) => commands::sweep::run(*args),
         Command::Plot { command } => commands::plot::run(command),
         Command::Report(args) => commands::report::run(args),
         Command::Env { command } => commands::env::run(command),

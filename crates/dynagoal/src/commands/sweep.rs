@@ -6,19 +6,27 @@
 //! stopped after a checkpoint resumes exactly from it; one that stopped before its first
 //! checkpoint starts over. The sweep's settings (config, presets, `--set`) must be those of the
 //! sweep that made OUT, or resumed cells would silently keep the old ones.
+//!
+//! `--launcher slurm` submits the cells that are neither finished nor already in the queue as
+//! one Slurm job array instead ([`super::slurm`]); `sweep status DIR` reports on either kind.
 
+use super::slurm::{Launcher, SlurmArgs};
 use super::train::{CONFIG_FILE, GoalsArg, SUMMARY_FILE};
 use anyhow::{Context, bail};
-use clap::Args;
+use clap::{Args, Subcommand};
 use dynagoal_learn::checkpoint::has_checkpoint;
 use dynagoal_learn::config::GoalSource;
+use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
 pub const MANIFEST_FILE: &str = "manifest.json";
 
 #[derive(Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 pub struct SweepArgs {
+    #[command(subcommand)]
+    command: Option<SweepCommand>,
     /// Env ids, comma-separated.
     #[arg(long, value_delimiter = ',', required = true)]
     envs: Vec<String>,
@@ -37,11 +45,25 @@ pub struct SweepArgs {
     #[arg(long = "set", value_name = "KEY=VALUE")]
     overrides: Vec<String>,
     /// Directory holding one run directory per cell.
-    #[arg(long)]
-    out: PathBuf,
-    /// Cells trained at once; default: the number of cores.
+    #[arg(long, required = true)]
+    out: Option<PathBuf>,
+    /// Cells trained at once; default: the number of cores (with slurm: no limit).
     #[arg(long)]
     jobs: Option<usize>,
+    /// Where cells run: local processes, or one Slurm job array (needs a shared file system).
+    #[arg(long, value_enum, default_value = "local")]
+    launcher: Launcher,
+    #[command(flatten)]
+    slurm: SlurmArgs,
+}
+
+#[derive(Subcommand)]
+enum SweepCommand {
+    /// Each cell's state (finished, running, resumable, failed...) and squeue's view.
+    Status {
+        /// A directory made by `dynagoal sweep --out`.
+        dir: PathBuf,
+    },
 }
 
 /// `0-3,7` -> [0, 1, 2, 3, 7].
@@ -146,23 +168,19 @@ fn check_same_settings(out: &Path, manifest: &serde_json::Value) -> anyhow::Resu
     Ok(())
 }
 
-fn spawn(
-    cell: &Cell,
-    start: Start,
-    args: &SweepArgs,
-    run_dir: &Path,
-    log: &Path,
-) -> anyhow::Result<Child> {
-    let executable = std::env::current_exe().context("cannot find the dynagoal executable")?;
-    let mut command = Command::new(executable);
+/// The `dynagoal` arguments that run `cell` in `run_dir`.
+fn train_arguments(cell: &Cell, start: Start, args: &SweepArgs, run_dir: &Path) -> Vec<OsString> {
+    let mut arguments: Vec<OsString> = Vec::new();
+    let mut push = |words: &[&str]| arguments.extend(words.iter().map(OsString::from));
     if start == Start::Resume {
-        command.args(["train", "--quiet", "--resume"]).arg(run_dir);
+        push(&["train", "--quiet", "--resume"]);
+        arguments.push(run_dir.into());
         if let Some(epochs) = args.epochs {
-            command.args(["--epochs", &epochs.to_string()]);
+            arguments.extend(["--epochs".into(), epochs.to_string().into()]);
         }
-        return start_logged(command, cell, log);
+        return arguments;
     }
-    command.args([
+    push(&[
         "train",
         "--env",
         &cell.env,
@@ -172,29 +190,49 @@ fn spawn(
         &cell.seed.to_string(),
         "--quiet",
     ]);
-    command.arg("--run-dir").arg(run_dir);
+    arguments.extend(["--run-dir".into(), run_dir.into()]);
     if let Some(epochs) = args.epochs {
-        command.args(["--epochs", &epochs.to_string()]);
+        arguments.extend(["--epochs".into(), epochs.to_string().into()]);
     }
     if let Some(config) = &args.config {
-        command.arg("--config").arg(config);
+        arguments.extend(["--config".into(), config.into()]);
     }
     for preset in &args.presets {
-        command.args(["--preset", preset]);
+        arguments.extend(["--preset".into(), preset.into()]);
     }
     for assignment in &args.overrides {
-        command.args(["--set", assignment]);
+        arguments.extend(["--set".into(), assignment.into()]);
     }
-    start_logged(command, cell, log)
+    arguments
 }
 
-fn start_logged(mut command: Command, cell: &Cell, log: &Path) -> anyhow::Result<Child> {
-    // Appends, so a resumed cell's log keeps what the interrupted run wrote.
-    let log_file = std::fs::OpenOptions::new()
+fn spawn(
+    cell: &Cell,
+    start: Start,
+    args: &SweepArgs,
+    run_dir: &Path,
+    log: &Path,
+) -> anyhow::Result<Child> {
+    let executable = std::env::current_exe().context("cannot find the dynagoal executable")?;
+    let mut command = Command::new(executable);
+    command.args(train_arguments(cell, start, args, run_dir));
+    let how = match start {
+        Start::Fresh => "fresh",
+        Start::Resume => "resume",
+    };
+    start_logged(command, cell, log, how)
+}
+
+fn start_logged(mut command: Command, cell: &Cell, log: &Path, how: &str) -> anyhow::Result<Child> {
+    use std::io::Write;
+    // Appends, so a resumed cell's log keeps what the interrupted run wrote; each attempt
+    // starts with a `==` line, so `sweep status` reports only the latest attempt's error.
+    let mut log_file = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
         .open(log)
         .with_context(|| format!("cannot create {}", log.display()))?;
+    writeln!(log_file, "== dynagoal sweep: {how}, local process")?;
     command
         .stdin(Stdio::null())
         .stdout(log_file.try_clone()?)
@@ -205,6 +243,20 @@ fn start_logged(mut command: Command, cell: &Cell, log: &Path) -> anyhow::Result
 }
 
 pub fn run(args: SweepArgs) -> anyhow::Result<()> {
+    if let Some(SweepCommand::Status { dir }) = &args.command {
+        return super::sweep_status::run(dir);
+    }
+    let out = args.out.clone().context("--out is required")?;
+    // Slurm tasks may start in another directory on another node: absolute paths only.
+    let out = match args.launcher {
+        Launcher::Local => out,
+        Launcher::Slurm => std::path::absolute(&out)
+            .with_context(|| format!("cannot make {} absolute", out.display()))?,
+    };
+    let slurm_options = match args.launcher {
+        Launcher::Slurm => Some(args.slurm.resolve()?),
+        Launcher::Local => None,
+    };
     let seeds = parse_seeds(&args.seeds)?;
     let mut cells = Vec::new();
     for env in &args.envs {
@@ -218,9 +270,8 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
             }
         }
     }
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let logs = args.out.join("logs");
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let logs = out.join("logs");
     std::fs::create_dir_all(&logs)?;
     let manifest = serde_json::json!({
         "envs": args.envs,
@@ -229,9 +280,9 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         "config": args.config, "presets": args.presets, "set": args.overrides,
         "cells": cells.iter().map(Cell::name).collect::<Vec<_>>(),
     });
-    check_same_settings(&args.out, &manifest)?;
+    check_same_settings(&out, &manifest)?;
     dynagoal_learn::policy::write_atomically(
-        &args.out.join(MANIFEST_FILE),
+        &out.join(MANIFEST_FILE),
         serde_json::to_string_pretty(&manifest)?.as_bytes(),
     )?;
 
@@ -239,9 +290,26 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
+    let queue = match args.launcher {
+        Launcher::Slurm => super::slurm::queue(&out),
+        Launcher::Local => None,
+    };
     let mut pending = Vec::new();
-    for cell in &cells {
-        let run_dir = args.out.join(cell.name());
+    for (index, cell) in cells.iter().enumerate() {
+        let run_dir = out.join(cell.name());
+        if let Some(task) = queue
+            .as_ref()
+            .and_then(|queue| queue.get(&index))
+            .filter(|task| task.active())
+        {
+            println!(
+                "queued   {} (slurm task {}: {})",
+                cell.name(),
+                task.task_id,
+                task.state
+            );
+            continue;
+        }
         match cell_state(&run_dir) {
             CellState::Finished { epochs } if args.epochs.is_none_or(|wanted| epochs >= wanted) => {
                 println!("skip     {} (finished)", cell.name());
@@ -266,6 +334,34 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
             CellState::New => pending.push((cell.clone(), Start::Fresh)),
         }
     }
+    if let Some(options) = &slurm_options {
+        let indices: Vec<usize> = pending
+            .iter()
+            .filter_map(|(cell, _)| cells.iter().position(|c| c == cell))
+            .collect();
+        if indices.is_empty() {
+            println!("nothing to submit: every cell is finished or in the queue");
+            return Ok(());
+        }
+        let fresh = |index: usize| {
+            let cell = &cells[index];
+            train_arguments(cell, Start::Fresh, &args, &out.join(cell.name()))
+        };
+        let submission = super::slurm::Submission {
+            out: &out,
+            cells: &cells,
+            pending: &indices,
+            fresh_arguments: &fresh,
+            epochs: args.epochs,
+            jobs: args.jobs,
+        };
+        let job_id = super::slurm::submit(&submission, options)?;
+        println!(
+            "{}",
+            super::slurm::describe_submission(&job_id, &indices, &out)
+        );
+        return Ok(());
+    }
     let mut running: Vec<(Cell, Child)> = Vec::new();
     let mut failed = Vec::new();
     let mut queue = pending.into_iter();
@@ -274,7 +370,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
             let Some((cell, start)) = queue.next() else {
                 break;
             };
-            let run_dir = args.out.join(cell.name());
+            let run_dir = out.join(cell.name());
             let child = spawn(
                 &cell,
                 start,
@@ -316,11 +412,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
             failed.join(", ")
         );
     }
-    println!(
-        "sweep complete: {} cells in {}",
-        cells.len(),
-        args.out.display()
-    );
+    println!("sweep complete: {} cells in {}", cells.len(), out.display());
     Ok(())
 }
 

@@ -22,6 +22,41 @@ pub const CONFIG_FILE: &str = "config.toml";
 pub const METRICS_FILE: &str = "metrics.csv";
 /// Written when a run finishes; its presence marks a finished run (the sweep skips those).
 pub const SUMMARY_FILE: &str = "summary.json";
+/// `HOST PID` of the `train` process working on a run, removed when it exits (`sweep status`
+/// reads it; a SIGKILL leaves it, and a dead pid on the same host says so).
+pub const RUNNING_FILE: &str = "running";
+
+/// This machine's name, as the running marker records it.
+pub fn host_name() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map_or_else(|_| "unknown".into(), |name| name.trim().to_string())
+}
+
+/// The host and pid a running marker names.
+pub fn read_running_marker(path: &Path) -> Option<(String, u32)> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let (host, pid) = text.trim().rsplit_once(' ')?;
+    Some((host.to_string(), pid.parse().ok()?))
+}
+
+/// Removes the running marker when training ends, however it ends.
+struct RunningMarker(PathBuf);
+
+impl RunningMarker {
+    fn create(run_dir: &Path) -> Self {
+        let path = run_dir.join(RUNNING_FILE);
+        // Only `sweep status` reads it: a run dir that refuses it still trains.
+        let _ = std::fs::write(&path, format!("{} {}", host_name(), std::process::id()));
+        Self(path)
+    }
+}
+
+impl Drop for RunningMarker {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
 #[derive(Args)]
 pub struct TrainArgs {
     /// Gymnasium id, e.g. FetchPush-v4.
@@ -362,6 +397,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         config_toml: &resolved_text,
         stop: &stop,
     };
+    let marker = RunningMarker::create(&run_dir);
     let result = train(
         &resolved,
         envs,
@@ -370,6 +406,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         &run_dir,
         control,
     );
+    drop(marker);
     bar.finish_and_clear();
     let summary = match result {
         Ok(summary) => summary,
