@@ -324,3 +324,40 @@ fn saves_keep_the_previous_checkpoint_and_failed_writes_leave_no_temp_file() {
     assert_eq!(resume(&dir).unwrap().state, later);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_full_disk_during_a_checkpoint_write_removes_the_temp_file_and_says_what_is_true() {
+    let bytes = std::fs::read(trained_run().join(CHECKPOINT_FILE)).unwrap();
+    let (state, _) = parse(&bytes).unwrap();
+    let dir = scratch_dir("full-disk");
+    let latest = dir.join(CHECKPOINT_FILE);
+    let temporary = dir.join(format!(".{CHECKPOINT_FILE}.tmp"));
+    // The temp file's name leads to /dev/full: every write fails with ENOSPC, as on a full disk.
+    let fill = || std::os::unix::fs::symlink("/dev/full", &temporary).unwrap();
+
+    fill();
+    let message = state.save(&latest).unwrap_err().to_string();
+    assert!(
+        message.contains("No space left on device") && message.contains("no earlier checkpoint"),
+        "{message}"
+    );
+    assert!(
+        temporary.symlink_metadata().is_err(),
+        "the temp file was left behind"
+    );
+    assert!(!latest.exists());
+
+    state.save(&latest).unwrap();
+    fill();
+    let message = state.save(&latest).unwrap_err().to_string();
+    assert!(
+        message.contains(&format!("{}, is unchanged", latest.display())),
+        "{message}"
+    );
+    assert!(
+        temporary.symlink_metadata().is_err(),
+        "the temp file was left behind"
+    );
+    assert_eq!(resume(&dir).unwrap().state, state);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
