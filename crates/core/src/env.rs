@@ -190,3 +190,60 @@ pub fn validate_goal(spec: &EnvSpec, goal: &[f64]) -> Result<(), EnvError> {
     }
     Ok(())
 }
+
+/// The episode bookkeeping every env shares: whether an episode was started, how many steps it
+/// has run, and Gymnasium's `TimeLimit` truncation. Envs call [`EpisodeClock::check_step`] and
+/// [`EpisodeClock::check_set_goal`] first (so rejected input changes nothing), then
+/// [`EpisodeClock::tick`] once per accepted step.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct EpisodeClock {
+    max_episode_steps: usize,
+    elapsed_steps: usize,
+    started: bool,
+}
+
+impl EpisodeClock {
+    pub fn new(max_episode_steps: usize) -> Self {
+        Self {
+            max_episode_steps,
+            elapsed_steps: 0,
+            started: false,
+        }
+    }
+
+    /// A reset starts a new episode at step 0.
+    pub fn start(&mut self) {
+        self.elapsed_steps = 0;
+        self.started = true;
+    }
+
+    /// The checks before a step: the action's length and finiteness, then that an episode runs.
+    pub fn check_step(&self, spec: &EnvSpec, action: &[f32]) -> Result<(), EnvError> {
+        validate_action(spec, action)?;
+        self.check_started(spec)
+    }
+
+    /// The checks before `set_goal`: the goal's length and finiteness, then that an episode runs.
+    pub fn check_set_goal(&self, spec: &EnvSpec, goal: &[f64]) -> Result<(), EnvError> {
+        validate_goal(spec, goal)?;
+        self.check_started(spec)
+    }
+
+    fn check_started(&self, spec: &EnvSpec) -> Result<(), EnvError> {
+        if self.started {
+            Ok(())
+        } else {
+            Err(EnvError::NotReset(spec.id.clone()))
+        }
+    }
+
+    /// Counts one step; `true` (truncated) from the time-limit step on.
+    pub fn tick(&mut self) -> bool {
+        self.elapsed_steps += 1;
+        self.elapsed_steps >= self.max_episode_steps
+    }
+
+    pub fn elapsed_steps(&self) -> usize {
+        self.elapsed_steps
+    }
+}

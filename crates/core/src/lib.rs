@@ -11,11 +11,15 @@
 
 #![forbid(unsafe_code)]
 
+pub mod conformance;
 pub mod env;
 pub mod point;
 pub mod reward;
 pub mod seed;
 
-pub use env::{EnvError, EnvSpec, GoalEnv, GoalObservation, ResetOptions, SimWarning, StepOutcome};
+pub use env::{
+    EnvError, EnvSpec, EpisodeClock, GoalEnv, GoalObservation, ResetOptions, SimWarning,
+    StepOutcome,
+};
 pub use reward::{GoalReward, RewardShape, SuccessBoundary};
 pub use seed::SeedTree;

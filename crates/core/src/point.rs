@@ -5,8 +5,8 @@
 //! the one being tested. Observation = position; achieved goal = position.
 
 use crate::env::{
-    EnvError, EnvSpec, GoalEnv, GoalObservation, ResetOptions, StepOutcome, validate_action,
-    validate_goal, validate_reset,
+    EnvError, EnvSpec, EpisodeClock, GoalEnv, GoalObservation, ResetOptions, StepOutcome,
+    validate_reset,
 };
 use crate::reward::{GoalReward, RewardShape, SuccessBoundary};
 use rand::{Rng, SeedableRng};
@@ -25,8 +25,7 @@ pub struct PointReach {
     rng: ChaCha8Rng,
     position: [f64; 2],
     goal: [f64; 2],
-    elapsed_steps: usize,
-    is_reset: bool,
+    clock: EpisodeClock,
 }
 
 impl Default for PointReach {
@@ -58,8 +57,7 @@ impl PointReach {
             rng: ChaCha8Rng::seed_from_u64(0),
             position: [0.0; 2],
             goal: [0.0; 2],
-            elapsed_steps: 0,
-            is_reset: false,
+            clock: EpisodeClock::new(MAX_EPISODE_STEPS),
         }
     }
 
@@ -97,37 +95,30 @@ impl GoalEnv for PointReach {
                 self.rng.random_range(-1.0..1.0),
             ],
         };
-        self.elapsed_steps = 0;
-        self.is_reset = true;
+        self.clock.start();
         self.write(out);
         Ok(())
     }
 
     fn set_goal(&mut self, goal: &[f64], out: &mut GoalObservation) -> Result<(), EnvError> {
-        validate_goal(&self.spec, goal)?;
-        if !self.is_reset {
-            return Err(EnvError::NotReset(self.spec.id.clone()));
-        }
+        self.clock.check_set_goal(&self.spec, goal)?;
         self.goal = [goal[0], goal[1]];
         self.write(out);
         Ok(())
     }
 
     fn step(&mut self, action: &[f32], out: &mut GoalObservation) -> Result<StepOutcome, EnvError> {
-        validate_action(&self.spec, action)?;
-        if !self.is_reset {
-            return Err(EnvError::NotReset(self.spec.id.clone()));
-        }
+        self.clock.check_step(&self.spec, action)?;
         for (position, &a) in self.position.iter_mut().zip(action) {
             let a = f64::from(a.clamp(self.spec.action_low, self.spec.action_high));
             *position = (*position + a * STEP_SCALE).clamp(-1.0, 1.0);
         }
-        self.elapsed_steps += 1;
+        let truncated = self.clock.tick();
         self.write(out);
         Ok(StepOutcome {
             reward: self.spec.reward.reward(&self.position, &self.goal),
             terminated: false,
-            truncated: self.elapsed_steps >= self.spec.max_episode_steps,
+            truncated,
             is_success: self.spec.reward.is_success(&self.position, &self.goal),
             warning: None,
         })

@@ -17,7 +17,7 @@
 use crate::assets::AssetDir;
 use crate::maze::{Maze, MazeMap};
 use crate::sim::{ObjectKind, Sim, SimError, new_warning};
-use dynagoal_core::env::{validate_action, validate_goal, validate_reset};
+use dynagoal_core::env::{EpisodeClock, validate_reset};
 use dynagoal_core::{
     EnvError, EnvSpec, GoalEnv, GoalObservation, GoalReward, ResetOptions, RewardShape,
     StepOutcome, SuccessBoundary,
@@ -164,8 +164,7 @@ pub struct AntMazeEnv {
     initial_qpos: Vec<f64>,
     goal: [f64; 2],
     rng: ChaCha8Rng,
-    elapsed_steps: usize,
-    is_reset: bool,
+    clock: EpisodeClock,
 }
 
 impl AntMazeEnv {
@@ -253,8 +252,7 @@ impl AntMazeEnv {
             sim,
             goal: [0.0; 2],
             rng: ChaCha8Rng::seed_from_u64(0),
-            elapsed_steps: 0,
-            is_reset: false,
+            clock: EpisodeClock::new(map.max_episode_steps),
         })
     }
 
@@ -365,8 +363,7 @@ impl GoalEnv for AntMazeEnv {
         self.sim.qpos_mut()[..2].copy_from_slice(&start);
         self.sim.qvel_mut().fill(0.0);
         self.sim.forward();
-        self.elapsed_steps = 0;
-        self.is_reset = true;
+        self.clock.start();
         self.write_observation(out);
         Ok(())
     }
@@ -374,20 +371,14 @@ impl GoalEnv for AntMazeEnv {
     /// Replaces the goal. Python would also move the `target` site (`update_target_site_pos`);
     /// that site is drawn only, it has no effect on the physics or the observation, so it stays.
     fn set_goal(&mut self, goal: &[f64], out: &mut GoalObservation) -> Result<(), EnvError> {
-        validate_goal(&self.spec, goal)?;
-        if !self.is_reset {
-            return Err(EnvError::NotReset(self.spec.id.clone()));
-        }
+        self.clock.check_set_goal(&self.spec, goal)?;
         self.goal = [goal[0], goal[1]];
         out.desired_goal.copy_from_slice(&self.goal);
         Ok(())
     }
 
     fn step(&mut self, action: &[f32], out: &mut GoalObservation) -> Result<StepOutcome, EnvError> {
-        validate_action(&self.spec, action)?;
-        if !self.is_reset {
-            return Err(EnvError::NotReset(self.spec.id.clone()));
-        }
+        self.clock.check_step(&self.spec, action)?;
         // `do_simulation`: Python writes the raw action into ctrl and MuJoCo clamps it to the
         // motors' ctrlrange [-1, 1] when computing forces; clipping first gives the same forces.
         let (low, high) = (self.spec.action_low, self.spec.action_high);
@@ -402,14 +393,14 @@ impl GoalEnv for AntMazeEnv {
         self.sim.rne_post_constraint();
         let warning = new_warning(&warnings_before, &self.sim.warning_counts());
 
-        self.elapsed_steps += 1;
+        let truncated = self.clock.tick();
         self.write_observation(out);
         let distance = GoalReward::distance(&out.achieved_goal, &out.desired_goal);
         let reached = self.spec.reward.success_from_distance(distance);
         let outcome = StepOutcome {
             reward: self.spec.reward.reward_from_distance(distance),
             terminated: !self.options.continuing_task && reached,
-            truncated: self.elapsed_steps >= self.spec.max_episode_steps,
+            truncated,
             is_success: reached,
             warning,
         };

@@ -8,7 +8,7 @@
 
 use crate::assets::AssetDir;
 use crate::sim::{ObjectKind, Sim, SimError, new_warning};
-use dynagoal_core::env::{validate_action, validate_goal, validate_reset};
+use dynagoal_core::env::{EpisodeClock, validate_reset};
 use dynagoal_core::{
     EnvError, EnvSpec, GoalEnv, GoalObservation, GoalReward, ResetOptions, RewardShape,
     StepOutcome, SuccessBoundary,
@@ -194,8 +194,7 @@ pub struct FetchEnv {
     initial: InitialState,
     goal: [f64; 3],
     rng: ChaCha8Rng,
-    elapsed_steps: usize,
-    is_reset: bool,
+    clock: EpisodeClock,
     /// Preallocated Jacobians, 3 x nv each.
     jacp: Vec<f64>,
     jacr: Vec<f64>,
@@ -280,8 +279,7 @@ impl FetchEnv {
             initial,
             goal: [0.0; 3],
             rng: ChaCha8Rng::seed_from_u64(0),
-            elapsed_steps: 0,
-            is_reset: false,
+            clock: EpisodeClock::new(MAX_EPISODE_STEPS),
             jacp: vec![0.0; 3 * nv],
             jacr: vec![0.0; 3 * nv],
         })
@@ -488,27 +486,20 @@ impl GoalEnv for FetchEnv {
             Some(goal) => [goal[0], goal[1], goal[2]],
             None => self.sample_goal(),
         };
-        self.elapsed_steps = 0;
-        self.is_reset = true;
+        self.clock.start();
         self.write_observation(out);
         Ok(())
     }
 
     fn set_goal(&mut self, goal: &[f64], out: &mut GoalObservation) -> Result<(), EnvError> {
-        validate_goal(&self.spec, goal)?;
-        if !self.is_reset {
-            return Err(EnvError::NotReset(self.spec.id.clone()));
-        }
+        self.clock.check_set_goal(&self.spec, goal)?;
         self.goal = [goal[0], goal[1], goal[2]];
         out.desired_goal.copy_from_slice(&self.goal);
         Ok(())
     }
 
     fn step(&mut self, action: &[f32], out: &mut GoalObservation) -> Result<StepOutcome, EnvError> {
-        validate_action(&self.spec, action)?;
-        if !self.is_reset {
-            return Err(EnvError::NotReset(self.spec.id.clone()));
-        }
+        self.clock.check_step(&self.spec, action)?;
         let action: [f32; ACTION_DIM] =
             std::array::from_fn(|i| action[i].clamp(self.spec.action_low, self.spec.action_high));
         // Faithful: Python scales the float32 action in float32, then widens to float64.
@@ -561,13 +552,13 @@ impl GoalEnv for FetchEnv {
         }
         let warning = new_warning(&warnings_before, &self.sim.warning_counts());
 
-        self.elapsed_steps += 1;
+        let truncated = self.clock.tick();
         self.write_observation(out);
         let distance = GoalReward::distance(&out.achieved_goal, &out.desired_goal);
         Ok(StepOutcome {
             reward: self.spec.reward.reward_from_distance(distance),
             terminated: false,
-            truncated: self.elapsed_steps >= self.spec.max_episode_steps,
+            truncated,
             is_success: self.spec.reward.success_from_distance(distance),
             warning,
         })

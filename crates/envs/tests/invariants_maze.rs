@@ -1,6 +1,7 @@
-//! Env invariants of the AntMaze tasks, whatever the reference says.
+//! Env invariants of the AntMaze tasks, whatever the reference says. The contract every env
+//! keeps (determinism, pure rewards, time limit, bad input) is checked by tests/conformance.rs.
 
-use dynagoal_core::{EnvError, GoalEnv, GoalObservation, GoalReward, ResetOptions, SeedTree};
+use dynagoal_core::{GoalEnv, GoalObservation, GoalReward, ResetOptions, SeedTree};
 use dynagoal_envs::ant_maze::{
     DISTANCE_THRESHOLD, MAZE_SIZE_SCALING, MIN_RESET_GOAL_DISTANCE, POSITION_NOISE_RANGE, layout,
 };
@@ -24,25 +25,6 @@ fn seeded(seed: u64) -> ResetOptions {
 
 fn random_action(rng: &mut impl Rng) -> Vec<f32> {
     (0..8).map(|_| rng.random_range(-1.0..1.0)).collect()
-}
-
-/// `steps` random-action steps under `seed`: every observation value, goal, reward and flag.
-fn trace(env: &mut AntMazeEnv, seed: u64, steps: usize) -> Vec<f64> {
-    let mut rng = SeedTree::new(seed).rng("actions");
-    let mut observation = GoalObservation::for_spec(env.spec());
-    env.reset(&seeded(seed), &mut observation).unwrap();
-    let mut trace = observation.observation.clone();
-    trace.extend(&observation.achieved_goal);
-    trace.extend(&observation.desired_goal);
-    for _ in 0..steps {
-        let outcome = env
-            .step(&random_action(&mut rng), &mut observation)
-            .unwrap();
-        trace.extend(&observation.observation);
-        trace.extend(&observation.achieved_goal);
-        trace.extend([outcome.reward, f64::from(u8::from(outcome.is_success))]);
-    }
-    trace
 }
 
 #[test]
@@ -80,29 +62,12 @@ fn registered_ids_build_with_the_registered_specs() {
 }
 
 #[test]
-fn same_seed_gives_an_identical_rollout() {
-    for id in ["AntMaze_UMaze-v5", "AntMaze_Large_Diverse_GR-v5"] {
-        let mut first = env(id);
-        let a = trace(&mut first, 11, 200);
-        // A second episode on the same env, and a fresh env, both reproduce it bit for bit.
-        assert_eq!(
-            a,
-            trace(&mut first, 11, 200),
-            "{id}: reset did not restore the state"
-        );
-        assert_eq!(a, trace(&mut env(id), 11, 200), "{id}: fresh env differs");
-        assert_ne!(a, trace(&mut first, 12, 200), "{id}: seed has no effect");
-    }
-}
-
-#[test]
-fn step_reward_and_success_are_the_pure_functions_of_the_goals() {
+fn success_is_within_0_45_and_the_goal_never_moves_by_default() {
     for id in ["AntMaze_UMaze-v5", "AntMaze_UMazeDense-v5"] {
         let mut env = env(id);
-        let reward = env.spec().reward;
         let mut observation = GoalObservation::for_spec(env.spec());
         let mut rng = SeedTree::new(5).rng("actions");
-        // Start on the goal, so that both reward values occur.
+        // Start on the goal, so that success occurs.
         let options = ResetOptions {
             seed: Some(1),
             goal: Some(vec![4.2, -3.9]),
@@ -110,17 +75,11 @@ fn step_reward_and_success_are_the_pure_functions_of_the_goals() {
         };
         env.reset(&options, &mut observation).unwrap();
         let mut successes = 0;
-        for t in 0..env.spec().max_episode_steps {
+        for _ in 0..200 {
             let outcome = env
                 .step(&random_action(&mut rng), &mut observation)
                 .unwrap();
             let (achieved, desired) = (&observation.achieved_goal, &observation.desired_goal);
-            assert_eq!(outcome.reward, reward.reward(achieved, desired), "{id}");
-            assert_eq!(
-                outcome.is_success,
-                reward.is_success(achieved, desired),
-                "{id}"
-            );
             assert_eq!(
                 outcome.is_success,
                 GoalReward::distance(achieved, desired) <= DISTANCE_THRESHOLD
@@ -129,7 +88,6 @@ fn step_reward_and_success_are_the_pure_functions_of_the_goals() {
                 !outcome.terminated,
                 "{id}: continuing task never terminates"
             );
-            assert_eq!(outcome.truncated, t + 1 == 700, "{id}: time limit");
             assert_eq!(
                 desired,
                 &[4.2, -3.9],
@@ -190,96 +148,6 @@ fn sampled_goals_and_starts_follow_the_maze_rules() {
             );
         }
     }
-}
-
-#[test]
-fn bad_input_is_rejected_and_leaves_the_state_untouched() {
-    let mut env = env("AntMaze_UMaze-v5");
-    let mut observation = GoalObservation::for_spec(env.spec());
-    assert!(matches!(
-        env.step(&[0.0; 8], &mut observation),
-        Err(EnvError::NotReset(_))
-    ));
-    assert!(matches!(
-        env.set_goal(&[0.0, 0.0], &mut observation),
-        Err(EnvError::NotReset(_))
-    ));
-    env.reset(&seeded(3), &mut observation).unwrap();
-    env.step(
-        &[0.1, 0.2, -0.3, 0.5, 0.0, 0.0, 1.0, -1.0],
-        &mut observation,
-    )
-    .unwrap();
-    let (qpos, qvel, before) = (
-        env.qpos().to_vec(),
-        env.qvel().to_vec(),
-        observation.clone(),
-    );
-    for bad in [
-        vec![f32::NAN, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, f32::NEG_INFINITY],
-        vec![0.0; 7],
-        vec![0.0; 9],
-    ] {
-        assert!(
-            env.step(&bad, &mut observation).is_err(),
-            "{bad:?} accepted"
-        );
-    }
-    for bad in [
-        ResetOptions {
-            goal: Some(vec![1.0, f64::NAN]),
-            ..Default::default()
-        },
-        ResetOptions {
-            goal: Some(vec![1.0, 2.0, 3.0]),
-            ..Default::default()
-        },
-        ResetOptions {
-            initial_xy: Some([f64::INFINITY, 0.0]),
-            ..Default::default()
-        },
-    ] {
-        assert!(
-            env.reset(&bad, &mut observation).is_err(),
-            "{bad:?} accepted"
-        );
-    }
-    assert!(env.set_goal(&[f64::NAN, 0.0], &mut observation).is_err());
-    assert!(env.set_goal(&[0.0], &mut observation).is_err());
-    assert_eq!(
-        (env.qpos(), env.qvel(), &observation),
-        (&qpos[..], &qvel[..], &before)
-    );
-    // Still the same episode: the next step continues from the untouched state.
-    let mut twin = make_ant_maze("AntMaze_UMaze-v5", &AssetDir::locate()).unwrap();
-    let mut twin_observation = observation.clone();
-    twin.reset(&seeded(3), &mut twin_observation).unwrap();
-    twin.step(
-        &[0.1, 0.2, -0.3, 0.5, 0.0, 0.0, 1.0, -1.0],
-        &mut twin_observation,
-    )
-    .unwrap();
-    env.step(&[0.3; 8], &mut observation).unwrap();
-    twin.step(&[0.3; 8], &mut twin_observation).unwrap();
-    assert_eq!(observation, twin_observation);
-}
-
-#[test]
-fn out_of_range_actions_act_as_the_motor_limits() {
-    // Python hands them to MuJoCo, which clamps ctrl to ctrlrange [-1, 1]; we clip first.
-    let mut a = env("AntMaze_UMaze-v5");
-    let mut b = env("AntMaze_UMaze-v5");
-    let (mut oa, mut ob) = (GoalObservation::default(), GoalObservation::default());
-    a.reset(&seeded(1), &mut oa).unwrap();
-    b.reset(&seeded(1), &mut ob).unwrap();
-    for _ in 0..5 {
-        a.step(&[5.0, -7.0, 1.0, 0.0, 1.5, -1.5, 0.5, 3.0], &mut oa)
-            .unwrap();
-        b.step(&[1.0, -1.0, 1.0, 0.0, 1.0, -1.0, 0.5, 1.0], &mut ob)
-            .unwrap();
-    }
-    assert_eq!(oa, ob);
 }
 
 #[test]
