@@ -807,3 +807,86 @@ fn maze_rollout_takes_a_start_and_a_two_value_goal() {
         "sparse maze reward is 0 away from the goal"
     );
 }
+
+#[test]
+fn negative_numbers_after_a_space_are_values_not_options() {
+    // Mazes are centred on the origin: half of every coordinate is negative.
+    let rollout = |args: &[&str]| {
+        let mut full = vec!["env", "rollout", "--seed", "1", "--actions", "-"];
+        full.extend_from_slice(args);
+        let output = dynagoal(&full, Some(""));
+        assert!(output.status.success(), "{args:?}: {}", stderr(&output));
+        let text = String::from_utf8(output.stdout).unwrap();
+        let first: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+        first
+    };
+    let maze = rollout(&[
+        "--env",
+        "AntMaze_UMaze-v5",
+        "--start",
+        "-3,1",
+        "--goal",
+        "-0.5,2",
+    ]);
+    assert_eq!(maze["achieved_goal"], serde_json::json!([-3.0, 1.0]));
+    assert_eq!(maze["desired_goal"], serde_json::json!([-0.5, 2.0]));
+    let fetch = rollout(&[
+        "--env",
+        "FetchPush-v4",
+        "--object-xy",
+        "-1.25,0.75",
+        "--goal",
+        "-1.3,0.7,0.42",
+    ]);
+    assert_eq!(fetch["observation"][3].as_f64(), Some(-1.25));
+    assert_eq!(fetch["desired_goal"], serde_json::json!([-1.3, 0.7, 0.42]));
+
+    // A negative number reaches the parser of its option, which names the problem.
+    let cases: [(&[&str], &str); 5] = [
+        (
+            &[
+                "train",
+                "--env",
+                "PointReach-v0",
+                "--set",
+                "agent.gaussian_noise=-1",
+            ],
+            "agent.gaussian_noise",
+        ),
+        (
+            &["train", "--env", "PointReach-v0", "--epochs", "-2"],
+            "invalid value '-2' for '--epochs",
+        ),
+        (
+            &["train", "--env", "PointReach-v0", "--seed", "-1"],
+            "invalid value '-1' for '--seed",
+        ),
+        (
+            &["bench", "env", "--env", "PointReach-v0", "--steps", "-5"],
+            "invalid value '-5' for '--steps",
+        ),
+        (
+            &[
+                "env",
+                "rollout",
+                "--env",
+                "AntMaze_UMaze-v5",
+                "--actions",
+                "-",
+                "--goal",
+                "-1",
+            ],
+            "--goal: expected 2 numbers",
+        ),
+    ];
+    for (args, expected) in cases {
+        let output = dynagoal(args, Some(""));
+        assert!(!output.status.success(), "{args:?} succeeded");
+        let message = stderr(&output);
+        assert!(message.contains(expected), "{args:?}: {message}");
+        assert!(
+            !message.contains("unexpected argument"),
+            "{args:?}: {message}"
+        );
+    }
+}

@@ -23,10 +23,10 @@ pub struct TrainBenchArgs {
     #[arg(long, default_value = "FetchPush-v4")]
     env: String,
     /// Timed epochs (after one warm-up epoch).
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, allow_negative_numbers = true)]
     epochs: usize,
     /// Config overrides, as for `dynagoal train`.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
+    #[arg(long = "set", value_name = "KEY=VALUE", allow_hyphen_values = true)]
     overrides: Vec<String>,
 }
 
@@ -36,9 +36,9 @@ pub struct EnvBenchArgs {
     #[arg(long, value_delimiter = ',')]
     env: Vec<String>,
     /// Steps per timed repeat.
-    #[arg(long, default_value_t = 5000)]
+    #[arg(long, default_value_t = 5000, allow_negative_numbers = true)]
     steps: usize,
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, allow_negative_numbers = true)]
     repeats: usize,
     /// Python with gymnasium-robotics for the reference figure (scripts/reference_venv.sh makes
     /// one); default: .venv-reference/bin/python when it exists. `none` skips it.

@@ -25,16 +25,21 @@ pub struct RolloutArgs {
     /// Gymnasium id, e.g. FetchPush-v4.
     #[arg(long)]
     env: String,
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     seed: u64,
     /// Object start position X,Y (Fetch tasks with an object), replacing the sampled one.
-    #[arg(long, value_name = "X,Y", conflicts_with = "start")]
+    #[arg(
+        long,
+        value_name = "X,Y",
+        conflicts_with = "start",
+        allow_hyphen_values = true
+    )]
     object_xy: Option<String>,
     /// Torso start position X,Y (AntMaze), replacing the sampled one.
-    #[arg(long, value_name = "X,Y")]
+    #[arg(long, value_name = "X,Y", allow_hyphen_values = true)]
     start: Option<String>,
     /// Goal (X,Y,Z for Fetch, X,Y for mazes), replacing the sampled one.
-    #[arg(long, value_name = "X,Y,Z")]
+    #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
     goal: Option<String>,
     /// File with one action a line (space- or comma-separated); `-` reads stdin.
     #[arg(long, value_name = "FILE|-")]

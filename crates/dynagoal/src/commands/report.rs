@@ -14,10 +14,10 @@ pub struct ReportArgs {
     #[arg(required = true, value_name = "DIR")]
     dirs: Vec<PathBuf>,
     /// The lower test-success level whose env steps are reported.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
     threshold_low: f64,
     /// The higher test-success level whose env steps are reported.
-    #[arg(long, default_value_t = 0.9)]
+    #[arg(long, default_value_t = 0.9, allow_negative_numbers = true)]
     threshold_high: f64,
 }
 

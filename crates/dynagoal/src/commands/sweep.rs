@@ -26,21 +26,21 @@ pub struct SweepArgs {
     #[arg(long, value_enum, value_delimiter = ',', default_value = "env")]
     goals: Vec<GoalsArg>,
     /// Seeds: a range `0-3`, a list `0,2,5`, or both `0-2,7`.
-    #[arg(long, default_value = "0")]
+    #[arg(long, default_value = "0", allow_hyphen_values = true)]
     seeds: String,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     epochs: Option<usize>,
     #[arg(long)]
     config: Option<PathBuf>,
     #[arg(long = "preset", value_name = "NAME")]
     presets: Vec<String>,
-    #[arg(long = "set", value_name = "KEY=VALUE")]
+    #[arg(long = "set", value_name = "KEY=VALUE", allow_hyphen_values = true)]
     overrides: Vec<String>,
     /// Directory holding one run directory per cell.
     #[arg(long)]
     out: PathBuf,
     /// Cells trained at once; default: the number of cores.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     jobs: Option<usize>,
 }
 

@@ -36,7 +36,7 @@ pub struct TrainArgs {
     /// Where training goals come from.
     #[arg(long, value_enum, default_value = "env")]
     goals: GoalsArg,
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     seed: u64,
     /// TOML config; default: the task's preset from configs/.
     #[arg(long)]
@@ -46,10 +46,10 @@ pub struct TrainArgs {
     #[arg(long = "preset", value_name = "NAME")]
     presets: Vec<String>,
     /// Shorthand for --set schedule.epochs=N; with --resume, the new total length of the run.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     epochs: Option<usize>,
     /// Override any config value by dotted path, e.g. --set agent.batch_size=512.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
+    #[arg(long = "set", value_name = "KEY=VALUE", allow_hyphen_values = true)]
     overrides: Vec<String>,
     /// Default: runs/<env>__<goals>__seed<S>__<UTC time>/.
     #[arg(long)]
@@ -83,10 +83,10 @@ impl From<GoalsArg> for GoalSource {
 pub struct EvalArgs {
     /// A run directory written by `dynagoal train`.
     run_dir: PathBuf,
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, allow_negative_numbers = true)]
     episodes: usize,
     /// Seed of the evaluation episodes' goals.
-    #[arg(long, default_value_t = 12345)]
+    #[arg(long, default_value_t = 12345, allow_negative_numbers = true)]
     seed: u64,
 }
 
