@@ -38,7 +38,7 @@ import reference_env  # noqa: E402,F401
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 OUT_DIR = os.path.join(ROOT, "crates", "envs", "tests", "golden")
-MAZE_OUT_DIR = os.path.join(OUT_DIR, "antmaze")
+MAZE_OUT_DIRS = [os.path.join(OUT_DIR, "antmaze"), os.path.join(OUT_DIR, "pointmaze")]
 N_STEPS = 50
 
 # One reset seed per env id (also seeds the random-action generator of the "random" scenario).
@@ -414,21 +414,53 @@ MAZE_SEEDS = {
     "AntMaze_UMazeDense-v5": 22,
     "AntMaze_UMaze-v4": 23,
     "AntMaze_Medium-v5": 24,
+    "PointMaze_UMaze-v3": 31,
+    "PointMaze_UMazeDense-v3": 32,
+    "PointMaze_Medium-v3": 33,
+    "PointMaze_Large-v3": 34,
+    "PointMaze_Medium_Diverse_GR-v3": 35,
 }
 
+# Custom maps given as gym.make(id, maze_map=...) keyword arguments (Gymnasium's spelling).
+FIXED_U_MAZE = [[1, 1, 1, 1, 1], [1, "r", 0, 0, 1], [1, 1, 1, 0, 1], [1, "g", 0, 0, 1], [1, 1, 1, 1, 1]]
+# Medium with a fixed start in the top-left corner, goal cells in the far (bottom-right) region,
+# and two "c" cells (both start and goal) in the middle.
+FIXED_MEDIUM_MAZE = [
+    [1, 1, 1, 1, 1, 1, 1, 1],
+    [1, "r", 0, 1, 1, 0, 0, 1],
+    [1, 0, 0, 1, 0, 0, 0, 1],
+    [1, 1, 0, 0, "c", 1, 1, 1],
+    [1, 0, 0, 1, 0, 0, 0, 1],
+    [1, 0, 1, 0, "c", 1, "g", 1],
+    [1, 0, 0, 0, 1, "g", "g", 1],
+    [1, 1, 1, 1, 1, 1, 1, 1],
+]
 
-def maze_action(a):
+
+def maze_action(a, dim):
     a = np.asarray(a, dtype=np.float32)
-    assert a.shape == (8,)
+    assert a.shape == (dim,)
     return a
 
 
 class MazeRandomPolicy:
-    def __init__(self, seed):
+    def __init__(self, seed, dim=8):
         self.rng = np.random.default_rng(seed)
+        self.dim = dim
 
     def __call__(self, obs, t):
-        return self.rng.uniform(-1.0, 1.0, size=8).astype(np.float32)
+        return self.rng.uniform(-1.0, 1.0, size=self.dim).astype(np.float32)
+
+
+class PushPolicy:
+    """Constant force along `first` for `switch` steps, then along `second`: the ball reaches the
+    velocity clip (5 m/s) within ~20 steps and is pushed into walls and corners."""
+
+    def __init__(self, first, second, switch):
+        self.first, self.second, self.switch = np.array(first), np.array(second), switch
+
+    def __call__(self, obs, t):
+        return self.first if t < self.switch else self.second
 
 
 class GaitPolicy:
@@ -462,14 +494,58 @@ def medium_corner_choose(u, start_xy, goal):
     return np.array([-12.95, 12.95]), np.array([-8.0, 12.0])
 
 
-# (env_id, scenario, n_steps, choose(u, sampled_start_xy, sampled_goal) -> (start_xy, goal), policy)
+def point_umaze_wall_choose(u, start_xy, goal):
+    # U_MAZE at scale 1: cell (1, 1) is centred at (-1, 1); the wall row above starts at y = 1.5.
+    return np.array([-1.2, 1.1]), np.array([1.0, -1.0])
+
+
+def point_medium_corner_choose(u, start_xy, goal):
+    # MEDIUM_MAZE cell (1, 1) is centred at (-2.5, 2.5), walls at x < -3 and y > 3.
+    return np.array([-2.74, 2.74]), np.array([2.5, -2.5])
+
+
+def point_large_corner_choose(u, start_xy, goal):
+    # LARGE_MAZE cell (7, 10) is centred at (4.5, -3), walls at x > 5 and y < -3.5.
+    return np.array([4.74, -3.24]), np.array([-4.5, 3.0])
+
+
+def far_corner_goal(u, start_xy, goal):
+    # Keep the sampled start; the goal in the far corner of the map, so the ball travels.
+    return start_xy, np.array(u.maze.cell_rowcol_to_xy(np.array([u.maze.map_length - 2, u.maze.map_width - 2])))
+
+
+# (env_id, scenario, n_steps, choose(u, sampled_start_xy, sampled_goal) -> (start_xy, goal), policy,
+#  make kwargs, reset seed (default MAZE_SEEDS[env_id]))
 MAZE_SCENARIOS = [
-    ("AntMaze_UMaze-v5", "random", 100, keep_maze, lambda s: MazeRandomPolicy(s)),
-    ("AntMaze_UMaze-v5", "gait_wall", 100, umaze_wall_choose, lambda s: GaitPolicy()),
-    ("AntMaze_UMazeDense-v5", "random", 30, keep_maze, lambda s: MazeRandomPolicy(s)),
-    ("AntMaze_UMaze-v4", "gait_wall", 30, umaze_wall_choose, lambda s: GaitPolicy()),
-    ("AntMaze_Medium-v5", "random", 100, keep_maze, lambda s: MazeRandomPolicy(s)),
-    ("AntMaze_Medium-v5", "gait_corner", 100, medium_corner_choose, lambda s: GaitPolicy(period=12.0)),
+    ("AntMaze_UMaze-v5", "random", 100, keep_maze, lambda s: MazeRandomPolicy(s), {}, None),
+    ("AntMaze_UMaze-v5", "gait_wall", 100, umaze_wall_choose, lambda s: GaitPolicy(), {}, None),
+    ("AntMaze_UMazeDense-v5", "random", 30, keep_maze, lambda s: MazeRandomPolicy(s), {}, None),
+    ("AntMaze_UMaze-v4", "gait_wall", 30, umaze_wall_choose, lambda s: GaitPolicy(), {}, None),
+    ("AntMaze_Medium-v5", "random", 100, keep_maze, lambda s: MazeRandomPolicy(s), {}, None),
+    ("AntMaze_Medium-v5", "gait_corner", 100, medium_corner_choose, lambda s: GaitPolicy(period=12.0), {}, None),
+    # The fixed-start U-maze (start and goal drawn by the env from the "r" and "g" cells).
+    ("AntMaze_UMaze-v5", "fixed_start_random", 100, keep_maze, lambda s: MazeRandomPolicy(s),
+     {"maze_map": FIXED_U_MAZE}, 25),
+    ("AntMaze_UMaze-v5", "fixed_start_gait", 100, keep_maze, lambda s: GaitPolicy(period=10.0),
+     {"maze_map": FIXED_U_MAZE}, 26),
+    ("PointMaze_UMaze-v3", "random", 250, keep_maze, lambda s: MazeRandomPolicy(s, 2), {}, None),
+    ("PointMaze_UMaze-v3", "random_seed2", 250, keep_maze, lambda s: MazeRandomPolicy(s, 2), {}, 36),
+    ("PointMaze_UMaze-v3", "push_wall", 150, point_umaze_wall_choose,
+     lambda s: PushPolicy([0.3, 1.0], [1.0, -0.2], 60), {}, None),
+    ("PointMaze_UMazeDense-v3", "random", 60, keep_maze, lambda s: MazeRandomPolicy(s, 2), {}, None),
+    ("PointMaze_Medium-v3", "random", 300, far_corner_goal, lambda s: MazeRandomPolicy(s, 2), {}, None),
+    ("PointMaze_Medium-v3", "push_corner", 150, point_medium_corner_choose,
+     lambda s: PushPolicy([-1.0, 1.0], [1.0, 0.4], 80), {}, None),
+    ("PointMaze_Large-v3", "random", 300, keep_maze, lambda s: MazeRandomPolicy(s, 2), {}, None),
+    ("PointMaze_Large-v3", "push_corner", 150, point_large_corner_choose,
+     lambda s: PushPolicy([1.0, -1.0], [-0.6, -1.0], 90), {}, None),
+    ("PointMaze_Medium_Diverse_GR-v3", "random", 200, keep_maze, lambda s: MazeRandomPolicy(s, 2), {}, None),
+    ("PointMaze_UMaze-v3", "fixed_start_random", 250, keep_maze, lambda s: MazeRandomPolicy(s, 2),
+     {"maze_map": FIXED_U_MAZE}, 37),
+    ("PointMaze_Medium-v3", "fixed_start_c_cells", 300, keep_maze, lambda s: MazeRandomPolicy(s, 2),
+     {"maze_map": FIXED_MEDIUM_MAZE}, 38),
+    ("PointMaze_Medium-v3", "fixed_start_c_cells_seed2", 300, keep_maze,
+     lambda s: MazeRandomPolicy(s, 2), {"maze_map": FIXED_MEDIUM_MAZE}, 39),
 ]
 
 
@@ -487,12 +563,15 @@ def maze_step_record(obs, reward, is_success, terminated, truncated):
     }
 
 
-def record_maze(env_id, scenario, n_steps, choose, make_policy):
-    seed = MAZE_SEEDS[env_id]
-    env = gym.make(env_id)
+def record_maze(env_id, scenario, n_steps, choose, make_policy, kwargs, seed):
+    seed = MAZE_SEEDS[env_id] if seed is None else seed
+    env = gym.make(env_id, **kwargs)
     reset_obs, _ = env.reset(seed=seed)
     u = env.unwrapped
     assert u.continuing_task and not u.reset_target  # the registered defaults
+    point = hasattr(u, "point_env")
+    robot = u.point_env if point else u.ant_env
+    action_dim = 2 if point else 8
 
     start_xy, goal = choose(u, u.reset_pos.copy(), u.goal.copy())
     start_xy = np.array(start_xy, dtype=np.float64)
@@ -503,9 +582,9 @@ def record_maze(env_id, scenario, n_steps, choose, make_policy):
     u.goal = goal.copy()
     u.update_target_site_pos()
     u.reset_pos = start_xy.copy()
-    u.ant_env.init_qpos[:2] = start_xy
-    ant_obs, _ = u.ant_env.reset(seed=seed)
-    obs = u._get_obs(ant_obs)
+    robot.init_qpos[:2] = start_xy
+    robot_obs, _ = robot.reset(seed=seed)
+    obs = u._get_obs(robot_obs)
 
     if choose is keep_maze:  # sanity: re-applying the sampled values must not change anything
         for k in obs:
@@ -517,13 +596,17 @@ def record_maze(env_id, scenario, n_steps, choose, make_policy):
     actions = []
     wall_contact_steps = 0
     for t in range(n_steps):
-        a = maze_action(policy(obs, t))
+        a = maze_action(policy(obs, t), action_dim)
         actions.append([float(v) for v in a])
         obs, reward, terminated, truncated, info = env.step(a)
         steps.append(maze_step_record(obs, reward, info["success"], terminated, truncated))
         # The qpos / qvel the fixture leaves out are parts of the observation.
-        assert np.array_equal(u.data.qpos, np.concatenate([obs["achieved_goal"], obs["observation"][:13]]))
-        assert np.array_equal(u.data.qvel, obs["observation"][13:27])
+        if point:
+            assert np.array_equal(u.data.qpos, obs["observation"][:2])
+            assert np.array_equal(u.data.qvel, obs["observation"][2:4])
+        else:
+            assert np.array_equal(u.data.qpos, np.concatenate([obs["achieved_goal"], obs["observation"][:13]]))
+            assert np.array_equal(u.data.qvel, obs["observation"][13:27])
         contacts = u.data.contact[: u.data.ncon]
         wall_contact_steps += any(int(g) in walls for g in np.concatenate([contacts.geom1, contacts.geom2]))
     env.close()
@@ -533,6 +616,7 @@ def record_maze(env_id, scenario, n_steps, choose, make_policy):
     return {
         "env_id": env_id,
         "scenario": scenario,
+        "env_kwargs": kwargs,
         "reset_seed": seed,
         "start_xy": floats(start_xy),
         "goal": floats(goal),
@@ -546,6 +630,9 @@ def maze_summary(fx):
     n_success = sum(1 for s in steps[1:] if s["is_success"])
     xy = np.array([s["achieved_goal"] for s in steps])
     travel = np.linalg.norm(xy[-1] - xy[0])
+    if fx["env_id"].startswith("PointMaze"):
+        speed = max(np.linalg.norm(s["observation"][2:4]) for s in steps)
+        return f"success steps {n_success:3d}/{len(steps) - 1}, travel {travel:.2f} m, top speed {speed:.2f} m/s"
     z = [s["observation"][0] for s in steps]
     contacts = sum(1 for s in steps if any(v != 0.0 for v in s["observation"][27:]))
     return (
@@ -555,10 +642,12 @@ def maze_summary(fx):
 
 
 def main(argv):
-    # Arguments: fixture names, or the groups "fetch" / "antmaze"; none records everything.
+    # Arguments: fixture names, or the groups "fetch" / "antmaze" / "pointmaze" / "mazes"; none
+    # records everything.
     only = set(argv[1:])
     os.makedirs(OUT_DIR, exist_ok=True)
-    os.makedirs(MAZE_OUT_DIR, exist_ok=True)
+    for directory in MAZE_OUT_DIRS:
+        os.makedirs(directory, exist_ok=True)
     total = 0
     print(f"mujoco {mujoco.__version__}, gymnasium {gym.__version__}, numpy {np.__version__}")
     for env_id, scenario, choose, make_policy in SCENARIOS:
@@ -570,14 +659,15 @@ def main(argv):
         size = dump(fx, path)
         total += size
         print(f"{name}.json  {size / 1024:6.1f} KiB  {summary(fx)}")
-    for env_id, scenario, n_steps, choose, make_policy in MAZE_SCENARIOS:
+    for env_id, scenario, n_steps, choose, make_policy, kwargs, seed in MAZE_SCENARIOS:
         name = f"{env_id}__{scenario}"
-        if only and name not in only and "antmaze" not in only:
+        group = "pointmaze" if env_id.startswith("PointMaze") else "antmaze"
+        if only and name not in only and group not in only and "mazes" not in only:
             continue
-        fx = record_maze(env_id, scenario, n_steps, choose, make_policy)
-        size = dump(fx, os.path.join(MAZE_OUT_DIR, name + ".json"))
+        fx = record_maze(env_id, scenario, n_steps, choose, make_policy, kwargs, seed)
+        size = dump(fx, os.path.join(OUT_DIR, group, name + ".json"))
         total += size
-        print(f"antmaze/{name}.json  {size / 1024:6.1f} KiB  {maze_summary(fx)}")
+        print(f"{group}/{name}.json  {size / 1024:6.1f} KiB  {maze_summary(fx)}")
     print(f"total {total / 1024:.1f} KiB")
 
 

@@ -1,14 +1,14 @@
 #!/usr/bin/env bash
 # Fetches what dynagoal needs outside Cargo, once: MuJoCo 3.17.0's libmujoco.so from the PyPI
-# wheel `mujoco==3.17.0`, the Fetch models and meshes from `gymnasium-robotics==1.4.2`, and the
-# Ant model (AntMaze's robot) from `gymnasium==1.4.0`.
+# wheel `mujoco==3.17.0`, the Fetch models and meshes and the PointMaze ball from
+# `gymnasium-robotics==1.4.2`, and the Ant model (AntMaze's robot) from `gymnasium==1.4.0`.
 # Idempotent: a stamp file records a finished set-up; wheels are checked against pinned sha256.
 # Nothing third-party is committed; everything lands in .deps/ (git-ignored).
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 deps="$root/.deps"
-stamp="$deps/.setup-v3"
+stamp="$deps/.setup-v4"
 [ -f "$stamp" ] && exit 0
 
 mujoco_version=3.17.0
@@ -55,7 +55,7 @@ mujoco_wheel, robotics_wheel, gymnasium_wheel, out = sys.argv[1:]
 with zipfile.ZipFile(mujoco_wheel) as z:
     z.extract("mujoco/libmujoco.so.3.17.0", out)
 prefix = "gymnasium_robotics/envs/assets/"
-keep = ("fetch/", "stls/fetch/", "textures/", "LICENSE.md")
+keep = ("fetch/", "point/", "stls/fetch/", "textures/", "LICENSE.md")
 with zipfile.ZipFile(robotics_wheel) as z:
     for name in z.namelist():
         if name.startswith(prefix) and name[len(prefix):].startswith(keep):
@@ -79,4 +79,4 @@ mv "$tmp/mujoco/libmujoco.so.$mujoco_version" "$lib/"
 ln -s "libmujoco.so.$mujoco_version" "$lib/libmujoco.so"
 mv "$tmp/gymnasium_robotics/envs/assets" "$deps/assets"
 touch "$stamp"
-echo "setup: MuJoCo $mujoco_version, the Fetch assets and the Ant model are in $deps" >&2
+echo "setup: MuJoCo $mujoco_version, the Fetch assets, the point mass and the Ant model are in $deps" >&2

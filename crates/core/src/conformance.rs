@@ -22,14 +22,19 @@ pub type EnvFactory<'a> = dyn FnMut() -> Box<dyn GoalEnv> + 'a;
 const TRACE_STEPS: usize = 60;
 
 /// Runs every check on environments built by `make`; panics on the first broken rule.
+///
+/// Three environments are built (building compiles a model, which can dominate the time): every
+/// check after the first starts with a seeded reset, so the two reused ones carry nothing over.
 pub fn check_env(make: &mut EnvFactory<'_>) {
-    check_spec_and_reset_before_step(make);
-    check_determinism(make);
-    check_rewards_flags_and_time_limit(make);
-    check_bad_input_leaves_the_state_untouched(make);
-    check_set_goal_changes_only_the_desired_goal(make);
-    check_explicit_goal(make);
-    check_out_of_range_actions_act_as_the_bounds(make);
+    let mut env = make();
+    let mut twin = make();
+    check_spec_and_reset_before_step(env.as_mut());
+    check_determinism(env.as_mut(), make().as_mut());
+    check_rewards_flags_and_time_limit(env.as_mut());
+    check_bad_input_leaves_the_state_untouched(env.as_mut(), twin.as_mut());
+    check_set_goal_changes_only_the_desired_goal(env.as_mut(), twin.as_mut());
+    check_explicit_goal(env.as_mut());
+    check_out_of_range_actions_act_as_the_bounds(env.as_mut(), twin.as_mut());
 }
 
 fn seeded(seed: u64) -> ResetOptions {
@@ -75,8 +80,8 @@ fn outcome_values(outcome: &StepOutcome) -> [f64; 4] {
     ]
 }
 
-fn check_spec_and_reset_before_step(make: &mut EnvFactory<'_>) {
-    let mut env = make();
+/// `env` must be fresh (never reset).
+fn check_spec_and_reset_before_step(env: &mut dyn GoalEnv) {
     let spec = env.spec().clone();
     let id = &spec.id;
     assert!(
@@ -124,30 +129,28 @@ fn check_spec_and_reset_before_step(make: &mut EnvFactory<'_>) {
     );
 }
 
-fn check_determinism(make: &mut EnvFactory<'_>) {
-    let mut env = make();
+fn check_determinism(env: &mut dyn GoalEnv, fresh: &mut dyn GoalEnv) {
     let id = env.spec().id.clone();
     let steps = TRACE_STEPS.min(env.spec().max_episode_steps);
-    let first = trace(env.as_mut(), 11, steps);
+    let first = trace(env, 11, steps);
     assert_eq!(
         first,
-        trace(env.as_mut(), 11, steps),
+        trace(env, 11, steps),
         "{id}: a second episode with the same seed differs (reset did not restore the state)"
     );
     assert_eq!(
         first,
-        trace(make().as_mut(), 11, steps),
+        trace(fresh, 11, steps),
         "{id}: a fresh env with the same seed differs"
     );
     assert_ne!(
         first,
-        trace(env.as_mut(), 12, steps),
+        trace(env, 12, steps),
         "{id}: the reset seed has no effect"
     );
 }
 
-fn check_rewards_flags_and_time_limit(make: &mut EnvFactory<'_>) {
-    let mut env = make();
+fn check_rewards_flags_and_time_limit(env: &mut dyn GoalEnv) {
     let spec = env.spec().clone();
     let id = &spec.id;
     let mut rng = SeedTree::new(5).rng("conformance actions");
@@ -159,7 +162,7 @@ fn check_rewards_flags_and_time_limit(make: &mut EnvFactory<'_>) {
     let mut successes = 0;
     // One step past the limit: `truncated` stays set, stepping goes on.
     for t in 1..=spec.max_episode_steps + 1 {
-        let action = random_action(env.as_mut(), &mut rng);
+        let action = random_action(env, &mut rng);
         let outcome = env.step(&action, &mut observation).unwrap();
         let (achieved, desired) = (&observation.achieved_goal, &observation.desired_goal);
         assert_eq!(
@@ -197,23 +200,18 @@ fn check_rewards_flags_and_time_limit(make: &mut EnvFactory<'_>) {
     );
 }
 
-fn check_bad_input_leaves_the_state_untouched(make: &mut EnvFactory<'_>) {
-    let mut env = make();
-    let mut twin = make();
+fn check_bad_input_leaves_the_state_untouched(env: &mut dyn GoalEnv, twin: &mut dyn GoalEnv) {
     let spec = env.spec().clone();
     let id = &spec.id;
     let mut rng = SeedTree::new(3).rng("conformance actions");
-    let first = random_action(env.as_mut(), &mut rng);
-    let second = random_action(env.as_mut(), &mut rng);
+    let first = random_action(env, &mut rng);
+    let second = random_action(env, &mut rng);
     let mut observation = GoalObservation::for_spec(&spec);
     let mut twin_observation = GoalObservation::for_spec(&spec);
-    for (env, observation) in [
-        (&mut env, &mut observation),
-        (&mut twin, &mut twin_observation),
-    ] {
-        env.reset(&seeded(3), observation).unwrap();
-        env.step(&first, observation).unwrap();
-    }
+    env.reset(&seeded(3), &mut observation).unwrap();
+    env.step(&first, &mut observation).unwrap();
+    twin.reset(&seeded(3), &mut twin_observation).unwrap();
+    twin.step(&first, &mut twin_observation).unwrap();
     let before = observation.clone();
     let n = spec.action_dim;
     let mut bad_actions = vec![vec![0.0; n - 1], vec![0.0; n + 1]];
@@ -270,13 +268,11 @@ fn check_bad_input_leaves_the_state_untouched(make: &mut EnvFactory<'_>) {
     );
 }
 
-fn check_set_goal_changes_only_the_desired_goal(make: &mut EnvFactory<'_>) {
-    let mut env = make();
-    let mut twin = make();
+fn check_set_goal_changes_only_the_desired_goal(env: &mut dyn GoalEnv, twin: &mut dyn GoalEnv) {
     let spec = env.spec().clone();
     let id = &spec.id;
     let mut rng = SeedTree::new(7).rng("conformance actions");
-    let action = random_action(env.as_mut(), &mut rng);
+    let action = random_action(env, &mut rng);
     let mut observation = GoalObservation::for_spec(&spec);
     let mut twin_observation = GoalObservation::for_spec(&spec);
     env.reset(&seeded(7), &mut observation).unwrap();
@@ -312,8 +308,7 @@ fn check_set_goal_changes_only_the_desired_goal(make: &mut EnvFactory<'_>) {
     );
 }
 
-fn check_explicit_goal(make: &mut EnvFactory<'_>) {
-    let mut env = make();
+fn check_explicit_goal(env: &mut dyn GoalEnv) {
     let spec = env.spec().clone();
     let mut observation = GoalObservation::for_spec(&spec);
     env.reset(&seeded(8), &mut observation).unwrap();
@@ -331,9 +326,7 @@ fn check_explicit_goal(make: &mut EnvFactory<'_>) {
     );
 }
 
-fn check_out_of_range_actions_act_as_the_bounds(make: &mut EnvFactory<'_>) {
-    let mut env = make();
-    let mut twin = make();
+fn check_out_of_range_actions_act_as_the_bounds(env: &mut dyn GoalEnv, twin: &mut dyn GoalEnv) {
     let spec = env.spec().clone();
     let (low, high) = (spec.action_low, spec.action_high);
     let mut observation = GoalObservation::for_spec(&spec);

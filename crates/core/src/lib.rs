@@ -13,6 +13,7 @@
 
 pub mod conformance;
 pub mod env;
+pub mod env_kwargs;
 pub mod point;
 pub mod reward;
 pub mod seed;
@@ -21,5 +22,6 @@ pub use env::{
     EnvError, EnvSpec, EpisodeClock, GoalEnv, GoalObservation, ResetOptions, SimWarning,
     StepOutcome,
 };
+pub use env_kwargs::EnvKwargs;
 pub use reward::{GoalReward, RewardShape, SuccessBoundary};
 pub use seed::SeedTree;

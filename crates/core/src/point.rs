@@ -36,6 +36,11 @@ impl Default for PointReach {
 
 impl PointReach {
     pub fn new() -> Self {
+        Self::with_max_episode_steps(MAX_EPISODE_STEPS)
+    }
+
+    /// The env with another time limit (Gymnasium's `max_episode_steps` keyword).
+    pub fn with_max_episode_steps(max_episode_steps: usize) -> Self {
         Self {
             spec: EnvSpec {
                 id: POINT_REACH_ID.to_string(),
@@ -44,7 +49,7 @@ impl PointReach {
                 action_dim: 2,
                 action_low: -1.0,
                 action_high: 1.0,
-                max_episode_steps: MAX_EPISODE_STEPS,
+                max_episode_steps,
                 dt: 1.0,
                 reward: GoalReward {
                     shape: RewardShape::SparseNegative,
@@ -57,7 +62,7 @@ impl PointReach {
             rng: ChaCha8Rng::seed_from_u64(0),
             position: [0.0; 2],
             goal: [0.0; 2],
-            clock: EpisodeClock::new(MAX_EPISODE_STEPS),
+            clock: EpisodeClock::new(max_episode_steps),
         }
     }
 

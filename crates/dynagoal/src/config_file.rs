@@ -42,6 +42,18 @@ const PRESETS: &[(&str, &str)] = &[
         "antmaze_large",
         include_str!("../../../configs/antmaze_large.toml"),
     ),
+    (
+        "pointmaze_umaze",
+        include_str!("../../../configs/pointmaze_umaze.toml"),
+    ),
+    (
+        "pointmaze_medium",
+        include_str!("../../../configs/pointmaze_medium.toml"),
+    ),
+    (
+        "pointmaze_large",
+        include_str!("../../../configs/pointmaze_large.toml"),
+    ),
 ];
 
 /// Overlays that `--preset NAME` applies on top of the task config, in `configs/presets/`.
@@ -68,14 +80,17 @@ const OVERLAYS: &[(&str, &str)] = &[
 pub fn preset_name(env_id: &str) -> String {
     let stem = env_id.split('-').next().unwrap_or(env_id);
     let stem = stem.strip_suffix("Dense").unwrap_or(stem);
-    // One preset per maze size, whatever the goal and reset cells: `AntMaze_Medium_Diverse_GR`
-    // -> `antmaze_medium`. Open has UMaze's 700-step episodes and shares its preset.
-    if let Some(map) = stem.strip_prefix("AntMaze_") {
-        let map = map.split('_').next().unwrap_or(map).to_lowercase();
-        return match map.as_str() {
-            "open" => "antmaze_umaze".to_string(),
-            _ => format!("antmaze_{map}"),
-        };
+    // One preset per robot and maze size, whatever the goal and reset cells:
+    // `AntMaze_Medium_Diverse_GR` -> `antmaze_medium`, `PointMaze_Large` -> `pointmaze_large`.
+    // Open has UMaze's episode length and shares its preset.
+    for (prefix, robot) in [("AntMaze_", "antmaze"), ("PointMaze_", "pointmaze")] {
+        if let Some(map) = stem.strip_prefix(prefix) {
+            let map = map.split('_').next().unwrap_or(map).to_lowercase();
+            return match map.as_str() {
+                "open" => format!("{robot}_umaze"),
+                _ => format!("{robot}_{map}"),
+            };
+        }
     }
     let mut name = String::new();
     for (i, c) in stem.chars().enumerate() {
@@ -268,6 +283,15 @@ mod tests {
             "antmaze_medium"
         );
         assert_eq!(preset_name("AntMaze_Large-v5"), "antmaze_large");
+        assert_eq!(
+            preset_name("PointMaze_Open_Diverse_GR-v3"),
+            "pointmaze_umaze"
+        );
+        assert_eq!(preset_name("PointMaze_MediumDense-v3"), "pointmaze_medium");
+        assert_eq!(
+            preset_name("PointMaze_Large_Diverse_G-v3"),
+            "pointmaze_large"
+        );
     }
 
     #[test]

@@ -56,4 +56,19 @@ impl AssetDir {
             ))
         }
     }
+
+    /// Gymnasium-Robotics' point mass (`gymnasium_robotics/envs/assets/point/point.xml`), the
+    /// PointMaze robot.
+    pub fn point_model(&self) -> Result<PathBuf, String> {
+        let path = self.root.join("point").join("point.xml");
+        if path.is_file() {
+            Ok(path)
+        } else {
+            Err(format!(
+                "the PointMaze model {} is missing; run {SETUP_COMMAND} (or any ./dynagoal command) to \
+                 fetch it from the gymnasium-robotics 1.4.2 wheel, or point DYNAGOAL_ASSETS_DIR at the assets",
+                path.display()
+            ))
+        }
+    }
 }

@@ -285,6 +285,13 @@ impl FetchEnv {
         })
     }
 
+    /// The env with another time limit (Gymnasium's `max_episode_steps` keyword).
+    pub fn with_max_episode_steps(mut self, steps: usize) -> Self {
+        self.spec.max_episode_steps = steps;
+        self.clock = EpisodeClock::new(steps);
+        self
+    }
+
     pub fn task(&self) -> &FetchTask {
         &self.task
     }

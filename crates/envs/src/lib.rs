@@ -1,8 +1,9 @@
-//! MuJoCo-backed goal environments: the Gymnasium-Robotics Fetch tasks (v4) and AntMaze tasks
-//! (v5, and v4's observation).
+//! MuJoCo-backed goal environments: the Gymnasium-Robotics Fetch tasks (v4), AntMaze tasks
+//! (v5, and v4's observation) and PointMaze tasks (v3).
 //!
 //! Boundaries: this crate knows nothing of learning; it is the only crate that links MuJoCo, and
-//! [`sim`] is its only module with `unsafe`. Environments are built by Gymnasium id with [`make`].
+//! [`sim`] is its only module with `unsafe`. Environments are built by Gymnasium id with [`make`],
+//! or with Gymnasium's keyword arguments ([`EnvKwargs`]) with [`make_with`].
 
 #![deny(unsafe_code)]
 
@@ -10,17 +11,21 @@ pub mod ant_maze;
 pub mod assets;
 pub mod fetch;
 pub mod maze;
+pub mod maze_env;
+pub mod point_maze;
 #[allow(unsafe_code)] // The MuJoCo FFI boundary; see the module's invariants.
 mod sim;
 
-pub use ant_maze::{AntMazeEnv, AntMazeOptions, AntMazeVersion, MazeRewardType};
+pub use ant_maze::AntMazeVersion;
 pub use assets::AssetDir;
 pub use fetch::{FetchEnv, FetchRewardType, FetchTask};
 pub use maze::MazeMap;
+pub use maze_env::{MazeEnv, MazeRewardType, MazeRobot, MazeTask};
 pub use sim::SimError;
 
-use dynagoal_core::GoalEnv;
+use dynagoal_core::env_kwargs::RewardType;
 use dynagoal_core::point::{POINT_REACH_ID, PointReach};
+use dynagoal_core::{EnvKwargs, GoalEnv};
 
 #[derive(Debug, thiserror::Error)]
 pub enum MakeError {
@@ -32,11 +37,30 @@ pub enum MakeError {
         source: fetch::FetchError,
     },
     #[error("could not build {id}: {source}")]
-    AntMaze {
+    Maze {
         id: String,
-        source: ant_maze::AntMazeError,
+        source: maze_env::MazeError,
     },
+    #[error("env kwargs for {id}: {source}")]
+    Kwargs { id: String, source: EnvKwargsError },
 }
+
+/// Keyword arguments an env does not take, or values it refuses.
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+pub enum EnvKwargsError {
+    #[error("{key} does not apply to this env (it takes: {accepted})")]
+    NotForEnv {
+        key: &'static str,
+        accepted: &'static str,
+    },
+    #[error("max_episode_steps must be at least 1")]
+    ZeroEpisodeSteps,
+    #[error(transparent)]
+    Map(#[from] maze::MazeMapError),
+}
+
+const FETCH_KWARGS: &str = "reward_type, max_episode_steps";
+const POINT_REACH_KWARGS: &str = "max_episode_steps";
 
 /// Every id [`make`] accepts.
 pub fn valid_ids() -> Vec<String> {
@@ -49,7 +73,7 @@ pub fn valid_ids() -> Vec<String> {
             ]
         })
         .collect();
-    ids.extend(ant_maze_configurations().map(|(map, options)| options.id(map)));
+    ids.extend(registered_mazes().map(|task| task.id()));
     ids.push(POINT_REACH_ID.to_string());
     ids
 }
@@ -85,68 +109,168 @@ fn edit_distance(a: &str, b: &str) -> usize {
     previous[b.len()]
 }
 
-/// Every registered AntMaze (map, options): each map, sparse and dense, v5 and v4, with the
-/// registered defaults otherwise.
-fn ant_maze_configurations() -> impl Iterator<Item = (&'static MazeMap, AntMazeOptions)> {
-    let versions = [AntMazeVersion::V5, AntMazeVersion::V4];
+/// Every registered maze task: PointMaze v3 (each map, sparse and dense), then AntMaze v5 and
+/// v4 (each map, sparse and dense), with the registered defaults otherwise.
+fn registered_mazes() -> impl Iterator<Item = MazeTask> {
+    let robots = [
+        MazeRobot::Point,
+        MazeRobot::Ant(AntMazeVersion::V5),
+        MazeRobot::Ant(AntMazeVersion::V4),
+    ];
     let rewards = [MazeRewardType::Sparse, MazeRewardType::Dense];
-    versions.into_iter().flat_map(move |version| {
+    robots.into_iter().flat_map(move |robot| {
         maze::MAPS.into_iter().flat_map(move |map| {
-            rewards.into_iter().map(move |reward_type| {
-                let options = AntMazeOptions {
-                    reward_type,
-                    version,
-                    ..AntMazeOptions::default()
-                };
-                (map, options)
-            })
+            rewards
+                .into_iter()
+                .map(move |reward_type| MazeTask::registered(robot, map, reward_type))
         })
     })
 }
 
-/// Builds an environment from its Gymnasium id, e.g. `FetchPush-v4` or `FetchReachDense-v4`.
-pub fn make(id: &str, assets: &AssetDir) -> Result<Box<dyn GoalEnv>, MakeError> {
-    if id == POINT_REACH_ID {
-        return Ok(Box::new(PointReach::new()));
-    }
-    if id.starts_with("AntMaze_") {
-        return Ok(Box::new(make_ant_maze(id, assets)?));
-    }
-    Ok(Box::new(make_fetch(id, assets)?))
+fn is_maze_id(id: &str) -> bool {
+    id.starts_with("AntMaze_") || id.starts_with("PointMaze_")
 }
 
-/// Builds an AntMaze environment as its concrete type, e.g. `AntMaze_UMaze-v5`,
-/// `AntMaze_Medium_Diverse_GDense-v5` or `AntMaze_Large-v4` (27-value observation).
-pub fn make_ant_maze(id: &str, assets: &AssetDir) -> Result<AntMazeEnv, MakeError> {
-    let (map, options) = ant_maze_configurations()
-        .find(|(map, options)| options.id(map) == id)
+/// Builds an environment from its Gymnasium id, e.g. `FetchPush-v4` or `PointMaze_UMaze-v3`.
+pub fn make(id: &str, assets: &AssetDir) -> Result<Box<dyn GoalEnv>, MakeError> {
+    make_with(id, &EnvKwargs::default(), assets)
+}
+
+/// Builds an environment as `gym.make(id, **kwargs)` does: the registered configuration with
+/// the given keyword arguments replacing its values. A key the env does not take, or a value
+/// it refuses, is an error naming the key and the rule.
+pub fn make_with(
+    id: &str,
+    kwargs: &EnvKwargs,
+    assets: &AssetDir,
+) -> Result<Box<dyn GoalEnv>, MakeError> {
+    if id == POINT_REACH_ID {
+        let kwargs_error = |source| MakeError::Kwargs {
+            id: id.to_string(),
+            source,
+        };
+        if let Some(key) = kwargs
+            .keys()
+            .into_iter()
+            .find(|&key| key != "max_episode_steps")
+        {
+            return Err(kwargs_error(EnvKwargsError::NotForEnv {
+                key,
+                accepted: POINT_REACH_KWARGS,
+            }));
+        }
+        let steps =
+            episode_steps(kwargs, dynagoal_core::point::MAX_EPISODE_STEPS).map_err(kwargs_error)?;
+        return Ok(Box::new(PointReach::with_max_episode_steps(steps)));
+    }
+    if is_maze_id(id) {
+        return Ok(Box::new(make_maze(id, kwargs, assets)?));
+    }
+    Ok(Box::new(make_fetch_with(id, kwargs, assets)?))
+}
+
+/// `max_episode_steps` from the kwargs, else the registered one.
+fn episode_steps(kwargs: &EnvKwargs, registered: usize) -> Result<usize, EnvKwargsError> {
+    match kwargs.max_episode_steps {
+        Some(0) => Err(EnvKwargsError::ZeroEpisodeSteps),
+        Some(steps) => Ok(steps),
+        None => Ok(registered),
+    }
+}
+
+/// The maze task a maze id and kwargs describe, checked (the map included) without building the
+/// env, e.g. `AntMaze_UMaze-v5` with `{"maze_map": [[1, 1, 1, 1], [1, "r", "g", 1], ...]}`.
+pub fn maze_task(id: &str, kwargs: &EnvKwargs) -> Result<MazeTask, MakeError> {
+    let mut task = registered_mazes()
+        .find(|task| task.id() == id)
         .ok_or_else(|| MakeError::UnknownId { id: id.to_string() })?;
-    AntMazeEnv::new(map, options, assets).map_err(|source| MakeError::AntMaze {
+    let kwargs_error = |source| MakeError::Kwargs {
+        id: id.to_string(),
+        source,
+    };
+    if let Some(cells) = &kwargs.maze_map {
+        maze::Maze::new(
+            cells.clone(),
+            task.robot.scaling(),
+            task.robot.wall_height(),
+        )
+        .map_err(|error| kwargs_error(error.into()))?;
+        task.cells = cells.clone();
+    }
+    task.continuing_task = kwargs.continuing_task.unwrap_or(task.continuing_task);
+    task.reset_target = kwargs.reset_target.unwrap_or(task.reset_target);
+    if let Some(reward_type) = kwargs.reward_type {
+        task.reward_type = match reward_type {
+            RewardType::Sparse => MazeRewardType::Sparse,
+            RewardType::Dense => MazeRewardType::Dense,
+        };
+    }
+    task.max_episode_steps = episode_steps(kwargs, task.max_episode_steps).map_err(kwargs_error)?;
+    Ok(task)
+}
+
+/// Builds a maze environment (AntMaze or PointMaze) as its concrete type, e.g.
+/// `AntMaze_Medium_Diverse_GDense-v5`, `AntMaze_Large-v4` (27-value observation) or
+/// `PointMaze_UMaze-v3`, with Gymnasium's keyword arguments.
+pub fn make_maze(id: &str, kwargs: &EnvKwargs, assets: &AssetDir) -> Result<MazeEnv, MakeError> {
+    let task = maze_task(id, kwargs)?;
+    MazeEnv::new(task, assets).map_err(|source| MakeError::Maze {
         id: id.to_string(),
         source,
     })
 }
 
-/// The walls of an AntMaze id's map as world rectangles `[x_min, y_min, x_max, y_max]` (for
-/// drawing goals over the maze); `None` for other ids. Needs no assets.
-pub fn maze_walls(id: &str) -> Option<Vec<[f64; 4]>> {
-    let (map, _) = ant_maze_configurations().find(|(map, options)| options.id(map) == id)?;
-    let maze = maze::Maze::new(map, ant_maze::MAZE_SIZE_SCALING, ant_maze::MAZE_HEIGHT);
+/// The walls of a maze id's map (with its kwargs) as world rectangles `[x_min, y_min, x_max,
+/// y_max]`, for drawing goals over the maze; `None` for other ids or invalid kwargs. Needs no
+/// assets.
+pub fn maze_walls(id: &str, kwargs: &EnvKwargs) -> Option<Vec<[f64; 4]>> {
+    let task = maze_task(id, kwargs).ok()?;
+    let maze = maze::Maze::new(task.cells, task.robot.scaling(), task.robot.wall_height()).ok()?;
     Some(maze.wall_rectangles())
 }
 
 /// Builds a Fetch environment as its concrete type (tests and benchmarks read its MuJoCo state).
 pub fn make_fetch(id: &str, assets: &AssetDir) -> Result<FetchEnv, MakeError> {
+    make_fetch_with(id, &EnvKwargs::default(), assets)
+}
+
+/// A Fetch environment with Gymnasium's keyword arguments (`reward_type`, `max_episode_steps`).
+pub fn make_fetch_with(
+    id: &str,
+    kwargs: &EnvKwargs,
+    assets: &AssetDir,
+) -> Result<FetchEnv, MakeError> {
+    let kwargs_error = |source| MakeError::Kwargs {
+        id: id.to_string(),
+        source,
+    };
     for task in fetch::TASKS {
-        for reward_type in [FetchRewardType::Sparse, FetchRewardType::Dense] {
-            if task.id(reward_type) == id {
-                return FetchEnv::new(task, reward_type, assets).map_err(|source| {
-                    MakeError::Fetch {
-                        id: id.to_string(),
-                        source,
-                    }
-                });
+        for registered_reward in [FetchRewardType::Sparse, FetchRewardType::Dense] {
+            if task.id(registered_reward) != id {
+                continue;
             }
+            if let Some(key) = kwargs
+                .keys()
+                .into_iter()
+                .find(|&key| key != "reward_type" && key != "max_episode_steps")
+            {
+                return Err(kwargs_error(EnvKwargsError::NotForEnv {
+                    key,
+                    accepted: FETCH_KWARGS,
+                }));
+            }
+            let reward_type = match kwargs.reward_type {
+                Some(RewardType::Sparse) => FetchRewardType::Sparse,
+                Some(RewardType::Dense) => FetchRewardType::Dense,
+                None => registered_reward,
+            };
+            let steps = episode_steps(kwargs, fetch::MAX_EPISODE_STEPS).map_err(kwargs_error)?;
+            return FetchEnv::new(task, reward_type, assets)
+                .map(|env| env.with_max_episode_steps(steps))
+                .map_err(|source| MakeError::Fetch {
+                    id: id.to_string(),
+                    source,
+                });
         }
     }
     Err(MakeError::UnknownId { id: id.to_string() })
@@ -164,6 +288,7 @@ mod tests {
         assert!(message("FetchPush-v5").contains("(did you mean \"FetchPush-v4\"?)"));
         assert!(message("fetchreach-v4").contains("(did you mean \"FetchReach-v4\"?)"));
         assert!(message("AntMaze_UMaze-v3").contains("(did you mean \"AntMaze_UMaze-v5\"?)"));
+        assert!(message("PointMaze_UMaze-v4").contains("(did you mean \"PointMaze_UMaze-v3\"?)"));
         assert!(message("HalfCheetah-v5").contains("valid ids: FetchReach-v4"));
         assert!(!message("HalfCheetah-v5").contains("did you mean"));
     }

@@ -28,6 +28,11 @@ fn ant_maze_envs_conform() {
 }
 
 #[test]
+fn point_maze_envs_conform() {
+    check_family("PointMaze_");
+}
+
+#[test]
 fn point_reach_conforms() {
     check_family("PointReach");
 }

@@ -1,16 +1,16 @@
-//! Replays AntMaze trajectories recorded from the Python reference (gymnasium-robotics 1.4.2 on
-//! Gymnasium 1.4.0 and MuJoCo 3.17.0; `scripts/record_golden.py antmaze`, see
-//! tests/golden/README.md) and checks the port step for step: qpos (and so the torso height,
-//! orientation and joint angles of the observation, and the achieved goal) within 1e-9, every
-//! other value within 1e-6, is_success, terminated, truncated and sparse rewards identical, dense
-//! rewards within 1 ulp (see `check_reward`).
+//! Replays AntMaze and PointMaze trajectories recorded from the Python reference
+//! (gymnasium-robotics 1.4.2 on Gymnasium 1.4.0 and MuJoCo 3.17.0; `scripts/record_golden.py
+//! mazes`, see tests/golden/README.md), registered ids and custom `maze_map`s alike, and checks
+//! the port step for step: qpos (and so the position part of the observation, and the achieved
+//! goal) within 1e-9, every other value within 1e-6, is_success, terminated, truncated and sparse
+//! rewards identical, dense rewards within 1 ulp (see `check_reward`).
 
 mod common;
 
-use dynagoal_core::{GoalEnv, GoalObservation, ResetOptions, RewardShape};
-use dynagoal_envs::ant_maze::layout;
-use dynagoal_envs::{AntMazeEnv, AssetDir, make_ant_maze};
+use dynagoal_core::{EnvKwargs, GoalEnv, GoalObservation, ResetOptions, RewardShape};
+use dynagoal_envs::{AssetDir, MazeEnv, MazeRobot, ant_maze, make_maze, point_maze};
 use serde::Deserialize;
+use std::ops::Range;
 
 const POSITION_TOLERANCE: f64 = 1e-9;
 const VALUE_TOLERANCE: f64 = 1e-6;
@@ -19,6 +19,9 @@ const VALUE_TOLERANCE: f64 = 1e-6;
 struct Fixture {
     env_id: String,
     scenario: String,
+    /// `gym.make(env_id, **env_kwargs)`; absent or `{}` for the registered configuration.
+    #[serde(default)]
+    env_kwargs: EnvKwargs,
     reset_seed: u64,
     start_xy: [f64; 2],
     goal: [f64; 2],
@@ -27,7 +30,8 @@ struct Fixture {
 }
 
 /// One observation; the Ant's qpos is `achieved_goal ++ observation[0..13]` and its qvel
-/// `observation[13..27]`, so the fixture does not repeat them.
+/// `observation[13..27]`, the ball's `observation[0..2]` and `observation[2..4]`, so the fixture
+/// does not repeat them.
 #[derive(Deserialize)]
 struct Step {
     observation: Vec<f64>,
@@ -46,13 +50,15 @@ struct Worst {
     value: f64,
 }
 
-fn check_step(
-    context: &str,
-    env: &AntMazeEnv,
-    got: &GoalObservation,
-    want: &Step,
-    worst: &mut Worst,
-) {
+/// Where qpos and qvel sit in a robot's observation, and the qpos values before them.
+fn layout(robot: MazeRobot) -> (Range<usize>, Range<usize>, usize) {
+    match robot {
+        MazeRobot::Ant(_) => (ant_maze::layout::QPOS, ant_maze::layout::QVEL, 2),
+        MazeRobot::Point => (point_maze::layout::QPOS, point_maze::layout::QVEL, 0),
+    }
+}
+
+fn check_step(context: &str, env: &MazeEnv, got: &GoalObservation, want: &Step, worst: &mut Worst) {
     let check = |name: &str, got: &[f64], want: &[f64], tolerance: f64| {
         let difference = common::max_abs_difference(got, want, &format!("{context} {name}"));
         assert!(
@@ -61,18 +67,18 @@ fn check_step(
         );
         difference
     };
-    let want_qpos: Vec<f64> = want
-        .achieved_goal
+    let (qpos_range, qvel_range, qpos_outside) = layout(env.task().robot);
+    let want_qpos: Vec<f64> = want.achieved_goal[..qpos_outside]
         .iter()
-        .chain(&want.observation[layout::QPOS])
+        .chain(&want.observation[qpos_range.clone()])
         .copied()
         .collect();
     let position = [
         check("qpos", env.qpos(), &want_qpos, POSITION_TOLERANCE),
         check(
             "observation qpos",
-            &got.observation[layout::QPOS],
-            &want.observation[layout::QPOS],
+            &got.observation[qpos_range.clone()],
+            &want.observation[qpos_range],
             POSITION_TOLERANCE,
         ),
         check(
@@ -86,7 +92,7 @@ fn check_step(
         check(
             "qvel",
             env.qvel(),
-            &want.observation[layout::QVEL],
+            &want.observation[qvel_range],
             VALUE_TOLERANCE,
         ),
         check(
@@ -117,8 +123,9 @@ fn check_reward(context: &str, dense: bool, got: f64, want: f64) {
 }
 
 #[test]
-fn ant_maze_matches_the_python_reference_step_for_step() {
-    let fixtures = common::fixtures::<Fixture>("golden/antmaze");
+fn mazes_match_the_python_reference_step_for_step() {
+    let mut fixtures = common::fixtures::<Fixture>("golden/antmaze");
+    fixtures.extend(common::fixtures::<Fixture>("golden/pointmaze"));
     let assets = AssetDir::locate();
     let mut covered = std::collections::BTreeSet::new();
     for (path, fixture) in fixtures {
@@ -127,7 +134,7 @@ fn ant_maze_matches_the_python_reference_step_for_step() {
             fixture.env_id,
             path.file_name().unwrap().to_string_lossy()
         );
-        let mut env = make_ant_maze(&fixture.env_id, &assets).unwrap();
+        let mut env = make_maze(&fixture.env_id, &fixture.env_kwargs, &assets).unwrap();
         let dense = env.spec().reward.shape == RewardShape::DenseExpNegativeDistance;
         let mut observation = GoalObservation::for_spec(env.spec());
         let options = ResetOptions {
@@ -183,13 +190,26 @@ fn ant_maze_matches_the_python_reference_step_for_step() {
             worst.position,
             worst.value,
         );
-        covered.insert(fixture.env_id.clone());
+        let custom = if fixture.env_kwargs.maze_map.is_some() {
+            " custom map"
+        } else {
+            ""
+        };
+        covered.insert(format!("{}{custom}", fixture.env_id));
     }
     for id in [
         "AntMaze_UMaze-v5",
         "AntMaze_UMazeDense-v5",
         "AntMaze_UMaze-v4",
         "AntMaze_Medium-v5",
+        "AntMaze_UMaze-v5 custom map",
+        "PointMaze_UMaze-v3",
+        "PointMaze_UMazeDense-v3",
+        "PointMaze_Medium-v3",
+        "PointMaze_Large-v3",
+        "PointMaze_Medium_Diverse_GR-v3",
+        "PointMaze_UMaze-v3 custom map",
+        "PointMaze_Medium-v3 custom map",
     ] {
         assert!(covered.contains(id), "no golden fixture for {id}");
     }

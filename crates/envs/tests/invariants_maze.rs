@@ -1,19 +1,21 @@
-//! Env invariants of the AntMaze tasks, whatever the reference says. The contract every env
-//! keeps (determinism, pure rewards, time limit, bad input) is checked by tests/conformance.rs.
+//! Env invariants of the maze tasks (AntMaze and PointMaze), whatever the reference says. The
+//! contract every env keeps (determinism, pure rewards, time limit, bad input) is checked by
+//! tests/conformance.rs.
 
-use dynagoal_core::{GoalEnv, GoalObservation, GoalReward, ResetOptions, SeedTree};
-use dynagoal_envs::ant_maze::{
-    DISTANCE_THRESHOLD, MAZE_SIZE_SCALING, MIN_RESET_GOAL_DISTANCE, POSITION_NOISE_RANGE, layout,
-};
+use dynagoal_core::env_kwargs::RewardType;
+use dynagoal_core::{EnvKwargs, GoalEnv, GoalObservation, GoalReward, ResetOptions, SeedTree};
+use dynagoal_envs::ant_maze::layout;
 use dynagoal_envs::maze::{self, Cell};
-use dynagoal_envs::{
-    AntMazeEnv, AntMazeOptions, AntMazeVersion, AssetDir, MakeError, MazeRewardType, make_ant_maze,
-    valid_ids,
-};
+use dynagoal_envs::maze_env::{DISTANCE_THRESHOLD, POSITION_NOISE_RANGE};
+use dynagoal_envs::{AssetDir, MakeError, MazeEnv, MazeRobot, make_maze, valid_ids};
 use rand::Rng;
 
-fn env(id: &str) -> AntMazeEnv {
-    make_ant_maze(id, &AssetDir::locate()).unwrap()
+fn env(id: &str) -> MazeEnv {
+    make_maze(id, &EnvKwargs::default(), &AssetDir::locate()).unwrap()
+}
+
+fn env_with(id: &str, kwargs: EnvKwargs) -> MazeEnv {
+    make_maze(id, &kwargs, &AssetDir::locate()).unwrap()
 }
 
 fn seeded(seed: u64) -> ResetOptions {
@@ -28,7 +30,7 @@ fn random_action(rng: &mut impl Rng) -> Vec<f32> {
 }
 
 #[test]
-fn registered_ids_build_with_the_registered_specs() {
+fn ant_maze_ids_build_with_the_registered_specs() {
     let ids: Vec<String> = valid_ids()
         .into_iter()
         .filter(|id| id.starts_with("AntMaze_"))
@@ -58,6 +60,38 @@ fn registered_ids_build_with_the_registered_specs() {
         assert_eq!(spec.reward.threshold, 0.45);
         assert!(!spec.can_terminate, "{id}: continuing by default");
         assert_eq!(spec.effector_position, None);
+    }
+}
+
+#[test]
+fn point_maze_ids_build_with_the_registered_specs() {
+    let ids: Vec<String> = valid_ids()
+        .into_iter()
+        .filter(|id| id.starts_with("PointMaze_"))
+        .collect();
+    assert_eq!(ids.len(), 20, "10 maps x sparse/dense");
+    for id in &ids {
+        let env = env(id);
+        let spec = env.spec();
+        assert_eq!(&spec.id, id);
+        assert!(id.ends_with("-v3"), "{id}");
+        assert_eq!(
+            (spec.observation_dim, spec.goal_dim, spec.action_dim),
+            (4, 2, 2),
+            "{id}"
+        );
+        let steps = if id.contains("Large") {
+            800
+        } else if id.contains("Medium") {
+            600
+        } else {
+            300
+        };
+        assert_eq!(spec.max_episode_steps, steps, "{id}");
+        assert!((spec.dt - 0.01).abs() < 1e-15, "{id}: dt {}", spec.dt);
+        assert_eq!(spec.reward.threshold, 0.45);
+        assert!(!spec.can_terminate, "{id}: continuing by default");
+        assert_eq!(spec.effector_position, Some(0..2));
     }
 }
 
@@ -101,10 +135,21 @@ fn success_is_within_0_45_and_the_goal_never_moves_by_default() {
 
 #[test]
 fn sampled_goals_and_starts_follow_the_maze_rules() {
-    let noise = POSITION_NOISE_RANGE * MAZE_SIZE_SCALING;
-    for map in maze::MAPS {
-        let id = format!("AntMaze_{}-v5", map.name);
-        let mut env = env(&id);
+    for (map, robot) in maze::MAPS
+        .into_iter()
+        .flat_map(|map| [(map, "AntMaze_", "-v5"), (map, "PointMaze_", "-v3")])
+        .map(|(map, prefix, version)| (map, format!("{prefix}{}{version}", map.name)))
+    {
+        check_sampling(&robot, map);
+    }
+}
+
+fn check_sampling(id: &str, map: &maze::MazeMap) {
+    {
+        let mut env = env(id);
+        let scaling = env.task().robot.scaling();
+        let noise = POSITION_NOISE_RANGE * scaling;
+        assert_eq!(env.maze().cells(), &map.grid()[..]);
         let maze = env.maze().clone();
         let mut observation = GoalObservation::for_spec(env.spec());
         let mut goal_cells = std::collections::BTreeSet::new();
@@ -126,19 +171,23 @@ fn sampled_goals_and_starts_follow_the_maze_rules() {
             let centre = maze.cell_xy(row, col);
             assert!(maze.reset_locations().contains(&centre), "{id}: start cell");
             assert!(
-                GoalReward::distance(&centre, &goal) > MIN_RESET_GOAL_DISTANCE,
-                "{id}: start cell {centre:?} within 2 m of goal {goal:?}"
+                GoalReward::distance(&centre, &goal) > 0.5 * scaling,
+                "{id}: start cell {centre:?} within half a cell of goal {goal:?}"
             );
             assert!(near(&[centre], start).is_some());
-            // The Ant starts at rest, upright, at its model height.
-            assert_eq!(env.qpos()[2..7], [0.75, 1.0, 0.0, 0.0, 0.0], "{id}");
             assert!(env.qvel().iter().all(|&v| v == 0.0), "{id}");
-            assert!(
-                observation.observation[layout::CONTACT_FORCES]
-                    .iter()
-                    .all(|&f| f == 0.0),
-                "{id}: reset contact forces are zero (not computed by mj_forward)"
-            );
+            if let MazeRobot::Ant(_) = env.task().robot {
+                // The Ant starts at rest, upright, at its model height.
+                assert_eq!(env.qpos()[2..7], [0.75, 1.0, 0.0, 0.0, 0.0], "{id}");
+                assert!(
+                    observation.observation[layout::CONTACT_FORCES]
+                        .iter()
+                        .all(|&f| f == 0.0),
+                    "{id}: reset contact forces are zero (not computed by mj_forward)"
+                );
+            } else {
+                assert_eq!(env.qpos(), &observation.observation[..2], "{id}");
+            }
         }
         if maze.goal_locations().len() <= 8 {
             assert_eq!(
@@ -231,18 +280,17 @@ fn the_v4_observation_is_the_v5_one_without_contact_forces() {
     }
 }
 
-fn options(continuing_task: bool, reset_target: bool) -> AntMazeOptions {
-    AntMazeOptions {
-        continuing_task,
-        reset_target,
-        ..AntMazeOptions::default()
+fn options(continuing_task: bool, reset_target: bool) -> EnvKwargs {
+    EnvKwargs {
+        continuing_task: Some(continuing_task),
+        reset_target: Some(reset_target),
+        ..EnvKwargs::default()
     }
 }
 
 #[test]
 fn episodic_task_terminates_when_the_goal_is_reached() {
-    let assets = AssetDir::locate();
-    let mut env = AntMazeEnv::new(&maze::U_MAZE, options(false, false), &assets).unwrap();
+    let mut env = env_with("AntMaze_UMaze-v5", options(false, false));
     assert!(env.spec().can_terminate);
     let mut observation = GoalObservation::default();
     let on_goal = ResetOptions {
@@ -258,8 +306,7 @@ fn episodic_task_terminates_when_the_goal_is_reached() {
 
 #[test]
 fn reset_target_moves_a_reached_goal_after_the_step() {
-    let assets = AssetDir::locate();
-    let mut env = AntMazeEnv::new(&maze::U_MAZE, options(true, true), &assets).unwrap();
+    let mut env = env_with("AntMaze_UMaze-v5", options(true, true));
     assert!(!env.spec().can_terminate);
     let mut observation = GoalObservation::default();
     let on_goal = ResetOptions {
@@ -278,7 +325,7 @@ fn reset_target_moves_a_reached_goal_after_the_step() {
     env.step(&[0.0; 8], &mut observation).unwrap();
     assert_eq!(observation.desired_goal, new_goal.to_vec());
     // Without reset_target (the default) the goal stays.
-    let mut plain = AntMazeEnv::new(&maze::U_MAZE, AntMazeOptions::default(), &assets).unwrap();
+    let mut plain = env_with("AntMaze_UMaze-v5", EnvKwargs::default());
     plain.reset(&on_goal, &mut observation).unwrap();
     plain.step(&[0.0; 8], &mut observation).unwrap();
     assert_eq!(plain.goal(), [-4.0, 4.0]);
@@ -286,13 +333,11 @@ fn reset_target_moves_a_reached_goal_after_the_step() {
 
 #[test]
 fn dense_reward_is_exp_of_minus_the_distance() {
-    let assets = AssetDir::locate();
-    let dense = AntMazeOptions {
-        reward_type: MazeRewardType::Dense,
-        version: AntMazeVersion::V5,
-        ..AntMazeOptions::default()
+    let dense = EnvKwargs {
+        reward_type: Some(RewardType::Dense),
+        ..EnvKwargs::default()
     };
-    let mut env = AntMazeEnv::new(&maze::U_MAZE, dense, &assets).unwrap();
+    let mut env = env_with("AntMaze_UMaze-v5", dense);
     assert_eq!(env.spec().id, "AntMaze_UMazeDense-v5");
     let mut observation = GoalObservation::default();
     let options = ResetOptions {
@@ -309,15 +354,133 @@ fn dense_reward_is_exp_of_minus_the_distance() {
 
 #[test]
 fn unknown_ids_list_the_valid_ones_and_missing_assets_name_the_fix() {
-    let error = make_ant_maze("AntMaze_UMaze-v3", &AssetDir::locate())
-        .err()
-        .unwrap();
+    let error = make_maze(
+        "AntMaze_UMaze-v3",
+        &EnvKwargs::default(),
+        &AssetDir::locate(),
+    )
+    .err()
+    .unwrap();
     assert!(matches!(error, MakeError::UnknownId { .. }));
     assert!(error.to_string().contains("AntMaze_UMaze-v5"));
-    let missing = make_ant_maze("AntMaze_UMaze-v5", &AssetDir::new("/nonexistent"))
-        .err()
-        .unwrap()
-        .to_string();
+    let missing = make_maze(
+        "PointMaze_UMaze-v3",
+        &EnvKwargs::default(),
+        &AssetDir::new("/nonexistent"),
+    )
+    .err()
+    .unwrap()
+    .to_string();
     assert!(missing.contains("scripts/setup.sh"), "{missing}");
     assert!(dynagoal_envs::make("AntMaze_Large-v5", &AssetDir::locate()).is_ok());
+}
+
+fn kwargs(json: &str) -> EnvKwargs {
+    serde_json::from_str(json).unwrap()
+}
+
+/// The fixed-start U-maze: start at one end of the U, goal at the other.
+const FIXED_U_MAZE: &str =
+    r#"{"maze_map": [[1,1,1,1,1],[1,"r",0,0,1],[1,1,1,0,1],[1,"g",0,0,1],[1,1,1,1,1]]}"#;
+
+#[test]
+fn a_custom_map_draws_starts_and_goals_from_its_r_and_g_cells() {
+    for id in ["AntMaze_UMaze-v5", "PointMaze_UMaze-v3"] {
+        let mut env = env_with(id, kwargs(FIXED_U_MAZE));
+        assert_eq!(env.spec().id, id, "a custom map keeps the id");
+        let maze = env.maze().clone();
+        assert_eq!(maze.reset_locations(), &[maze.cell_xy(1, 1)]);
+        assert_eq!(maze.goal_locations(), &[maze.cell_xy(3, 1)]);
+        let noise = POSITION_NOISE_RANGE * env.task().robot.scaling();
+        let mut observation = GoalObservation::default();
+        for seed in 0..50 {
+            env.reset(&ResetOptions::seeded(seed), &mut observation)
+                .unwrap();
+            for (xy, cell) in [
+                (&observation.achieved_goal, maze.cell_xy(1, 1)),
+                (&observation.desired_goal, maze.cell_xy(3, 1)),
+            ] {
+                assert!(
+                    (xy[0] - cell[0]).abs() <= noise && (xy[1] - cell[1]).abs() <= noise,
+                    "{id}: {xy:?} is not in the cell at {cell:?}"
+                );
+            }
+        }
+    }
+    // "c" cells are both; other free cells are neither when some are named.
+    let env = env_with(
+        "PointMaze_Open-v3",
+        kwargs(r#"{"maze_map": [[1,1,1,1,1],[1,"c",0,"g",1],[1,"r",0,"c",1],[1,1,1,1,1]]}"#),
+    );
+    let maze = env.maze();
+    let at = |cells: &[(usize, usize)]| -> Vec<[f64; 2]> {
+        cells.iter().map(|&(i, j)| maze.cell_xy(i, j)).collect()
+    };
+    assert_eq!(maze.goal_locations(), &at(&[(1, 3), (1, 1), (2, 3)])[..]);
+    assert_eq!(maze.reset_locations(), &at(&[(2, 1), (1, 1), (2, 3)])[..]);
+    assert_eq!(
+        maze.wall_rectangles().len(),
+        14,
+        "the map's walls, not the registered map's"
+    );
+}
+
+#[test]
+fn kwargs_set_the_episode_and_reward_and_bad_ones_name_the_key_and_rule() {
+    let env = env_with(
+        "PointMaze_UMaze-v3",
+        kwargs(r#"{"max_episode_steps": 25, "reward_type": "dense", "continuing_task": false}"#),
+    );
+    let spec = env.spec();
+    assert_eq!(spec.max_episode_steps, 25);
+    assert!(spec.can_terminate);
+    assert_eq!(spec.id, "PointMaze_UMazeDense-v3");
+    let error = |id: &str, json: &str| {
+        dynagoal_envs::make_with(id, &kwargs(json), &AssetDir::locate())
+            .err()
+            .unwrap()
+            .to_string()
+    };
+    let cases = [
+        (
+            "FetchPush-v4",
+            r#"{"maze_map": [[1, 0, 1]]}"#,
+            "maze_map does not apply to this env (it takes: reward_type, max_episode_steps)",
+        ),
+        (
+            "PointReach-v0",
+            r#"{"reward_type": "dense"}"#,
+            "reward_type does not apply",
+        ),
+        (
+            "AntMaze_UMaze-v5",
+            r#"{"max_episode_steps": 0}"#,
+            "max_episode_steps must be at least 1",
+        ),
+        (
+            "PointMaze_UMaze-v3",
+            r#"{"maze_map": [[1, 1, 1], [1, 0]]}"#,
+            "maze_map row 1 has 2 cells but row 0 has 3",
+        ),
+        (
+            "PointMaze_UMaze-v3",
+            r#"{"maze_map": [[1, 1], [1, 1]]}"#,
+            "maze_map has no free cell",
+        ),
+        (
+            "PointMaze_UMaze-v3",
+            r#"{"maze_map": [[1, 1, 1], [1, "r", 1], [1, 1, 1]]}"#,
+            "maze_map leaves no goal cell",
+        ),
+        (
+            "AntMaze_UMaze-v5",
+            r#"{"maze_map": [[1, 1, 1, 1], [1, "c", "g", 1], [1, 1, 1, 1]]}"#,
+            "maze_map's only start cell (1, 1) is also a goal cell",
+        ),
+    ];
+    for (id, json, expected) in cases {
+        let message = error(id, json);
+        assert!(message.contains(expected), "{id} {json}: {message}");
+        assert!(message.contains(id), "{message}");
+    }
 }
