@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
 """Steps/s of the real Python Gymnasium-Robotics env, as the baseline for the Rust port.
 
-    "$(scripts/reference_venv.sh)" scripts/bench_python_env.py [ENV_ID=FetchPush-v4] [N=2000]
+    "$(scripts/reference_venv.sh)" scripts/bench_python_env.py [ENV_ID=FetchPush-v4] [N=2000] [KWARGS_JSON={}]
 
-gym.make(ENV_ID); reset(seed=0); 100 warm-up steps; then 3 timed runs of N env.step calls each
+gym.make(ENV_ID, **KWARGS); reset(seed=0); 100 warm-up steps; then 3 timed runs of N env.step calls each
 (through the usual TimeLimit/OrderEnforcing/PassiveEnvChecker wrappers), with random float32
 actions in [-1, 1] (of the env's action shape) from np.random.default_rng(0), resetting whenever an
 episode is truncated or terminated (resets are inside the timed region). Prints one line of JSON to stdout:
@@ -37,7 +37,8 @@ def run_steps(env, rng, n):
 def main(argv):
     env_id = argv[1] if len(argv) > 1 else "FetchPush-v4"
     n = int(argv[2]) if len(argv) > 2 else 2000
-    env = gym.make(env_id)
+    kwargs = json.loads(argv[3]) if len(argv) > 3 else {}
+    env = gym.make(env_id, **kwargs)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     run_steps(env, rng, WARMUP)

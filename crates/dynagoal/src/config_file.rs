@@ -5,6 +5,7 @@
 //! `deny_unknown_fields`, whose message names the key and the valid ones.
 
 use anyhow::{Context, bail};
+use dynagoal_core::EnvKwargs;
 use dynagoal_learn::config::TrainConfig;
 use std::path::Path;
 
@@ -53,6 +54,19 @@ const PRESETS: &[(&str, &str)] = &[
     (
         "pointmaze_large",
         include_str!("../../../configs/pointmaze_large.toml"),
+    ),
+    // Fixed-start maps (an [env] maze_map), selected with --preset NAME or --config FILE.
+    (
+        "antmaze_umaze_fixed",
+        include_str!("../../../configs/antmaze_umaze_fixed.toml"),
+    ),
+    (
+        "pointmaze_umaze_fixed",
+        include_str!("../../../configs/pointmaze_umaze_fixed.toml"),
+    ),
+    (
+        "pointmaze_medium_fixed",
+        include_str!("../../../configs/pointmaze_medium_fixed.toml"),
     ),
 ];
 
@@ -128,18 +142,40 @@ fn merge(base: &mut toml::Table, overlay: toml::Table) {
     }
 }
 
-/// Reads the config for `env_id` (the task preset or `file`), applies the `presets` overlays and
-/// the `--set` overrides in that order, and deserialises it (not yet validated).
+/// Parses `--env-kwargs JSON` (Gymnasium's keyword arguments, e.g. `{"maze_map": [[1, 1, 1],
+/// [1, "r", 1], [1, "g", 1], [1, 1, 1]]}`); an unknown key or a bad cell is named.
+pub fn parse_env_kwargs(json: &str) -> anyhow::Result<EnvKwargs> {
+    serde_json::from_str(json).with_context(|| {
+        format!(
+            "--env-kwargs {json:?} is not a valid JSON object of env kwargs (maze_map, \
+             continuing_task, reset_target, reward_type, max_episode_steps)"
+        )
+    })
+}
+
+/// Reads the config for `env_id` (the task preset or `file`), applies the `presets` overlays, the
+/// `--set` overrides and the `--env-kwargs` in that order, and deserialises it (not yet
+/// validated). A preset name is an overlay of `configs/presets/` or a task config of `configs/`
+/// (e.g. `antmaze_umaze_fixed`).
 pub fn load_with_presets(
     env_id: &str,
     file: Option<&Path>,
     presets: &[String],
     overrides: &[String],
+    env_kwargs: Option<&EnvKwargs>,
 ) -> anyhow::Result<TrainConfig> {
     let mut all_overrides = Vec::new();
     for name in presets {
-        let Some((_, text)) = OVERLAYS.iter().find(|(preset, _)| preset == name) else {
-            let names: Vec<&str> = OVERLAYS.iter().map(|(preset, _)| *preset).collect();
+        let Some((_, text)) = OVERLAYS
+            .iter()
+            .chain(PRESETS)
+            .find(|(preset, _)| preset == name)
+        else {
+            let names: Vec<&str> = OVERLAYS
+                .iter()
+                .chain(PRESETS)
+                .map(|(preset, _)| *preset)
+                .collect();
             bail!("unknown preset {name:?}; presets: {}", names.join(", "));
         };
         all_overrides.push(Layer::Table(
@@ -151,7 +187,11 @@ pub fn load_with_presets(
             .iter()
             .map(|assignment| Layer::Assignment(assignment.clone())),
     );
-    load_layers(env_id, file, all_overrides)
+    let mut config = load_layers(env_id, file, all_overrides)?;
+    if let Some(kwargs) = env_kwargs {
+        config.env = config.env.overlaid_with(kwargs);
+    }
+    Ok(config)
 }
 
 enum Layer {
@@ -251,6 +291,7 @@ mod tests {
             None,
             &["her_19_workers".into()],
             &["agent.batch_size=1000".into()],
+            None,
         )
         .unwrap();
         assert_eq!(config.schedule.episodes_per_cycle, 38);
@@ -260,12 +301,66 @@ mod tests {
         );
         assert_eq!(config.agent.batch_size, 1000);
         for (name, _) in OVERLAYS {
-            load_with_presets("FetchReach-v4", None, &[name.to_string()], &[]).unwrap();
+            load_with_presets("FetchReach-v4", None, &[name.to_string()], &[], None).unwrap();
         }
-        let error = load_with_presets("FetchPush-v4", None, &["her_20_workers".into()], &[])
+        let error = load_with_presets("FetchPush-v4", None, &["her_20_workers".into()], &[], None)
             .unwrap_err()
             .to_string();
         assert!(error.contains("her_19_workers"), "{error}");
+    }
+
+    #[test]
+    fn fixed_start_presets_carry_their_maze_map_and_env_kwargs_win() {
+        use dynagoal_core::env_kwargs::MazeCell;
+        for (env_id, preset, start) in [
+            ("AntMaze_UMaze-v5", "antmaze_umaze_fixed", (1, 1)),
+            ("PointMaze_UMaze-v3", "pointmaze_umaze_fixed", (1, 1)),
+            ("PointMaze_Medium-v3", "pointmaze_medium_fixed", (1, 1)),
+        ] {
+            let config = load_with_presets(env_id, None, &[preset.into()], &[], None).unwrap();
+            let map = config.env.maze_map.clone().expect("a maze_map");
+            assert_eq!(map[start.0][start.1], MazeCell::Reset, "{preset}");
+            // The task preset's settings are kept (the file is complete on its own).
+            assert_eq!(
+                config,
+                load(
+                    env_id,
+                    Some(&configs_dir().join(format!("{preset}.toml"))),
+                    &[]
+                )
+                .unwrap()
+            );
+            dynagoal_envs::maze_task(env_id, &config.env)
+                .unwrap_or_else(|e| panic!("{preset}: {e}"));
+        }
+        let steps = EnvKwargs {
+            max_episode_steps: Some(7),
+            ..EnvKwargs::default()
+        };
+        let config = load_with_presets(
+            "PointMaze_UMaze-v3",
+            None,
+            &["pointmaze_umaze_fixed".into()],
+            &[],
+            Some(&steps),
+        )
+        .unwrap();
+        assert_eq!(config.env.max_episode_steps, Some(7));
+        assert!(config.env.maze_map.is_some(), "the preset's map stays");
+        let error = format!(
+            "{:#}",
+            parse_env_kwargs(r#"{"maze_map": [[1, "x"]]}"#).unwrap_err()
+        );
+        assert!(error.contains("\"x\" is not a cell"), "{error}");
+        let error = format!("{:#}", parse_env_kwargs(r#"{"max_steps": 3}"#).unwrap_err());
+        assert!(
+            error.contains("max_steps") && error.contains("max_episode_steps"),
+            "{error}"
+        );
+    }
+
+    fn configs_dir() -> std::path::PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
     }
 
     #[test]

@@ -34,6 +34,16 @@ pub struct RunConfig {
     pub env_id: String,
     pub goals: String,
     pub seed: u64,
+    /// Only the env kwargs of the training config (for drawing a custom maze's walls).
+    #[serde(default)]
+    pub config: RunTrainConfig,
+}
+
+/// The part of the saved `TrainConfig` plots need.
+#[derive(Clone, Debug, Default, Deserialize)]
+pub struct RunTrainConfig {
+    #[serde(default)]
+    pub env: dynagoal_core::EnvKwargs,
 }
 
 impl RunConfig {

@@ -890,3 +890,163 @@ fn negative_numbers_after_a_space_are_values_not_options() {
         );
     }
 }
+
+#[test]
+fn env_kwargs_build_the_env_and_are_saved_for_resume_and_eval() {
+    let run_dir = temp_dir("env-kwargs");
+    let run = run_dir.to_str().unwrap();
+    let small = [
+        "--set",
+        "schedule.cycles_per_epoch=2",
+        "--set",
+        "agent.updates_per_cycle=2",
+        "--set",
+        "agent.batch_size=16",
+        "--set",
+        "schedule.eval_episodes=2",
+        "--set",
+        "schedule.checkpoint_every=1",
+    ];
+    let mut args = vec![
+        "train",
+        "--env",
+        "PointMaze_UMaze-v3",
+        "--preset",
+        "pointmaze_umaze_fixed",
+        "--env-kwargs",
+        r#"{"max_episode_steps": 20}"#,
+        "--epochs",
+        "1",
+        "--run-dir",
+        run,
+        "--quiet",
+        "--no-tensorboard",
+    ];
+    args.extend_from_slice(&small);
+    let output = dynagoal(&args, None);
+    assert!(output.status.success(), "{}", stderr(&output));
+    // The resolved config keeps the preset's map and the command line's episode length.
+    let text = std::fs::read_to_string(run_dir.join("config.toml")).unwrap();
+    let config: toml::Table = toml::from_str(&text).unwrap();
+    let env = &config["config"]["env"];
+    assert_eq!(env["max_episode_steps"].as_integer(), Some(20), "{text}");
+    assert_eq!(env["maze_map"][1][1].as_str(), Some("r"), "{text}");
+    assert_eq!(env["maze_map"][3][1].as_str(), Some("g"), "{text}");
+    assert_eq!(
+        config["derived"]["max_episode_steps"].as_integer(),
+        Some(20)
+    );
+    let metrics = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
+    assert!(
+        metrics.lines().nth(1).unwrap().starts_with("0,80,"),
+        "2 cycles x 2 episodes x 20 steps: {metrics}"
+    );
+    // Resume and eval rebuild the same env from config.toml.
+    let output = dynagoal(
+        &[
+            "train",
+            "--resume",
+            run,
+            "--epochs",
+            "2",
+            "--quiet",
+            "--no-tensorboard",
+        ],
+        None,
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
+    let metrics = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
+    assert!(
+        metrics.lines().nth(2).unwrap().starts_with("1,160,"),
+        "{metrics}"
+    );
+    for extra in [
+        None,
+        Some(r#"{"maze_map": [[1,1,1,1],[1,"r","g",1],[1,1,1,1]]}"#),
+    ] {
+        let mut args = vec!["eval", run, "--episodes", "2"];
+        if let Some(json) = extra {
+            args.extend_from_slice(&["--env-kwargs", json]);
+        }
+        let output = dynagoal(&args, None);
+        assert!(output.status.success(), "{extra:?}: {}", stderr(&output));
+        assert!(String::from_utf8_lossy(&output.stdout).contains("success rate"));
+    }
+    let output = dynagoal(
+        &["train", "--resume", run, "--env-kwargs", "{}", "--quiet"],
+        None,
+    );
+    assert!(!output.status.success(), "--env-kwargs with --resume");
+    let _ = std::fs::remove_dir_all(&run_dir);
+
+    // Bad kwargs name the key and the rule, before any run directory is made.
+    let cases = [
+        (
+            "FetchReach-v4",
+            r#"{"maze_map": [[1, 0, 1]]}"#,
+            "maze_map does not apply",
+        ),
+        (
+            "PointMaze_UMaze-v3",
+            r#"{"maze_mpa": []}"#,
+            "unknown field `maze_mpa`",
+        ),
+        (
+            "AntMaze_UMaze-v5",
+            r#"{"maze_map": [[1, 1, 1], [1, "r", 1], [1, 1]]}"#,
+            "maze_map row 2 has 2 cells but row 0 has 3",
+        ),
+        (
+            "PointMaze_UMaze-v3",
+            r#"{"reward_type": "shaped"}"#,
+            "unknown variant `shaped`",
+        ),
+    ];
+    for (env, json, expected) in cases {
+        let bad_dir = temp_dir("env-kwargs-bad");
+        let output = dynagoal(
+            &[
+                "train",
+                "--env",
+                env,
+                "--env-kwargs",
+                json,
+                "--run-dir",
+                bad_dir.to_str().unwrap(),
+                "--quiet",
+            ],
+            None,
+        );
+        assert!(!output.status.success(), "{json} accepted");
+        assert!(
+            stderr(&output).contains(expected),
+            "{json}: {}",
+            stderr(&output)
+        );
+        assert!(!bad_dir.exists(), "{json}: a run directory was made");
+    }
+
+    // Rollouts take them too: a 2-step time limit truncates the second step.
+    let output = dynagoal(
+        &[
+            "env",
+            "rollout",
+            "--env",
+            "PointMaze_UMaze-v3",
+            "--env-kwargs",
+            r#"{"max_episode_steps": 2, "reward_type": "dense"}"#,
+            "--actions",
+            "-",
+        ],
+        Some("1 0\n1 0\n"),
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
+    let lines: Vec<serde_json::Value> = String::from_utf8(output.stdout)
+        .unwrap()
+        .lines()
+        .map(|line| serde_json::from_str(line).unwrap())
+        .collect();
+    assert_eq!(lines[1]["truncated"], serde_json::json!(false));
+    assert_eq!(lines[2]["truncated"], serde_json::json!(true));
+    assert!(lines[2]["reward"].as_f64().unwrap() > 0.0, "dense reward");
+}

@@ -5,7 +5,7 @@
 use crate::ddf::{DdfConfig, DistanceBins};
 use crate::ddpg::DdpgConfig;
 use crate::replay::Relabel;
-use dynagoal_core::EnvSpec;
+use dynagoal_core::{EnvKwargs, EnvSpec};
 use serde::{Deserialize, Serialize};
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -18,6 +18,9 @@ pub struct TrainConfig {
     pub schedule: ScheduleConfig,
     /// The DDF goal generator (`--goals ddf` only).
     pub ddf: DdfConfig,
+    /// Gymnasium's env keyword arguments (`[env]`, `--env-kwargs`): the env is built from the
+    /// id and these, so a resumed, evaluated or swept run rebuilds the same env.
+    pub env: EnvKwargs,
 }
 
 /// How the TD discount is chosen.

@@ -3,7 +3,7 @@
 
 use anyhow::Context;
 use clap::{Args, Subcommand};
-use dynagoal_core::{GoalObservation, ResetOptions, SeedTree};
+use dynagoal_core::{EnvKwargs, GoalObservation, ResetOptions, SeedTree};
 use dynagoal_envs::AssetDir;
 use rand::Rng;
 use std::path::PathBuf;
@@ -40,6 +40,10 @@ pub struct EnvBenchArgs {
     steps: usize,
     #[arg(long, default_value_t = 5, allow_negative_numbers = true)]
     repeats: usize,
+    /// Gymnasium's env keyword arguments as a JSON object, for every env benchmarked (and passed
+    /// to the Python env as `gym.make(id, **kwargs)`).
+    #[arg(long, value_name = "JSON")]
+    env_kwargs: Option<String>,
     /// Python with gymnasium-robotics for the reference figure (scripts/reference_venv.sh makes
     /// one); default: .venv-reference/bin/python when it exists. `none` skips it.
     #[arg(long)]
@@ -63,8 +67,13 @@ pub fn median(values: &mut [f64]) -> f64 {
     }
 }
 
-fn rust_steps_per_second(id: &str, steps: usize, repeats: usize) -> anyhow::Result<Vec<f64>> {
-    let mut env = dynagoal_envs::make(id, &AssetDir::locate())?;
+fn rust_steps_per_second(
+    id: &str,
+    kwargs: &EnvKwargs,
+    steps: usize,
+    repeats: usize,
+) -> anyhow::Result<Vec<f64>> {
+    let mut env = dynagoal_envs::make_with(id, kwargs, &AssetDir::locate())?;
     let spec = env.spec().clone();
     let mut rng = SeedTree::new(0).rng("bench/actions");
     let mut observation = GoalObservation::for_spec(&spec);
@@ -87,13 +96,19 @@ fn rust_steps_per_second(id: &str, steps: usize, repeats: usize) -> anyhow::Resu
     (0..repeats).map(|_| run(steps)).collect()
 }
 
-fn python_steps_per_second(python: &str, id: &str, steps: usize) -> anyhow::Result<f64> {
+fn python_steps_per_second(
+    python: &str,
+    id: &str,
+    kwargs: &EnvKwargs,
+    steps: usize,
+) -> anyhow::Result<f64> {
     let script =
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scripts/bench_python_env.py");
     let output = std::process::Command::new(python)
         .arg(&script)
         .arg(id)
         .arg(steps.to_string())
+        .arg(serde_json::to_string(kwargs)?)
         .output()
         .with_context(|| format!("cannot run {python} {}", script.display()))?;
     anyhow::ensure!(
@@ -121,6 +136,12 @@ fn bench_env(args: EnvBenchArgs) -> anyhow::Result<()> {
     } else {
         args.env
     };
+    let kwargs = args
+        .env_kwargs
+        .as_deref()
+        .map(crate::config_file::parse_env_kwargs)
+        .transpose()?
+        .unwrap_or_default();
     let default_python =
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../.venv-reference/bin/python");
     let python = match args.python.as_deref() {
@@ -139,12 +160,12 @@ fn bench_env(args: EnvBenchArgs) -> anyhow::Result<()> {
         "env", "dynagoal", "python", "ratio"
     );
     for id in &ids {
-        let mut rates = rust_steps_per_second(id, args.steps, args.repeats)?;
+        let mut rates = rust_steps_per_second(id, &kwargs, args.steps, args.repeats)?;
         let rust = median(&mut rates);
         let (low, high) = (rates[0], rates[rates.len() - 1]);
         let python_rate = python
             .as_deref()
-            .map(|python| python_steps_per_second(python, id, args.steps))
+            .map(|python| python_steps_per_second(python, id, &kwargs, args.steps))
             .transpose()?;
         let (python_text, ratio_text) = match python_rate {
             Some(rate) => (format!("{rate:.0}"), format!("{:.2}x", rust / rate)),
@@ -176,13 +197,17 @@ fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
     let mut overrides = args.overrides.clone();
     overrides.push(format!("schedule.epochs={}", args.epochs + 1));
     let config = crate::config_file::load(&args.env, None, &overrides)?;
-    let probe = dynagoal_envs::make(&args.env, &assets)?;
+    let probe = dynagoal_envs::make_with(&args.env, &config.env, &assets)?;
     let resolved = config.resolve(probe.spec(), dynagoal_learn::config::GoalSource::Env, 0)?;
     let schedule = &resolved.config.schedule;
     let threads = schedule.rollout_threads.min(schedule.episodes_per_cycle);
     let mut envs = vec![probe];
     for _ in 1..threads {
-        envs.push(dynagoal_envs::make(&args.env, &assets)?);
+        envs.push(dynagoal_envs::make_with(
+            &args.env,
+            &resolved.config.env,
+            &assets,
+        )?);
     }
     let run_dir = std::env::temp_dir().join(format!("dynagoal-bench-train-{}", std::process::id()));
     std::fs::create_dir_all(&run_dir)?;

@@ -35,12 +35,15 @@ pub struct RolloutArgs {
         allow_hyphen_values = true
     )]
     object_xy: Option<String>,
-    /// Torso start position X,Y (AntMaze), replacing the sampled one.
+    /// Start position X,Y (the Ant's torso or the PointMaze ball), replacing the sampled one.
     #[arg(long, value_name = "X,Y", allow_hyphen_values = true)]
     start: Option<String>,
     /// Goal (X,Y,Z for Fetch, X,Y for mazes), replacing the sampled one.
     #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
     goal: Option<String>,
+    /// Gymnasium's env keyword arguments as a JSON object, e.g. '{"max_episode_steps": 10}'.
+    #[arg(long, value_name = "JSON")]
+    env_kwargs: Option<String>,
     /// File with one action a line (space- or comma-separated); `-` reads stdin.
     #[arg(long, value_name = "FILE|-")]
     actions: String,
@@ -119,7 +122,13 @@ fn read_actions(source: &str, action_dim: usize) -> anyhow::Result<Vec<Vec<f32>>
 }
 
 fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
-    let mut env = dynagoal_envs::make(&args.env, &AssetDir::locate())?;
+    let kwargs = args
+        .env_kwargs
+        .as_deref()
+        .map(crate::config_file::parse_env_kwargs)
+        .transpose()?
+        .unwrap_or_default();
+    let mut env = dynagoal_envs::make_with(&args.env, &kwargs, &AssetDir::locate())?;
     let spec = env.spec().clone();
     let options = ResetOptions {
         seed: Some(args.seed),

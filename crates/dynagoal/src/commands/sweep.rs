@@ -36,6 +36,9 @@ pub struct SweepArgs {
     presets: Vec<String>,
     #[arg(long = "set", value_name = "KEY=VALUE", allow_hyphen_values = true)]
     overrides: Vec<String>,
+    /// Env keyword arguments (JSON) for every cell, as `train --env-kwargs`.
+    #[arg(long, value_name = "JSON")]
+    env_kwargs: Option<String>,
     /// Directory holding one run directory per cell.
     #[arg(long)]
     out: PathBuf,
@@ -133,7 +136,7 @@ fn check_same_settings(out: &Path, manifest: &serde_json::Value) -> anyhow::Resu
     };
     let previous: serde_json::Value = serde_json::from_str(&text)
         .with_context(|| format!("{} is not valid JSON", out.join(MANIFEST_FILE).display()))?;
-    for key in ["config", "presets", "set"] {
+    for key in ["config", "presets", "set", "env_kwargs"] {
         if previous[key] != manifest[key] {
             bail!(
                 "{} was made by a sweep with other settings ({key}: {} then, {} now); its unfinished cells would resume with the old ones: use a new --out, or the same settings",
@@ -185,6 +188,9 @@ fn spawn(
     for assignment in &args.overrides {
         command.args(["--set", assignment]);
     }
+    if let Some(json) = &args.env_kwargs {
+        command.args(["--env-kwargs", json]);
+    }
     start_logged(command, cell, log)
 }
 
@@ -227,6 +233,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         "goals": args.goals.iter().map(|&goals| GoalSource::from(goals).name()).collect::<Vec<_>>(),
         "seeds": seeds, "epochs": args.epochs,
         "config": args.config, "presets": args.presets, "set": args.overrides,
+        "env_kwargs": args.env_kwargs,
         "cells": cells.iter().map(Cell::name).collect::<Vec<_>>(),
     });
     check_same_settings(&args.out, &manifest)?;

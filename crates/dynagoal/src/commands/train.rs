@@ -31,7 +31,7 @@ pub struct TrainArgs {
     /// config.toml); with --epochs N, extend it (finished or not) to N epochs.
     /// --set may change only what leaves the results alone (the epochs, threads and checkpoint
     /// interval).
-    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["env", "config", "presets", "run_dir"])]
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["env", "config", "presets", "run_dir", "env_kwargs"])]
     resume: Option<PathBuf>,
     /// Where training goals come from.
     #[arg(long, value_enum, default_value = "env")]
@@ -51,6 +51,10 @@ pub struct TrainArgs {
     /// Override any config value by dotted path, e.g. --set agent.batch_size=512.
     #[arg(long = "set", value_name = "KEY=VALUE", allow_hyphen_values = true)]
     overrides: Vec<String>,
+    /// Gymnasium's env keyword arguments as a JSON object, over the config's [env] table, e.g.
+    /// '{"maze_map": [[1,1,1,1],[1,"r","g",1],[1,1,1,1]], "max_episode_steps": 200}'.
+    #[arg(long, value_name = "JSON")]
+    env_kwargs: Option<String>,
     /// Default: runs/<env>__<goals>__seed<S>__<UTC time>/.
     #[arg(long)]
     run_dir: Option<PathBuf>,
@@ -88,6 +92,10 @@ pub struct EvalArgs {
     /// Seed of the evaluation episodes' goals.
     #[arg(long, default_value_t = 12345, allow_negative_numbers = true)]
     seed: u64,
+    /// Env keyword arguments (JSON) over the run's own (from its config.toml), e.g. another
+    /// maze_map of the same size class.
+    #[arg(long, value_name = "JSON")]
+    env_kwargs: Option<String>,
 }
 
 /// `YYYYMMDD-HHMMSS` in UTC, for default run-directory names.
@@ -223,7 +231,8 @@ fn prepare_resume(
         config_file::apply_override(&mut table, assignment)?;
     }
     let config: TrainConfig = table.try_into().context("invalid --set value")?;
-    let probe = dynagoal_envs::make(&resolved.env_id, &AssetDir::locate())?;
+    let probe =
+        dynagoal_envs::make_with(&resolved.env_id, &resolved.config.env, &AssetDir::locate())?;
     let changed = config
         .resolve(probe.spec(), resolved.goals, resolved.seed)
         .context("invalid config")?;
@@ -268,13 +277,19 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
             if let Some(epochs) = args.epochs {
                 overrides.push(format!("schedule.epochs={epochs}"));
             }
+            let env_kwargs = args
+                .env_kwargs
+                .as_deref()
+                .map(config_file::parse_env_kwargs)
+                .transpose()?;
             let config = config_file::load_with_presets(
                 &env_id,
                 args.config.as_deref(),
                 &args.presets,
                 &overrides,
+                env_kwargs.as_ref(),
             )?;
-            let probe = dynagoal_envs::make(&env_id, &assets)?;
+            let probe = dynagoal_envs::make_with(&env_id, &config.env, &assets)?;
             let resolved = config
                 .resolve(probe.spec(), goals, args.seed)
                 .context("invalid config")?;
@@ -297,7 +312,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
     let schedule = &resolved.config.schedule;
     let threads = schedule.rollout_threads.min(schedule.episodes_per_cycle);
     let envs = (0..threads)
-        .map(|_| dynagoal_envs::make(&resolved.env_id, &assets))
+        .map(|_| dynagoal_envs::make_with(&resolved.env_id, &resolved.config.env, &assets))
         .collect::<Result<Vec<_>, _>>()?;
 
     let mut proposer: Box<dyn GoalProposer> =
@@ -412,7 +427,24 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
 pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     let (resolved, _) = read_resolved(&args.run_dir)?;
     let policy = Policy::load(&args.run_dir.join(POLICY_FILE), &resolved.env_id)?;
-    let mut env = dynagoal_envs::make(&resolved.env_id, &AssetDir::locate())?;
+    let mut kwargs = resolved.config.env.clone();
+    if let Some(json) = &args.env_kwargs {
+        kwargs = kwargs.overlaid_with(&config_file::parse_env_kwargs(json)?);
+    }
+    let mut env = dynagoal_envs::make_with(&resolved.env_id, &kwargs, &AssetDir::locate())?;
+    let spec = env.spec();
+    if (spec.observation_dim, spec.goal_dim, spec.action_dim)
+        != (
+            resolved.derived.observation_dim,
+            resolved.derived.goal_dim,
+            resolved.derived.action_dim,
+        )
+    {
+        bail!(
+            "--env-kwargs give {} other observation, goal or action sizes than the policy was trained on",
+            resolved.env_id
+        );
+    }
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
     }

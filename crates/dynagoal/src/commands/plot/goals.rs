@@ -190,7 +190,7 @@ pub fn plot_goals(run_dir: &Path) -> anyhow::Result<PathBuf> {
     };
     // Mazes get their walls under the goals.
     let walls = config
-        .and_then(|config| dynagoal_envs::maze_walls(&config.env_id, &Default::default()))
+        .and_then(|config| dynagoal_envs::maze_walls(&config.env_id, &config.config.env))
         .unwrap_or_default();
     let png = run_dir.join("goals.png");
     register_fonts()?;
