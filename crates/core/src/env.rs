@@ -77,7 +77,7 @@ pub struct ResetOptions {
     /// The goal to pursue instead of a sampled one (the curriculum's seam).
     pub goal: Option<Vec<f64>>,
     /// The task's free initial position instead of a sampled one: the object's xy for Fetch
-    /// tasks with an object, the torso's xy for ant navigation.
+    /// tasks with an object, the robot's xy (Ant torso, PointMaze ball) in mazes.
     pub initial_xy: Option<[f64; 2]>,
 }
 
