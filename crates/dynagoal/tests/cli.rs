@@ -366,6 +366,8 @@ fn sweep_runs_every_cell_once_and_resumes_restarts_or_extends_the_rest() {
         out_text,
         "--jobs",
         "2",
+        "--env-kwargs",
+        r#"{"max_episode_steps": 10}"#,
     ];
     let first = dynagoal(&args, None);
     assert!(first.status.success(), "{}", stderr(&first));
@@ -380,6 +382,15 @@ fn sweep_runs_every_cell_once_and_resumes_restarts_or_extends_the_rest() {
         assert!(
             out.join(cell).join("summary.json").is_file(),
             "{cell} did not finish"
+        );
+        // Every cell's env was built with the sweep's env kwargs.
+        let config: toml::Table =
+            toml::from_str(&std::fs::read_to_string(out.join(cell).join("config.toml")).unwrap())
+                .unwrap();
+        assert_eq!(
+            config["derived"]["max_episode_steps"].as_integer(),
+            Some(10),
+            "{cell}"
         );
     }
     let manifest: serde_json::Value =
