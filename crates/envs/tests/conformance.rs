@@ -36,3 +36,34 @@ fn point_maze_envs_conform() {
 fn point_reach_conforms() {
     check_family("PointReach");
 }
+
+#[test]
+fn envs_built_with_kwargs_conform() {
+    let assets = AssetDir::locate();
+    let fixed_u_maze =
+        r#""maze_map": [[1,1,1,1,1],[1,"r",0,0,1],[1,1,1,0,1],[1,"g",0,0,1],[1,1,1,1,1]]"#;
+    for (id, json) in [
+        ("PointMaze_UMaze-v3", format!("{{{fixed_u_maze}}}")),
+        (
+            "AntMaze_UMaze-v5",
+            format!("{{{fixed_u_maze}, \"max_episode_steps\": 50}}"),
+        ),
+        (
+            "PointMaze_Open-v3",
+            r#"{"continuing_task": false}"#.to_string(),
+        ),
+        (
+            "PointMaze_Medium_Diverse_GR-v3",
+            r#"{"reset_target": true, "reward_type": "dense", "max_episode_steps": 40}"#
+                .to_string(),
+        ),
+        (
+            "FetchReach-v4",
+            r#"{"reward_type": "dense", "max_episode_steps": 7}"#.to_string(),
+        ),
+        ("PointReach-v0", r#"{"max_episode_steps": 3}"#.to_string()),
+    ] {
+        let kwargs: dynagoal_core::EnvKwargs = serde_json::from_str(&json).unwrap();
+        check_env(&mut || dynagoal_envs::make_with(id, &kwargs, &assets).unwrap());
+    }
+}
