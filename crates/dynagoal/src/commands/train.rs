@@ -173,6 +173,12 @@ impl MetricSink for ProgressSink {
     }
 }
 
+/// The resolved config as `config.toml` text. Arrays stay on one line (toml's "pretty" style
+/// writes one value per line, which turns an `[env] maze_map` into a column of numbers).
+fn resolved_text(resolved: &ResolvedConfig) -> anyhow::Result<String> {
+    toml::to_string(resolved).context("cannot serialise the resolved config")
+}
+
 /// Reads a run directory's resolved config, returning it with its exact text.
 fn read_resolved(run_dir: &Path) -> anyhow::Result<(ResolvedConfig, String)> {
     let path = run_dir.join(CONFIG_FILE);
@@ -246,7 +252,7 @@ fn prepare_resume(
         );
     }
     resolved = changed;
-    text = toml::to_string_pretty(&resolved).context("cannot serialise the resolved config")?;
+    text = resolved_text(&resolved)?;
     write_atomically(&run_dir.join(CONFIG_FILE), text.as_bytes())
         .with_context(|| format!("run directory {} is not writable", run_dir.display()))?;
     if resolved.config.schedule.epochs > reached {
@@ -302,8 +308,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
                 ))
             });
             prepare_run_dir(&run_dir)?;
-            let text = toml::to_string_pretty(&resolved)
-                .context("cannot serialise the resolved config")?;
+            let text = resolved_text(&resolved)?;
             write_atomically(&run_dir.join(CONFIG_FILE), text.as_bytes())
                 .with_context(|| format!("run directory {} is not writable", run_dir.display()))?;
             (resolved, text, run_dir, None)
