@@ -4,7 +4,8 @@
 
 (the venv comes from scripts/reference_venv.sh). It reads RUN_DIR/policy.safetensors and
 RUN_DIR/config.toml, rebuilds the deterministic policy exactly as dynagoal evaluates it, and
-prints the success rate (`is_success` at the last step) on the env's own goals. Two uses: a
+prints the success rate (`is_success` at the last step) on the env's own goals, with the run's
+env kwargs (`[config.env]`, e.g. a custom `maze_map`). Two uses: a
 cross-check that a policy trained on the Rust port works on the reference env, and the
 reference for anyone loading a dynagoal policy in Python (docs/policy-format.md).
 """
@@ -103,7 +104,10 @@ def main():
     config = tomllib.loads((args.run_dir / "config.toml").read_text())
     if config["env_id"] != policy.env_id:
         raise SystemExit(f"policy is for {policy.env_id}, config.toml for {config['env_id']}")
-    env = gym.make(policy.env_id)
+    # The run's env kwargs (its [config.env] table: maze_map, max_episode_steps, ...), so the Python
+    # env is the one the policy was trained on.
+    kwargs = config.get("config", {}).get("env", {})
+    env = gym.make(policy.env_id, **kwargs)
     successes = 0
     for episode in range(args.episodes):
         observation, info = env.reset(seed=args.seed + episode)
@@ -111,7 +115,8 @@ def main():
         while not (terminated or truncated):
             action = policy.act(observation["observation"], observation["desired_goal"])
             observation, _, terminated, truncated, info = env.step(action)
-        successes += bool(info["is_success"])
+        # Fetch reports `is_success`, the mazes `success`.
+        successes += bool(info["is_success"] if "is_success" in info else info["success"])
     print(
         f"{policy.env_id} (Python, gymnasium-robotics): success rate "
         f"{successes / args.episodes:.3f} over {args.episodes} episodes"
