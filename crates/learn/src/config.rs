@@ -7,7 +7,7 @@ use crate::curriculum::mega::MegaConfig;
 use crate::ddf::{DdfConfig, DistanceBins};
 use crate::ddpg::DdpgConfig;
 use crate::replay::Relabel;
-use dynagoal_core::EnvSpec;
+use dynagoal_core::{EnvKwargs, EnvSpec};
 use serde::{Deserialize, Serialize};
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -24,6 +24,9 @@ pub struct TrainConfig {
     pub mega: MegaConfig,
     /// Goal snapshots (`goals.csv`), for every goal source.
     pub snapshots: SnapshotConfig,
+    /// Gymnasium's env keyword arguments (`[env]`, `--env-kwargs`): the env is built from the
+    /// id and these, so a resumed, evaluated or swept run rebuilds the same env.
+    pub env: EnvKwargs,
 }
 
 /// How the TD discount is chosen.

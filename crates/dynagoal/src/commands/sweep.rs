@@ -34,21 +34,24 @@ pub struct SweepArgs {
     #[arg(long, value_enum, value_delimiter = ',', default_value = "env")]
     goals: Vec<GoalsArg>,
     /// Seeds: a range `0-3`, a list `0,2,5`, or both `0-2,7`.
-    #[arg(long, default_value = "0")]
+    #[arg(long, default_value = "0", allow_hyphen_values = true)]
     seeds: String,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     epochs: Option<usize>,
     #[arg(long)]
     config: Option<PathBuf>,
     #[arg(long = "preset", value_name = "NAME")]
     presets: Vec<String>,
-    #[arg(long = "set", value_name = "KEY=VALUE")]
+    #[arg(long = "set", value_name = "KEY=VALUE", allow_hyphen_values = true)]
     overrides: Vec<String>,
+    /// Env keyword arguments (JSON) for every cell, as `train --env-kwargs`.
+    #[arg(long, value_name = "JSON")]
+    env_kwargs: Option<String>,
     /// Directory holding one run directory per cell.
     #[arg(long, required = true)]
     out: Option<PathBuf>,
     /// Cells trained at once; default: the number of cores (with slurm: no limit).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     jobs: Option<usize>,
     /// Where cells run: local processes, or one Slurm job array (needs a shared file system).
     #[arg(long, value_enum, default_value = "local")]
@@ -155,7 +158,7 @@ fn check_same_settings(out: &Path, manifest: &serde_json::Value) -> anyhow::Resu
     };
     let previous: serde_json::Value = serde_json::from_str(&text)
         .with_context(|| format!("{} is not valid JSON", out.join(MANIFEST_FILE).display()))?;
-    for key in ["config", "presets", "set"] {
+    for key in ["config", "presets", "set", "env_kwargs"] {
         if previous[key] != manifest[key] {
             bail!(
                 "{} was made by a sweep with other settings ({key}: {} then, {} now); its unfinished cells would resume with the old ones: use a new --out, or the same settings",
@@ -202,6 +205,9 @@ fn train_arguments(cell: &Cell, start: Start, args: &SweepArgs, run_dir: &Path) 
     }
     for assignment in &args.overrides {
         arguments.extend(["--set".into(), assignment.into()]);
+    }
+    if let Some(json) = &args.env_kwargs {
+        arguments.extend(["--env-kwargs".into(), json.into()]);
     }
     arguments
 }
@@ -278,6 +284,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         "goals": args.goals.iter().map(|&goals| GoalSource::from(goals).name()).collect::<Vec<_>>(),
         "seeds": seeds, "epochs": args.epochs,
         "config": args.config, "presets": args.presets, "set": args.overrides,
+        "env_kwargs": args.env_kwargs,
         "cells": cells.iter().map(Cell::name).collect::<Vec<_>>(),
     });
     check_same_settings(&out, &manifest)?;

@@ -65,12 +65,12 @@ pub struct TrainArgs {
     /// config.toml); with --epochs N, extend it (finished or not) to N epochs.
     /// --set may change only what leaves the results alone (the epochs, threads and checkpoint
     /// interval).
-    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["env", "config", "presets", "run_dir"])]
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["env", "config", "presets", "run_dir", "env_kwargs"])]
     resume: Option<PathBuf>,
     /// Where training goals come from.
     #[arg(long, value_enum, default_value = "env")]
     goals: GoalsArg,
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     seed: u64,
     /// TOML config; default: the task's preset from configs/.
     #[arg(long)]
@@ -80,11 +80,15 @@ pub struct TrainArgs {
     #[arg(long = "preset", value_name = "NAME")]
     presets: Vec<String>,
     /// Shorthand for --set schedule.epochs=N; with --resume, the new total length of the run.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     epochs: Option<usize>,
     /// Override any config value by dotted path, e.g. --set agent.batch_size=512.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
+    #[arg(long = "set", value_name = "KEY=VALUE", allow_hyphen_values = true)]
     overrides: Vec<String>,
+    /// Gymnasium's env keyword arguments as a JSON object, over the config's [env] table, e.g.
+    /// '{"maze_map": [[1,1,1,1],[1,"r","g",1],[1,1,1,1]], "max_episode_steps": 200}'.
+    #[arg(long, value_name = "JSON")]
+    env_kwargs: Option<String>,
     /// Default: runs/<env>__<goals>__seed<S>__<UTC time>/.
     #[arg(long)]
     run_dir: Option<PathBuf>,
@@ -123,11 +127,15 @@ impl From<GoalsArg> for GoalSource {
 pub struct EvalArgs {
     /// A run directory written by `dynagoal train`.
     run_dir: PathBuf,
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, allow_negative_numbers = true)]
     episodes: usize,
     /// Seed of the evaluation episodes' goals.
-    #[arg(long, default_value_t = 12345)]
+    #[arg(long, default_value_t = 12345, allow_negative_numbers = true)]
     seed: u64,
+    /// Env keyword arguments (JSON) over the run's own (from its config.toml), e.g. another
+    /// maze_map of the same size class.
+    #[arg(long, value_name = "JSON")]
+    env_kwargs: Option<String>,
 }
 
 /// `YYYYMMDD-HHMMSS` in UTC, for default run-directory names.
@@ -223,6 +231,12 @@ impl MetricSink for ProgressSink {
     }
 }
 
+/// The resolved config as `config.toml` text. Arrays stay on one line (toml's "pretty" style
+/// writes one value per line, which turns an `[env] maze_map` into a column of numbers).
+fn resolved_text(resolved: &ResolvedConfig) -> anyhow::Result<String> {
+    toml::to_string(resolved).context("cannot serialise the resolved config")
+}
+
 /// Reads a run directory's resolved config, returning it with its exact text.
 fn read_resolved(run_dir: &Path) -> anyhow::Result<(ResolvedConfig, String)> {
     let path = run_dir.join(CONFIG_FILE);
@@ -278,7 +292,8 @@ fn prepare_resume(
         config_file::apply_override(&mut table, assignment)?;
     }
     let config: TrainConfig = table.try_into().context("invalid --set value")?;
-    let probe = dynagoal_envs::make(&resolved.env_id, &AssetDir::locate())?;
+    let probe =
+        dynagoal_envs::make_with(&resolved.env_id, &resolved.config.env, &AssetDir::locate())?;
     let changed = config
         .resolve(probe.spec(), resolved.goals, resolved.seed)
         .context("invalid config")?;
@@ -292,7 +307,7 @@ fn prepare_resume(
         );
     }
     resolved = changed;
-    text = toml::to_string_pretty(&resolved).context("cannot serialise the resolved config")?;
+    text = resolved_text(&resolved)?;
     write_atomically(&run_dir.join(CONFIG_FILE), text.as_bytes())
         .with_context(|| format!("run directory {} is not writable", run_dir.display()))?;
     if resolved.config.schedule.epochs > reached {
@@ -323,13 +338,19 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
             if let Some(epochs) = args.epochs {
                 overrides.push(format!("schedule.epochs={epochs}"));
             }
+            let env_kwargs = args
+                .env_kwargs
+                .as_deref()
+                .map(config_file::parse_env_kwargs)
+                .transpose()?;
             let config = config_file::load_with_presets(
                 &env_id,
                 args.config.as_deref(),
                 &args.presets,
                 &overrides,
+                env_kwargs.as_ref(),
             )?;
-            let probe = dynagoal_envs::make(&env_id, &assets)?;
+            let probe = dynagoal_envs::make_with(&env_id, &config.env, &assets)?;
             let resolved = config
                 .resolve(probe.spec(), goals, args.seed)
                 .context("invalid config")?;
@@ -342,8 +363,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
                 ))
             });
             prepare_run_dir(&run_dir)?;
-            let text = toml::to_string_pretty(&resolved)
-                .context("cannot serialise the resolved config")?;
+            let text = resolved_text(&resolved)?;
             write_atomically(&run_dir.join(CONFIG_FILE), text.as_bytes())
                 .with_context(|| format!("run directory {} is not writable", run_dir.display()))?;
             (resolved, text, run_dir, None)
@@ -352,7 +372,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
     let schedule = &resolved.config.schedule;
     let threads = schedule.rollout_threads.min(schedule.episodes_per_cycle);
     let envs = (0..threads)
-        .map(|_| dynagoal_envs::make(&resolved.env_id, &assets))
+        .map(|_| dynagoal_envs::make_with(&resolved.env_id, &resolved.config.env, &assets))
         .collect::<Result<Vec<_>, _>>()?;
 
     let mut proposer = build_proposer(&resolved, &run_dir)?;
@@ -466,7 +486,24 @@ pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
             policy_path.display()
         );
     }
-    let env = dynagoal_envs::make(&resolved.env_id, &AssetDir::locate())?;
+    let mut kwargs = resolved.config.env.clone();
+    if let Some(json) = &args.env_kwargs {
+        kwargs = kwargs.overlaid_with(&config_file::parse_env_kwargs(json)?);
+    }
+    let env = dynagoal_envs::make_with(&resolved.env_id, &kwargs, &AssetDir::locate())?;
+    let spec = env.spec();
+    if (spec.observation_dim, spec.goal_dim, spec.action_dim)
+        != (
+            resolved.derived.observation_dim,
+            resolved.derived.goal_dim,
+            resolved.derived.action_dim,
+        )
+    {
+        bail!(
+            "--env-kwargs give {} other observation, goal or action sizes than the policy was trained on",
+            resolved.env_id
+        );
+    }
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
     }

@@ -206,7 +206,14 @@ pub fn plot_goals(run_dir: &Path) -> anyhow::Result<PathBuf> {
     };
     // Mazes get their walls under the goals.
     let walls = config
-        .and_then(|config| dynagoal_envs::maze_walls(&config.env_id))
+        .and_then(|config| {
+            let kwargs = config
+                .config
+                .as_ref()
+                .map(|train| train.env.clone())
+                .unwrap_or_default();
+            dynagoal_envs::maze_walls(&config.env_id, &kwargs)
+        })
         .unwrap_or_default();
     let png = run_dir.join("goals.png");
     register_fonts()?;
