@@ -15,7 +15,6 @@
 //! docs/implementation-notes.md says so.
 
 use crate::checkpoint::ProposerState;
-use crate::config::GoalSource;
 use crate::curriculum::{CurriculumContext, EpisodeReport, GoalProposer};
 use crate::ddpg::GoalValueScratch;
 use crate::replay::{EpisodeSource, ReplayBuffer, StateSample};
@@ -422,20 +421,6 @@ pub fn omega_alpha(log_p_desired: &[f64], log_p_achieved: &[f64], beta: f64) -> 
 pub enum Variant {
     Mega,
     Omega,
-}
-
-impl Variant {
-    /// The variant of a MEGA-family goal source.
-    ///
-    /// # Panics
-    /// For a goal source that is not MEGA or OMEGA.
-    pub fn of(goals: GoalSource) -> Self {
-        match goals {
-            GoalSource::Mega => Variant::Mega,
-            GoalSource::Omega => Variant::Omega,
-            other => panic!("{} is not a MEGA goal source", other.name()),
-        }
-    }
 }
 
 /// Counters behind the `mega_*` / `omega_*` columns of one epoch.

@@ -118,14 +118,20 @@ pub fn build_proposer(
             derived.goal_dim,
             run_dir.to_path_buf(),
         )),
-        GoalSource::Mega | GoalSource::Omega => Box::new(mega::MegaGoals::new(
-            config.config.mega.clone(),
-            mega::Variant::of(config.goals),
-            derived.goal_dim,
-            derived.discount,
-            derived.max_episode_steps,
-        )),
+        GoalSource::Mega => mega_goals(config, mega::Variant::Mega),
+        GoalSource::Omega => mega_goals(config, mega::Variant::Omega),
     })
+}
+
+fn mega_goals(config: &ResolvedConfig, variant: mega::Variant) -> Box<dyn GoalProposer> {
+    let derived = &config.derived;
+    Box::new(mega::MegaGoals::new(
+        config.config.mega.clone(),
+        variant,
+        derived.goal_dim,
+        derived.discount,
+        derived.max_episode_steps,
+    ))
 }
 
 /// The baseline: train on the env's own random goals.
