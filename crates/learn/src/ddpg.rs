@@ -19,7 +19,7 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::nn::{
-    self, Adam, AdamState, InputGradient, Mlp, MlpWorkspace, NnError, OutputActivation,
+    self, Adam, AdamState, InputGradient, Kernel, Mlp, MlpWorkspace, NnError, OutputActivation,
 };
 
 /// Hyperparameters of the networks and optimisers. Defaults are baselines' HER values
@@ -369,6 +369,24 @@ impl Ddpg {
         })
     }
 
+    /// Runs all four networks' products on `kernel` (f32 unless set); changes nothing on error.
+    pub fn set_kernel(&mut self, kernel: Kernel) -> Result<(), DdpgError> {
+        for network in [
+            &mut self.actor,
+            &mut self.critic,
+            &mut self.target_actor,
+            &mut self.target_critic,
+        ] {
+            network.set_kernel(kernel)?;
+        }
+        Ok(())
+    }
+
+    /// The kernel the networks run on.
+    pub fn kernel(&self) -> Kernel {
+        self.actor.kernel()
+    }
+
     /// The configuration this agent was built with.
     pub fn config(&self) -> &DdpgConfig {
         &self.config
@@ -443,8 +461,9 @@ impl Ddpg {
         } = self;
         let (critic_gradient, actor_gradient) = (&buffers.critic_gradient, &buffers.actor_gradient);
         let mut critic_step =
-            move || critic_optimizer.step(critic.parameters_mut(), critic_gradient);
-        let mut actor_step = move || actor_optimizer.step(actor.parameters_mut(), actor_gradient);
+            move || critic_optimizer.step(&mut critic.parameters_mut(), critic_gradient);
+        let mut actor_step =
+            move || actor_optimizer.step(&mut actor.parameters_mut(), actor_gradient);
         if config.parallel_update {
             std::thread::scope(|scope| {
                 scope.spawn(actor_step);
@@ -461,12 +480,12 @@ impl Ddpg {
     pub fn update_target(&mut self) {
         let polyak = self.config.polyak;
         nn::polyak_average(
-            self.target_actor.parameters_mut(),
+            &mut self.target_actor.parameters_mut(),
             self.actor.parameters(),
             polyak,
         );
         nn::polyak_average(
-            self.target_critic.parameters_mut(),
+            &mut self.target_critic.parameters_mut(),
             self.critic.parameters(),
             polyak,
         );

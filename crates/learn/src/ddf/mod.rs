@@ -14,6 +14,7 @@ pub use model::{DistanceClassifier, StateNormalizer, softmax_cross_entropy};
 
 use crate::checkpoint::ProposerState;
 use crate::curriculum::{CurriculumContext, GoalProposer};
+use crate::nn::{Kernel, NnError};
 use crate::normalizer::{Normalizer, NormalizerState};
 use crate::replay::{EpisodeSource, StateSample};
 use dynagoal_core::GoalObservation;
@@ -263,6 +264,8 @@ pub struct DdfGoals {
     observation_dim: usize,
     goal_dim: usize,
     classifier: Option<DistanceClassifier>,
+    /// What the classifier's matrix products run on.
+    kernel: Kernel,
     next_retrain_at: u64,
     run_dir: PathBuf,
     candidates: StateSample,
@@ -298,6 +301,7 @@ impl DdfGoals {
             observation_dim,
             goal_dim,
             classifier: None,
+            kernel: Kernel::F32,
             run_dir,
             candidates: StateSample::default(),
             candidate_states: Vec::new(),
@@ -310,6 +314,18 @@ impl DdfGoals {
             stats,
             report: RetrainReport::default(),
         }
+    }
+
+    /// Runs the classifier on `kernel` (f32 unless set); fails where AMX is unavailable.
+    pub fn with_kernel(mut self, kernel: Kernel) -> Result<Self, NnError> {
+        if kernel == Kernel::AmxBf16 {
+            crate::nn::amx_available().map_err(|reason| NnError::KernelUnavailable { reason })?;
+        }
+        self.kernel = kernel;
+        if let Some(classifier) = self.classifier.as_mut() {
+            classifier.set_kernel(kernel)?;
+        }
+        Ok(self)
     }
 
     pub fn bins(&self) -> &DistanceBins {
@@ -397,13 +413,17 @@ impl DdfGoals {
         let normalizer = self.state_normalizer(context.policy);
         let fresh = self.classifier.is_none() || self.config.init == DdfInit::Scratch;
         if fresh {
-            self.classifier = Some(DistanceClassifier::new(
+            let mut classifier = DistanceClassifier::new(
                 self.bins.count(),
                 &self.config.hidden,
                 self.config.learning_rate,
                 normalizer,
                 rng,
-            ));
+            );
+            classifier
+                .set_kernel(self.kernel)
+                .expect("the kernel was checked in with_kernel");
+            self.classifier = Some(classifier);
         } else if let Some(classifier) = self.classifier.as_mut() {
             classifier.set_normalizer(normalizer);
         }
@@ -672,6 +692,9 @@ impl GoalProposer for DdfGoals {
                     normalizer,
                     &mut rng,
                 );
+                classifier
+                    .set_kernel(self.kernel)
+                    .expect("the kernel was checked in with_kernel");
                 let optimizer = crate::nn::AdamState {
                     step,
                     first_moment: tensor(CLASSIFIER_FIRST_MOMENT)?,

@@ -3,7 +3,7 @@
 //! with softmax cross-entropy (paper, section 3.2 and appendix A.1). A state is an observation,
 //! optionally followed by its achieved goal ([`StateNormalizer`]).
 
-use crate::nn::{Adam, AdamState, Mlp, MlpWorkspace, OutputActivation};
+use crate::nn::{Adam, AdamState, Kernel, Mlp, MlpWorkspace, NnError, OutputActivation};
 use crate::normalizer::{Normalizer, NormalizerState};
 use rand::Rng;
 
@@ -101,6 +101,11 @@ impl DistanceClassifier {
             input: Vec::new(),
             output_gradient: Vec::new(),
         }
+    }
+
+    /// Runs the network's products on `kernel`.
+    pub fn set_kernel(&mut self, kernel: Kernel) -> Result<(), NnError> {
+        self.network.set_kernel(kernel)
     }
 
     /// Replaces the normaliser (same layout) for a warm-started retrain.
@@ -204,7 +209,7 @@ impl DistanceClassifier {
             weight_first * first_loss + weight_second * second_loss
         };
         self.optimizer
-            .step(self.network.parameters_mut(), &self.gradient);
+            .step(&mut self.network.parameters_mut(), &self.gradient);
         loss
     }
 

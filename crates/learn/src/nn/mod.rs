@@ -15,22 +15,36 @@
 //!
 //! Batches are row-major `batch x dim` matrices. A layer computes `a_l = f(a_{l-1} W_l + b_l)`.
 //!
+//! # Kernels
+//! Every matrix product runs on one of two kernels, chosen per network ([`Mlp::set_kernel`]):
+//! [`Kernel::F32`], the `gemm` crate in f32, or [`Kernel::AmxBf16`], Intel AMX tiles on bf16
+//! operands with f32 accumulation (forward `a W`, and both backward products `a^T delta` and
+//! `delta W^T`). With AMX the network keeps bf16 packed copies of `W` and `W^T`, refreshed
+//! whenever its parameters change (once per optimiser step, through [`ParametersMut`]); the
+//! forward pass writes each hidden layer's activations in f32 (for ReLU' and the caller) and in
+//! bf16 (the next product's operand) in the one bias + ReLU pass. Parameters, gradients, Adam
+//! moments and losses stay f32.
+//!
 //! # Backend boundary
 //! [`Mlp`] (parameters), [`MlpWorkspace`] (activations of one batch), [`Adam`] and
 //! [`polyak_average`] are the whole interface the learning code uses; a GPU backend would
 //! provide the same four things with device buffers behind them.
 
+#[allow(unsafe_code)] // AMX detection and the tile kernel (`asm!`), bounds-checked first.
+mod amx;
+mod bf16;
 #[allow(unsafe_code)] // The one call into the gemm crate's raw-pointer API, bounds-checked first.
 mod matmul;
 mod optim;
 #[cfg(test)]
 pub(crate) mod reference;
 
-use std::ops::Range;
+use std::ops::{Deref, DerefMut, Range};
 
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+use bf16::{Bf16Packed, Bf16Rows, round_to_bf16};
 use matmul::{MatrixView, matmul};
 pub use optim::{ADAM_BETA1, ADAM_BETA2, ADAM_EPSILON, Adam, AdamState, polyak_average};
 
@@ -53,6 +67,67 @@ pub enum NnError {
         /// The length handed in.
         actual: usize,
     },
+    /// The AMX kernel was asked for where it cannot run.
+    #[error("nn.kernel = \"amx_bf16\" cannot run here: {reason}; use \"auto\" or \"f32\"")]
+    KernelUnavailable {
+        /// What the detection found missing.
+        reason: &'static str,
+    },
+}
+
+/// The matrix-product kernel a network runs on (see the module docs).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Kernel {
+    /// f32 products on the `gemm` crate (bit-identical to the code before AMX existed).
+    #[default]
+    F32,
+    /// bf16 products on AMX tiles with f32 accumulation.
+    AmxBf16,
+}
+
+/// The configured choice (`nn.kernel`), resolved once at start-up by [`KernelChoice::resolve`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum KernelChoice {
+    /// AMX where this CPU and OS allow it, f32 otherwise.
+    #[default]
+    Auto,
+    /// Always f32.
+    F32,
+    /// AMX, an error where unavailable.
+    AmxBf16,
+}
+
+/// A resolved [`KernelChoice`]: the kernel, and why `auto` fell back to f32 if it did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ResolvedKernel {
+    /// What the networks run on.
+    pub kernel: Kernel,
+    /// Set when `auto` could not use AMX: what was missing.
+    pub fallback_reason: Option<&'static str>,
+}
+
+impl KernelChoice {
+    /// Detects AMX if needed (the first call makes the Linux tile-data permission request, so
+    /// make it before spawning threads).
+    pub fn resolve(self) -> Result<ResolvedKernel, NnError> {
+        let resolved = |kernel, fallback_reason| ResolvedKernel {
+            kernel,
+            fallback_reason,
+        };
+        match (self, amx::available()) {
+            (Self::F32, _) => Ok(resolved(Kernel::F32, None)),
+            (Self::Auto | Self::AmxBf16, Ok(())) => Ok(resolved(Kernel::AmxBf16, None)),
+            (Self::Auto, Err(reason)) => Ok(resolved(Kernel::F32, Some(reason))),
+            (Self::AmxBf16, Err(reason)) => Err(NnError::KernelUnavailable { reason }),
+        }
+    }
+}
+
+/// Whether the AMX kernel can run in this process (`Err` says why not).
+pub fn amx_available() -> Result<(), &'static str> {
+    amx::available()
 }
 
 /// What the last layer applies to `a_{L-1} W_L + b_L`.
@@ -98,6 +173,46 @@ pub struct Mlp {
     layers: Vec<Layer>,
     output_activation: OutputActivation,
     parameters: Vec<f32>,
+    kernel: Kernel,
+    /// With [`Kernel::AmxBf16`], per layer the bf16 copies of the current parameters; empty
+    /// with f32.
+    packed: Vec<PackedLayer>,
+}
+
+/// One layer's weights as the AMX kernel reads them.
+#[derive(Debug, Clone, PartialEq)]
+struct PackedLayer {
+    /// `W` (`inputs x outputs`), for the forward product.
+    weights: Bf16Packed,
+    /// `W^T` (`outputs x inputs`), for back-propagating the delta.
+    transposed: Bf16Packed,
+}
+
+/// Mutable access to an [`Mlp`]'s flat parameters; dropping it refreshes the AMX kernel's
+/// bf16 copies, so they can never be stale.
+#[derive(Debug)]
+pub struct ParametersMut<'a> {
+    mlp: &'a mut Mlp,
+}
+
+impl Deref for ParametersMut<'_> {
+    type Target = [f32];
+
+    fn deref(&self) -> &[f32] {
+        &self.mlp.parameters
+    }
+}
+
+impl DerefMut for ParametersMut<'_> {
+    fn deref_mut(&mut self) -> &mut [f32] {
+        &mut self.mlp.parameters
+    }
+}
+
+impl Drop for ParametersMut<'_> {
+    fn drop(&mut self) {
+        self.mlp.repack();
+    }
 }
 
 /// Which input columns [`Mlp::backward`] should return the loss gradient for.
@@ -149,7 +264,47 @@ impl Mlp {
             layers,
             output_activation,
             parameters,
+            kernel: Kernel::F32,
+            packed: Vec::new(),
         })
+    }
+
+    /// The kernel this network's products run on ([`Kernel::F32`] unless set).
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+
+    /// Switches kernels; the parameters stay as they are. Fails, changing nothing, when AMX is
+    /// asked for where it cannot run.
+    pub fn set_kernel(&mut self, kernel: Kernel) -> Result<(), NnError> {
+        if kernel == Kernel::AmxBf16 {
+            amx::available().map_err(|reason| NnError::KernelUnavailable { reason })?;
+        }
+        self.kernel = kernel;
+        self.repack();
+        Ok(())
+    }
+
+    /// Rebuilds the bf16 copies from the parameters (nothing with f32).
+    fn repack(&mut self) {
+        match self.kernel {
+            Kernel::F32 => self.packed.clear(),
+            Kernel::AmxBf16 => {
+                self.packed.resize_with(self.layers.len(), || PackedLayer {
+                    weights: Bf16Packed::default(),
+                    transposed: Bf16Packed::default(),
+                });
+                for (layer, packed) in self.layers.iter().zip(&mut self.packed) {
+                    let weights = &self.parameters[layer.weights()];
+                    packed
+                        .weights
+                        .fill_from(weights, layer.inputs, layer.outputs);
+                    packed
+                        .transposed
+                        .fill_from_transpose(weights, layer.outputs, layer.inputs);
+                }
+            }
+        }
     }
 
     /// `[input, hidden..., output]`.
@@ -182,9 +337,10 @@ impl Mlp {
         &self.parameters
     }
 
-    /// The flat parameters, for optimisers and polyak averaging.
-    pub fn parameters_mut(&mut self) -> &mut [f32] {
-        &mut self.parameters
+    /// The flat parameters, for optimisers and polyak averaging (`&mut mlp.parameters_mut()`
+    /// is a `&mut [f32]`); the kernel's copies are refreshed when the guard drops.
+    pub fn parameters_mut(&mut self) -> ParametersMut<'_> {
+        ParametersMut { mlp: self }
     }
 
     /// Replaces all parameters, e.g. from a checkpoint.
@@ -196,6 +352,7 @@ impl Mlp {
             });
         }
         self.parameters.copy_from_slice(values);
+        self.repack();
         Ok(())
     }
 
@@ -208,6 +365,7 @@ impl Mlp {
             delta: Vec::new(),
             delta_previous: Vec::new(),
             forward_done: false,
+            bf16: Bf16Buffers::default(),
         }
     }
 
@@ -238,6 +396,9 @@ impl Mlp {
     /// If `workspace` belongs to a network of other sizes.
     pub fn forward_prepared<'w>(&self, workspace: &'w mut MlpWorkspace) -> &'w [f32] {
         self.check_workspace(workspace);
+        if self.kernel == Kernel::AmxBf16 {
+            return self.forward_amx(workspace);
+        }
         let batch = workspace.batch;
         let last = self.layers.len() - 1;
         for (index, &layer) in self.layers.iter().enumerate() {
@@ -317,6 +478,15 @@ impl Mlp {
         if parameter_gradient.is_none() && input_gradient.is_none() {
             return;
         }
+        if self.kernel == Kernel::AmxBf16 {
+            self.backward_amx(
+                workspace,
+                output_gradient,
+                parameter_gradient,
+                input_gradient,
+            );
+            return;
+        }
 
         let MlpWorkspace {
             activations,
@@ -326,20 +496,12 @@ impl Mlp {
         } = workspace;
         let last = self.layers.len() - 1;
 
-        // delta = dLoss/d(pre-activation) of the last layer.
-        {
-            let output = &activations[last + 1][..batch * self.output_dim()];
-            let delta = &mut delta[..output.len()];
-            match self.output_activation {
-                OutputActivation::Identity => delta.copy_from_slice(output_gradient),
-                OutputActivation::Tanh => {
-                    // d tanh(z)/dz = 1 - tanh(z)^2, from the stored output.
-                    for ((d, &g), &y) in delta.iter_mut().zip(output_gradient).zip(output) {
-                        *d = g * (1.0 - y * y);
-                    }
-                }
-            }
-        }
+        output_delta(
+            self.output_activation,
+            &activations[last + 1][..batch * self.output_dim()],
+            output_gradient,
+            &mut delta[..batch * self.output_dim()],
+        );
 
         let mut input_gradient = input_gradient;
         for index in (0..=last).rev() {
@@ -383,6 +545,100 @@ impl Mlp {
         }
     }
 
+    /// [`Mlp::forward_prepared`] on the AMX kernel.
+    fn forward_amx<'w>(&self, workspace: &'w mut MlpWorkspace) -> &'w [f32] {
+        let batch = workspace.batch;
+        let last = self.layers.len() - 1;
+        let MlpWorkspace {
+            activations, bf16, ..
+        } = workspace;
+        bf16.activations
+            .resize_with(self.layers.len(), Bf16Rows::default);
+        bf16.activations[0].fill_from(
+            &activations[0][..batch * self.input_dim()],
+            batch,
+            self.input_dim(),
+        );
+        for (index, (&layer, packed)) in self.layers.iter().zip(&self.packed).enumerate() {
+            let output = &mut activations[index + 1][..batch * layer.outputs];
+            let (before, after) = bf16.activations.split_at_mut(index + 1);
+            amx::matmul_bf16(output, &before[index], &packed.weights);
+            let bias = &self.parameters[layer.bias()];
+            if index < last {
+                add_bias_relu_with_bf16(output, bias, &mut after[0]);
+            } else {
+                match self.output_activation {
+                    OutputActivation::Identity => add_bias(output, bias),
+                    OutputActivation::Tanh => add_bias_tanh(output, bias),
+                }
+            }
+        }
+        workspace.forward_done = true;
+        workspace.output()
+    }
+
+    /// [`Mlp::backward`] on the AMX kernel, after its checks.
+    fn backward_amx(
+        &self,
+        workspace: &mut MlpWorkspace,
+        output_gradient: &[f32],
+        mut parameter_gradient: Option<&mut [f32]>,
+        mut input_gradient: Option<InputGradient<'_>>,
+    ) {
+        let batch = workspace.batch;
+        let MlpWorkspace {
+            activations,
+            delta,
+            delta_previous,
+            bf16,
+            ..
+        } = workspace;
+        let last = self.layers.len() - 1;
+        output_delta(
+            self.output_activation,
+            &activations[last + 1][..batch * self.output_dim()],
+            output_gradient,
+            &mut delta[..batch * self.output_dim()],
+        );
+        for index in (0..=last).rev() {
+            let layer = self.layers[index];
+            let packed = &self.packed[index];
+            let input = &activations[index][..batch * layer.inputs];
+            let layer_delta = &delta[..batch * layer.outputs];
+            if let Some(gradient) = parameter_gradient.as_deref_mut() {
+                let (weight_gradient, rest) =
+                    gradient[layer.weight_offset..].split_at_mut(layer.inputs * layer.outputs);
+                bf16.input_transposed
+                    .fill_from_transpose(input, layer.inputs, batch);
+                bf16.delta_packed
+                    .fill_from(layer_delta, batch, layer.outputs);
+                amx::matmul_bf16(weight_gradient, &bf16.input_transposed, &bf16.delta_packed);
+                column_sums(&mut rest[..layer.outputs], layer_delta, layer.outputs);
+            }
+            if index > 0 {
+                let previous = &mut delta_previous[..batch * layer.inputs];
+                bf16.delta_rows.fill_from(layer_delta, batch, layer.outputs);
+                amx::matmul_bf16(previous, &bf16.delta_rows, &packed.transposed);
+                mask_by_positive(previous, input);
+                std::mem::swap(delta, delta_previous);
+            } else if let Some(wanted) = input_gradient.take() {
+                // The whole input gradient costs little more than some of its columns (the
+                // tile is 16 columns wide anyway); then keep the wanted ones.
+                let full = &mut delta_previous[..batch * layer.inputs];
+                bf16.delta_rows.fill_from(layer_delta, batch, layer.outputs);
+                amx::matmul_bf16(full, &bf16.delta_rows, &packed.transposed);
+                let width = wanted.columns.len();
+                for (out, row) in wanted
+                    .values
+                    .chunks_exact_mut(width)
+                    .zip(full.chunks_exact(layer.inputs))
+                {
+                    out.copy_from_slice(&row[wanted.columns.clone()]);
+                }
+            }
+        }
+    }
+
     fn check_workspace(&self, workspace: &MlpWorkspace) {
         assert_eq!(
             workspace.sizes, self.sizes,
@@ -407,6 +663,21 @@ pub struct MlpWorkspace {
     delta_previous: Vec<f32>,
     /// Whether `activations` hold a forward pass of the current input.
     forward_done: bool,
+    /// The AMX kernel's operands (empty with f32).
+    bf16: Bf16Buffers,
+}
+
+/// bf16 operands of one batch for the AMX kernel; they grow like the f32 buffers.
+#[derive(Debug, Clone, Default)]
+struct Bf16Buffers {
+    /// `activations[l]` is the input of layer `l + 1`, as written by the previous pass.
+    activations: Vec<Bf16Rows>,
+    /// `a^T` of the layer being back-propagated (depth = batch).
+    input_transposed: Bf16Rows,
+    /// The layer's delta as the weight gradient's B operand (depth = batch).
+    delta_packed: Bf16Packed,
+    /// The layer's delta as the A operand of `delta W^T`.
+    delta_rows: Bf16Rows,
 }
 
 impl MlpWorkspace {
@@ -449,6 +720,43 @@ fn add_bias_relu(matrix: &mut [f32], bias: &[f32]) {
         for (x, &b) in row.iter_mut().zip(bias) {
             let z = *x + b;
             *x = if z < 0.0 { 0.0 } else { z };
+        }
+    }
+}
+
+/// [`add_bias_relu`] that also writes the result, rounded to bf16, as the next product's A
+/// operand: one pass over the layer's output instead of two.
+fn add_bias_relu_with_bf16(matrix: &mut [f32], bias: &[f32], next_input: &mut Bf16Rows) {
+    let width = bias.len();
+    let rows = matrix.len() / width;
+    let stride = width.next_multiple_of(bf16::TILE_DEPTH);
+    let rounded = next_input.rows_mut(rows, width);
+    for (row, rounded_row) in matrix
+        .chunks_exact_mut(width)
+        .zip(rounded.chunks_exact_mut(stride))
+    {
+        for ((x, &b), out) in row.iter_mut().zip(bias).zip(rounded_row.iter_mut()) {
+            let z = *x + b;
+            *x = if z < 0.0 { 0.0 } else { z };
+            *out = round_to_bf16(*x);
+        }
+    }
+}
+
+/// delta = dLoss/d(pre-activation) of the last layer, from dLoss/dOutput and the output.
+fn output_delta(
+    activation: OutputActivation,
+    output: &[f32],
+    output_gradient: &[f32],
+    delta: &mut [f32],
+) {
+    match activation {
+        OutputActivation::Identity => delta.copy_from_slice(output_gradient),
+        OutputActivation::Tanh => {
+            // d tanh(z)/dz = 1 - tanh(z)^2, from the stored output.
+            for ((d, &g), &y) in delta.iter_mut().zip(output_gradient).zip(output) {
+                *d = g * (1.0 - y * y);
+            }
         }
     }
 }
@@ -508,5 +816,7 @@ pub fn all_finite(values: &[f32]) -> bool {
     tail_finite && lanes.iter().all(|lane| *lane == 0.0)
 }
 
+#[cfg(test)]
+mod amx_tests;
 #[cfg(test)]
 mod tests;

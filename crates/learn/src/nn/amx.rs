@@ -1,0 +1,289 @@
+//! The AMX bf16 matrix product: run-time detection and the tile kernel, the crate's second
+//! `unsafe` leaf (the first is [`super::matmul`]).
+//!
+//! Stable Rust has no tile intrinsics, so each tile instruction is one `asm!` statement; the
+//! compiler never allocates `tmm` registers, so statements cannot clobber each other's tiles.
+//! The kernel blocks `C` in 32 x 32 pieces: `tmm0..tmm3` accumulate four 16 x 16 f32 tiles,
+//! `tmm4`/`tmm5` hold two 16-row A strips and `tmm6`/`tmm7` two 16-column B strips of one
+//! 32-deep k-slice, so each k-slice loads four tiles for four `tdpbf16ps` (what keeps the
+//! tile unit busy; measured in `../shared/notes/amx.md`).
+//!
+//! Soundness rests on two things checked here, never assumed: [`available`] has succeeded (the
+//! CPU has AMX-BF16 and AVX-512, the OS saves tile state, Linux granted this process the tile
+//! data permission), and the operands' lengths match their padded shapes ([`matmul_bf16`]
+//! asserts them before the first instruction).
+
+use std::sync::OnceLock;
+
+use super::bf16::{Bf16Packed, Bf16Rows, TILE_COLUMNS, TILE_DEPTH, TILE_ROWS};
+
+/// Linux `arch_prctl` codes (arch/x86/include/uapi/asm/prctl.h) and the tile-data feature bit.
+const ARCH_GET_XCOMP_PERM: u64 = 0x1022;
+const ARCH_REQ_XCOMP_PERM: u64 = 0x1023;
+const XFEATURE_XTILEDATA: u64 = 18;
+/// XCR0 bits 17 (XTILECFG) and 18 (XTILEDATA): the OS saves and restores tile state.
+const XCR0_TILE_BITS: u64 = (1 << 17) | (1 << 18);
+
+/// Whether the AMX kernel may run in this process; the first call does the detection and the
+/// Linux permission request, later calls return the cached answer. `Err` says why not.
+///
+/// Call it once at start-up, before other threads exist (the binary does, in config
+/// resolution): the permission covers threads spawned later.
+pub(crate) fn available() -> Result<(), &'static str> {
+    static STATE: OnceLock<Result<(), &'static str>> = OnceLock::new();
+    *STATE.get_or_init(detect)
+}
+
+#[cfg(not(all(target_arch = "x86_64", target_os = "linux")))]
+fn detect() -> Result<(), &'static str> {
+    Err("AMX needs Linux on x86-64")
+}
+
+#[cfg(all(target_arch = "x86_64", target_os = "linux"))]
+fn detect() -> Result<(), &'static str> {
+    use std::arch::x86_64::__cpuid_count;
+
+    let leaf_1 = __cpuid_count(1, 0);
+    if leaf_1.ecx & (1 << 27) == 0 {
+        return Err("the OS has not enabled XSAVE (CPUID.1:ECX.OSXSAVE = 0)");
+    }
+    let leaf_7 = __cpuid_count(7, 0);
+    let amx_bf16 = leaf_7.edx & (1 << 22) != 0;
+    let amx_tile = leaf_7.edx & (1 << 24) != 0;
+    if !(amx_bf16 && amx_tile) {
+        return Err("the CPU has no AMX-BF16 / AMX-TILE (CPUID.7.0:EDX bits 22, 24)");
+    }
+    // The f32 <-> bf16 passes and the tile kernel's neighbours are compiled for AVX-512.
+    if !(is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("avx512bw")) {
+        return Err("the CPU has no AVX-512F/BW");
+    }
+    // SAFETY: `xgetbv` with ECX = 0 is defined whenever CPUID.1:ECX.OSXSAVE is set (checked).
+    let xcr0 = unsafe { xgetbv0() };
+    if xcr0 & XCR0_TILE_BITS != XCR0_TILE_BITS {
+        return Err("the OS does not save AMX tile state (XCR0 bits 17-18 clear)");
+    }
+    let mut permitted: u64 = 0;
+    // SAFETY: `arch_prctl(ARCH_REQ_XCOMP_PERM, 18)` only changes this process's permission to
+    // use tile data; `ARCH_GET_XCOMP_PERM` writes one u64 through the pointer, which points at
+    // a live local.
+    let (request, query) = unsafe {
+        (
+            libc::syscall(
+                libc::SYS_arch_prctl,
+                ARCH_REQ_XCOMP_PERM,
+                XFEATURE_XTILEDATA,
+            ),
+            libc::syscall(
+                libc::SYS_arch_prctl,
+                ARCH_GET_XCOMP_PERM,
+                &mut permitted as *mut u64,
+            ),
+        )
+    };
+    if request != 0 {
+        return Err("Linux refused the AMX tile-data permission (arch_prctl ARCH_REQ_XCOMP_PERM)");
+    }
+    if query != 0 || permitted & (1 << XFEATURE_XTILEDATA) == 0 {
+        return Err("Linux did not grant the AMX tile-data permission");
+    }
+    Ok(())
+}
+
+/// XCR0, read with `xgetbv` (an `asm!` statement: the `_xgetbv` intrinsic needs the `xsave`
+/// target feature, which this function cannot assume).
+///
+/// # Safety
+/// CPUID.1:ECX.OSXSAVE must be set, or the instruction faults.
+#[cfg(all(target_arch = "x86_64", target_os = "linux"))]
+unsafe fn xgetbv0() -> u64 {
+    let (low, high): (u32, u32);
+    // SAFETY: the caller guarantees OSXSAVE; the instruction reads XCR0 into EDX:EAX only.
+    unsafe {
+        std::arch::asm!("xgetbv", in("ecx") 0u32, out("eax") low, out("edx") high,
+            options(nomem, nostack, preserves_flags));
+    }
+    (u64::from(high) << 32) | u64::from(low)
+}
+
+/// The tile configuration `ldtilecfg` reads (palette 1): 64 bytes, 64-byte aligned.
+#[repr(C, align(64))]
+struct TileConfig {
+    palette: u8,
+    start_row: u8,
+    reserved: [u8; 14],
+    /// Bytes per row of `tmm0..tmm15`.
+    bytes_per_row: [u16; 16],
+    /// Rows of `tmm0..tmm15`.
+    rows: [u8; 16],
+}
+
+/// Every tile used is 16 rows of 64 bytes: C as 16 x 16 f32, A as 16 x 32 bf16, B as 16 pair
+/// rows of 16 x 2 bf16.
+const CONFIG: TileConfig = TileConfig {
+    palette: 1,
+    start_row: 0,
+    reserved: [0; 14],
+    bytes_per_row: [64, 64, 64, 64, 64, 64, 64, 64, 0, 0, 0, 0, 0, 0, 0, 0],
+    rows: [16, 16, 16, 16, 16, 16, 16, 16, 0, 0, 0, 0, 0, 0, 0, 0],
+};
+
+/// Bytes in one tile row.
+const ROW_BYTES: usize = 64;
+
+/// `output = a b` for the `a.rows() x b.columns()` row-major f32 `output`, on AMX tiles with f32
+/// accumulation.
+///
+/// # Panics
+/// If [`available`] has not succeeded, the inner dimensions differ, or a buffer's length does
+/// not match its shape.
+pub(crate) fn matmul_bf16(output: &mut [f32], a: &Bf16Rows, b: &Bf16Packed) {
+    if let Err(reason) = available() {
+        panic!("AMX kernel called where AMX is unavailable: {reason}");
+    }
+    let (rows, columns) = (a.rows(), b.columns());
+    assert_eq!(a.depth(), b.depth(), "AMX matmul inner dimensions differ");
+    assert_eq!(output.len(), rows * columns, "AMX matmul output length");
+    let (padded_rows, stride) = (a.padded_rows(), a.stride());
+    let (padded_depth, padded_columns) = (b.padded_depth(), b.padded_columns());
+    assert_eq!(stride, padded_depth, "AMX matmul padded depths differ");
+    assert!(
+        padded_rows.is_multiple_of(TILE_ROWS)
+            && padded_rows >= rows
+            && stride.is_multiple_of(TILE_DEPTH)
+            && padded_columns.is_multiple_of(TILE_COLUMNS)
+            && padded_columns >= columns,
+        "AMX matmul operand padding"
+    );
+    assert_eq!(a.data().len(), padded_rows * stride, "AMX A operand length");
+    assert_eq!(
+        b.data().len(),
+        padded_depth * padded_columns,
+        "AMX B operand length"
+    );
+    assert_eq!(b.strip_length(), padded_depth * TILE_COLUMNS);
+    if rows == 0 || columns == 0 {
+        return;
+    }
+
+    let a_row_bytes = stride * 2;
+    let output_row_bytes = columns * 4;
+    let mut edge = EdgeTile([0.0; TILE_ROWS * TILE_COLUMNS]);
+    let a_data = a.data().as_ptr();
+    let b_data = b.data().as_ptr();
+
+    // SAFETY: `available()` succeeded, so the CPU has AMX and this process may use tile data.
+    // Every tile load reads 16 rows of 64 bytes:
+    // - A strip at row `r` (< padded_rows, a multiple of 16) and depth `k` (< stride, a
+    //   multiple of 32): bytes `[(r * stride + k) * 2, ((r + 15) * stride + k + 32) * 2)`, inside
+    //   `a.data()`, whose length `padded_rows * stride` was asserted.
+    // - B strip `s` (< padded_columns / 16) at pair row `k / 2`: the 1 KiB from
+    //   `s * strip_length + (k / 2) * 32` values, inside one strip of `b.data()` (asserted
+    //   `padded_depth * padded_columns` long, strips `strip_length` apart).
+    // Stores write 16 rows of 16 f32 straight into `output` only for tiles wholly inside its
+    // `rows x columns` (checked per tile); others go to the local `edge` tile and are copied.
+    // `output` is an exclusive borrow, so nothing else reads it meanwhile.
+    unsafe {
+        std::arch::asm!("ldtilecfg [{}]", in(reg) &CONFIG as *const TileConfig, options(nostack, readonly));
+        for row_block in (0..padded_rows).step_by(2 * TILE_ROWS) {
+            let two_rows = row_block + TILE_ROWS < padded_rows;
+            for column_block in (0..padded_columns).step_by(2 * TILE_COLUMNS) {
+                let two_columns = column_block + TILE_COLUMNS < padded_columns;
+                std::arch::asm!("tilezero tmm0", options(nomem, nostack));
+                std::arch::asm!("tilezero tmm1", options(nomem, nostack));
+                std::arch::asm!("tilezero tmm2", options(nomem, nostack));
+                std::arch::asm!("tilezero tmm3", options(nomem, nostack));
+                let strip = column_block / TILE_COLUMNS;
+                let b_strip = b_data.add(strip * b.strip_length());
+                for k in (0..stride).step_by(TILE_DEPTH) {
+                    let a_tile = a_data.add(row_block * stride + k);
+                    std::arch::asm!("tileloadd tmm4, [{}+ {}*1]", in(reg) a_tile, in(reg) a_row_bytes,
+                        options(nostack, readonly));
+                    let b_tile = b_strip.add((k / 2) * 2 * TILE_COLUMNS);
+                    std::arch::asm!("tileloadd tmm6, [{}+ {}*1]", in(reg) b_tile, in(reg) ROW_BYTES,
+                        options(nostack, readonly));
+                    std::arch::asm!("tdpbf16ps tmm0, tmm4, tmm6", options(nomem, nostack));
+                    if two_columns {
+                        let b_tile = b_tile.add(b.strip_length());
+                        std::arch::asm!("tileloadd tmm7, [{}+ {}*1]", in(reg) b_tile, in(reg) ROW_BYTES,
+                            options(nostack, readonly));
+                        std::arch::asm!("tdpbf16ps tmm1, tmm4, tmm7", options(nomem, nostack));
+                    }
+                    if two_rows {
+                        let a_tile = a_tile.add(TILE_ROWS * stride);
+                        std::arch::asm!("tileloadd tmm5, [{}+ {}*1]", in(reg) a_tile, in(reg) a_row_bytes,
+                            options(nostack, readonly));
+                        std::arch::asm!("tdpbf16ps tmm2, tmm5, tmm6", options(nomem, nostack));
+                        if two_columns {
+                            std::arch::asm!("tdpbf16ps tmm3, tmm5, tmm7", options(nomem, nostack));
+                        }
+                    }
+                }
+                let blocks = [
+                    (0, 0, true),
+                    (0, 1, two_columns),
+                    (1, 0, two_rows),
+                    (1, 1, two_rows && two_columns),
+                ];
+                for (tile_row, tile_column, used) in blocks {
+                    if !used {
+                        continue;
+                    }
+                    let first_row = row_block + tile_row * TILE_ROWS;
+                    let first_column = column_block + tile_column * TILE_COLUMNS;
+                    let inside =
+                        first_row + TILE_ROWS <= rows && first_column + TILE_COLUMNS <= columns;
+                    let (target, target_row_bytes) = if inside {
+                        (
+                            output.as_mut_ptr().add(first_row * columns + first_column),
+                            output_row_bytes,
+                        )
+                    } else {
+                        (edge.0.as_mut_ptr(), ROW_BYTES)
+                    };
+                    match tile_row * 2 + tile_column {
+                        0 => {
+                            std::arch::asm!("tilestored [{} + {}*1], tmm0", in(reg) target, in(reg) target_row_bytes, options(nostack))
+                        }
+                        1 => {
+                            std::arch::asm!("tilestored [{} + {}*1], tmm1", in(reg) target, in(reg) target_row_bytes, options(nostack))
+                        }
+                        2 => {
+                            std::arch::asm!("tilestored [{} + {}*1], tmm2", in(reg) target, in(reg) target_row_bytes, options(nostack))
+                        }
+                        _ => {
+                            std::arch::asm!("tilestored [{} + {}*1], tmm3", in(reg) target, in(reg) target_row_bytes, options(nostack))
+                        }
+                    }
+                    if !inside {
+                        edge.copy_into(output, columns, (first_row, first_column), rows);
+                    }
+                }
+            }
+        }
+        std::arch::asm!("tilerelease", options(nomem, nostack));
+    }
+}
+
+/// One C tile stored aside when it overhangs the output.
+#[repr(C, align(64))]
+struct EdgeTile([f32; TILE_ROWS * TILE_COLUMNS]);
+
+impl EdgeTile {
+    /// Copies the part of this tile (placed at `first`) that lies inside the `rows x columns`
+    /// row-major `output`.
+    fn copy_into(
+        &self,
+        output: &mut [f32],
+        columns: usize,
+        (first_row, first_column): (usize, usize),
+        rows: usize,
+    ) {
+        let width = columns.saturating_sub(first_column).min(TILE_COLUMNS);
+        let height = rows.saturating_sub(first_row).min(TILE_ROWS);
+        for row in 0..height {
+            let start = (first_row + row) * columns + first_column;
+            output[start..start + width]
+                .copy_from_slice(&self.0[row * TILE_COLUMNS..row * TILE_COLUMNS + width]);
+        }
+    }
+}

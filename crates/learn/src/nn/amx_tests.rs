@@ -1,0 +1,267 @@
+//! The AMX bf16 kernel against f64 references. Every test skips, saying why, where AMX cannot
+//! run (CI runs on AMX machines, so there they run).
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::bf16::{Bf16Packed, Bf16Rows, through_bf16};
+use super::reference::{ReferenceMlp, central_differences, to_f64};
+use super::*;
+
+/// True where AMX runs; otherwise prints why the calling test is skipped.
+fn amx_or_skip(test: &str) -> bool {
+    match amx::available() {
+        Ok(()) => true,
+        Err(reason) => {
+            println!("skipping {test}: {reason}");
+            false
+        }
+    }
+}
+
+fn random_values(rng: &mut impl Rng, count: usize) -> Vec<f32> {
+    (0..count).map(|_| rng.random_range(-2.0..2.0)).collect()
+}
+
+/// `max |c - exact| / sum_k |a b|` over the output, where `exact` is the f64 product of the
+/// bf16-rounded operands: what is left is the kernel's f32 accumulation alone.
+fn product_error(
+    output: &[f32],
+    a: &[f32],
+    b: &[f32],
+    (rows, depth, columns): (usize, usize, usize),
+) -> f64 {
+    let a: Vec<f64> = a.iter().map(|&x| f64::from(through_bf16(x))).collect();
+    let b: Vec<f64> = b.iter().map(|&x| f64::from(through_bf16(x))).collect();
+    let mut worst = 0.0_f64;
+    for i in 0..rows {
+        for j in 0..columns {
+            let (mut exact, mut magnitude) = (0.0, 0.0);
+            for k in 0..depth {
+                let term = a[i * depth + k] * b[k * columns + j];
+                exact += term;
+                magnitude += term.abs();
+            }
+            let error = (f64::from(output[i * columns + j]) - exact).abs();
+            worst = worst.max(error / magnitude.max(1e-30));
+        }
+    }
+    worst
+}
+
+/// Every operand layout the MLP uses, on ragged shapes: A from rows and from a transpose, B
+/// from rows and from a transpose.
+#[test]
+fn kernel_matches_f64_product_of_the_rounded_operands_on_ragged_shapes() {
+    if !amx_or_skip("kernel_matches_f64_product_of_the_rounded_operands_on_ragged_shapes") {
+        return;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let widths = [1, 4, 28, 33, 256];
+    let mut worst = 0.0_f64;
+    for rows in [1, 17, 256, 2048] {
+        for depth in widths {
+            for columns in widths {
+                let a = random_values(&mut rng, rows * depth);
+                let b = random_values(&mut rng, depth * columns);
+                let a_transposed: Vec<f32> = (0..depth * rows)
+                    .map(|index| a[(index % rows) * depth + index / rows])
+                    .collect();
+                let b_transposed: Vec<f32> = (0..columns * depth)
+                    .map(|index| b[(index % depth) * columns + index / depth])
+                    .collect();
+                let mut a_rows = Bf16Rows::default();
+                a_rows.fill_from(&a, rows, depth);
+                let mut a_from_transpose = Bf16Rows::default();
+                a_from_transpose.fill_from_transpose(&a_transposed, rows, depth);
+                let mut b_packed = Bf16Packed::default();
+                b_packed.fill_from(&b, depth, columns);
+                let mut b_from_transpose = Bf16Packed::default();
+                b_from_transpose.fill_from_transpose(&b_transposed, depth, columns);
+
+                let mut output = vec![f32::NAN; rows * columns];
+                amx::matmul_bf16(&mut output, &a_rows, &b_packed);
+                let error = product_error(&output, &a, &b, (rows, depth, columns));
+                assert!(
+                    error < 1e-6,
+                    "{rows} x {depth} x {columns}: relative error {error:e}"
+                );
+                worst = worst.max(error);
+                let mut again = vec![f32::NAN; rows * columns];
+                amx::matmul_bf16(&mut again, &a_from_transpose, &b_from_transpose);
+                assert_eq!(
+                    again, output,
+                    "{rows} x {depth} x {columns}: transposed operands"
+                );
+            }
+        }
+    }
+    println!("worst error relative to sum |a b|: {worst:.2e}");
+}
+
+/// A network with non-zero biases, on the AMX kernel.
+fn amx_network(sizes: &[usize], activation: OutputActivation, seed: u64) -> Mlp {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut mlp = Mlp::new(sizes, activation, &mut rng).expect("valid sizes");
+    let noise: Vec<f32> = (0..mlp.parameter_count())
+        .map(|_| rng.random_range(-0.1..0.1))
+        .collect();
+    for (parameter, noise) in mlp.parameters_mut().iter_mut().zip(noise) {
+        *parameter += noise;
+    }
+    mlp.set_kernel(Kernel::AmxBf16).expect("AMX available");
+    mlp
+}
+
+/// `||x - y|| / ||y||`.
+fn norm_relative_error(x: &[f32], y: &[f64]) -> f64 {
+    assert_eq!(x.len(), y.len());
+    let difference: f64 = x
+        .iter()
+        .zip(y)
+        .map(|(&x, &y)| (f64::from(x) - y).powi(2))
+        .sum();
+    let norm: f64 = y.iter().map(|y| y * y).sum();
+    (difference / norm).sqrt()
+}
+
+/// bf16 keeps 8 significant bits (relative rounding <= 2^-9 ~ 2e-3); over a few layers of
+/// products of rounded operands the error stays below ~4 units of that, in norm.
+const BF16_TOLERANCE: f64 = 1e-2;
+
+#[test]
+fn bf16_network_gradients_match_central_differences() {
+    if !amx_or_skip("bf16_network_gradients_match_central_differences") {
+        return;
+    }
+    let sizes = [28, 33, 17, 4];
+    let batch = 17;
+    for activation in [OutputActivation::Identity, OutputActivation::Tanh] {
+        let mlp = amx_network(&sizes, activation, 21);
+        let mut rng = ChaCha8Rng::seed_from_u64(22);
+        let input = random_values(&mut rng, batch * sizes[0]);
+        let loss_weights = random_values(&mut rng, batch * sizes[3]);
+
+        let mut workspace = mlp.workspace();
+        let output = mlp.forward(&input, &mut workspace).to_vec();
+        let mut parameter_gradient = vec![f32::NAN; mlp.parameter_count()];
+        let mut input_gradient = vec![f32::NAN; input.len()];
+        mlp.backward(
+            &mut workspace,
+            &loss_weights,
+            Some(&mut parameter_gradient),
+            Some(InputGradient {
+                columns: 0..sizes[0],
+                values: &mut input_gradient,
+            }),
+        );
+
+        let reference = ReferenceMlp::from_mlp(&mlp);
+        let input_f64 = to_f64(&input);
+        let weights_f64 = to_f64(&loss_weights);
+        let loss =
+            |output: Vec<f64>| -> f64 { output.iter().zip(&weights_f64).map(|(y, c)| y * c).sum() };
+        let output_error = norm_relative_error(&output, &reference.forward(&input_f64));
+        let numeric_parameters = central_differences(
+            |parameters| loss(reference.forward_with(parameters, &input_f64)),
+            &reference.parameters,
+        );
+        let numeric_input = central_differences(
+            |probe| loss(reference.forward_with(&reference.parameters, probe)),
+            &input_f64,
+        );
+        let parameter_error = norm_relative_error(&parameter_gradient, &numeric_parameters);
+        let input_error = norm_relative_error(&input_gradient, &numeric_input);
+        println!(
+            "{activation:?}: norm-relative error output {output_error:.2e}, parameters {parameter_error:.2e}, input {input_error:.2e}"
+        );
+        for (what, error) in [
+            ("output", output_error),
+            ("parameter gradient", parameter_error),
+            ("input gradient", input_error),
+        ] {
+            assert!(error < BF16_TOLERANCE, "{activation:?} {what}: {error:e}");
+        }
+
+        // Some input columns only: exactly those columns of the full input gradient.
+        let columns = 24..28;
+        let mut partial = vec![f32::NAN; batch * columns.len()];
+        mlp.backward(
+            &mut workspace,
+            &loss_weights,
+            None,
+            Some(InputGradient {
+                columns: columns.clone(),
+                values: &mut partial,
+            }),
+        );
+        let expected: Vec<f32> = input_gradient
+            .chunks_exact(sizes[0])
+            .flat_map(|row| row[columns.clone()].to_vec())
+            .collect();
+        assert_eq!(partial, expected);
+    }
+}
+
+/// The bf16 copies follow every way parameters change: the guard of `parameters_mut`,
+/// `set_parameters`, and switching kernels back and forth.
+#[test]
+fn packed_weights_follow_parameter_changes() {
+    if !amx_or_skip("packed_weights_follow_parameter_changes") {
+        return;
+    }
+    let sizes = [5, 40, 3];
+    let mut mlp = amx_network(&sizes, OutputActivation::Identity, 31);
+    let mut rng = ChaCha8Rng::seed_from_u64(32);
+    let input = random_values(&mut rng, 9 * sizes[0]);
+    let before = mlp.forward(&input, &mut mlp.workspace()).to_vec();
+    for parameter in mlp.parameters_mut().iter_mut() {
+        *parameter *= -0.5;
+    }
+    let after = mlp.forward(&input, &mut mlp.workspace()).to_vec();
+    let mut fresh = Mlp::new(&sizes, OutputActivation::Identity, &mut rng).expect("valid sizes");
+    fresh.set_kernel(Kernel::AmxBf16).expect("AMX available");
+    fresh.set_parameters(mlp.parameters()).expect("same sizes");
+    assert_eq!(
+        fresh.forward(&input, &mut fresh.workspace()),
+        after.as_slice()
+    );
+    assert_ne!(before, after);
+
+    let mut f32_copy = mlp.clone();
+    f32_copy.set_kernel(Kernel::F32).expect("f32 always runs");
+    let f32_output = f32_copy.forward(&input, &mut f32_copy.workspace()).to_vec();
+    let f32_f64 = to_f64(&f32_output);
+    assert!(norm_relative_error(&after, &f32_f64) < BF16_TOLERANCE);
+    f32_copy.set_kernel(Kernel::AmxBf16).expect("AMX available");
+    assert_eq!(f32_copy, mlp);
+}
+
+#[test]
+fn kernel_choice_resolves_to_what_can_run() {
+    assert_eq!(
+        KernelChoice::F32.resolve(),
+        Ok(ResolvedKernel {
+            kernel: Kernel::F32,
+            fallback_reason: None
+        })
+    );
+    let auto = KernelChoice::Auto.resolve().expect("auto always resolves");
+    match amx::available() {
+        Ok(()) => {
+            assert_eq!(auto.kernel, Kernel::AmxBf16);
+            assert_eq!(
+                KernelChoice::AmxBf16.resolve().map(|r| r.kernel),
+                Ok(Kernel::AmxBf16)
+            );
+        }
+        Err(reason) => {
+            assert_eq!(auto.kernel, Kernel::F32);
+            assert_eq!(auto.fallback_reason, Some(reason));
+            assert_eq!(
+                KernelChoice::AmxBf16.resolve(),
+                Err(NnError::KernelUnavailable { reason })
+            );
+        }
+    }
+}

@@ -1,0 +1,327 @@
+//! bf16 operands for the AMX tile kernel ([`super::amx`]): rounding, and the two layouts the
+//! kernel reads, written by safe loops that the compiler vectorises.
+//!
+//! The kernel computes `C = A B` with `A` a [`Bf16Rows`] (row-major bf16, rows padded to a
+//! multiple of 16 and the depth to a multiple of 32, padding zero) and `B` a [`Bf16Packed`]
+//! (the VNNI layout `[columns / 16][depth / 2][16][2]`: each 16-column strip stores the pairs
+//! `(B[2p][n], B[2p + 1][n])` side by side, so every 32-deep k-slice of a strip is one
+//! contiguous 1 KiB tile). Zero padding makes the padded products exact: padded rows and
+//! columns of `C` are never read back, padded depth adds `0 * 0`.
+//!
+//! Rounding is to nearest, ties to even, as `vcvtneps2bf16` does; NaN stays NaN (quietened),
+//! so a diverged network still shows up as a non-finite loss.
+
+/// Rows of an A tile.
+pub(crate) const TILE_ROWS: usize = 16;
+/// Columns (f32 lanes) of a C or B tile.
+pub(crate) const TILE_COLUMNS: usize = 16;
+/// bf16 values along the depth in one A tile row (64 bytes).
+pub(crate) const TILE_DEPTH: usize = 32;
+
+/// The bf16 nearest to `x` (ties to even), as raw bits.
+pub(crate) fn round_to_bf16(x: f32) -> u16 {
+    let bits = x.to_bits();
+    if x.is_nan() {
+        // Keep the sign and the top payload bits; set the quiet bit so the result stays NaN.
+        return ((bits >> 16) | 0x0040) as u16;
+    }
+    let round_half_to_even = 0x7fff + ((bits >> 16) & 1);
+    (bits.wrapping_add(round_half_to_even) >> 16) as u16
+}
+
+/// The f32 with the same value as the bf16 `bits`.
+#[cfg(test)]
+pub(crate) fn bf16_to_f32(bits: u16) -> f32 {
+    f32::from_bits(u32::from(bits) << 16)
+}
+
+/// `x` rounded to bf16 and back: the value the kernel multiplies.
+#[cfg(test)]
+pub(crate) fn through_bf16(x: f32) -> f32 {
+    bf16_to_f32(round_to_bf16(x))
+}
+
+/// A `rows x depth` matrix in bf16, row-major with padded row stride (the kernel's A operand).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub(crate) struct Bf16Rows {
+    data: Vec<u16>,
+    rows: usize,
+    depth: usize,
+}
+
+impl Bf16Rows {
+    /// Rows actually meaningful.
+    pub(crate) fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// Values per row actually meaningful (the product's inner dimension).
+    pub(crate) fn depth(&self) -> usize {
+        self.depth
+    }
+
+    /// Rows stored, a multiple of [`TILE_ROWS`].
+    pub(crate) fn padded_rows(&self) -> usize {
+        self.rows.next_multiple_of(TILE_ROWS)
+    }
+
+    /// Values per stored row, a multiple of [`TILE_DEPTH`].
+    pub(crate) fn stride(&self) -> usize {
+        self.depth.next_multiple_of(TILE_DEPTH)
+    }
+
+    /// `padded_rows() * stride()` values.
+    pub(crate) fn data(&self) -> &[u16] {
+        &self.data
+    }
+
+    /// Sets the shape and zeroes the padding; returns the stored rows, `stride()` apart. The
+    /// buffer only grows, so steady-state calls do not allocate.
+    fn reshape(&mut self, rows: usize, depth: usize) -> &mut [u16] {
+        self.rows = rows;
+        self.depth = depth;
+        let length = self.padded_rows() * self.stride();
+        if self.data.len() < length {
+            self.data.resize(length, 0);
+        }
+        self.data.truncate(length);
+        let stride = self.stride();
+        if stride > depth {
+            for row in self.data.chunks_exact_mut(stride) {
+                row[depth..].fill(0);
+            }
+        }
+        self.data[rows * stride..].fill(0);
+        &mut self.data
+    }
+
+    /// Rounds the row-major `rows x depth` matrix `source` into this buffer.
+    pub(crate) fn fill_from(&mut self, source: &[f32], rows: usize, depth: usize) {
+        assert_eq!(source.len(), rows * depth, "bf16 rows: source length");
+        let stride = self.stride_for(depth);
+        let data = self.reshape(rows, depth);
+        if depth == 0 {
+            return;
+        }
+        for (out_row, row) in data
+            .chunks_exact_mut(stride)
+            .zip(source.chunks_exact(depth))
+        {
+            for (out, &x) in out_row.iter_mut().zip(row) {
+                *out = round_to_bf16(x);
+            }
+        }
+    }
+
+    /// Rounds the transpose of the row-major `depth x rows` matrix `source` into this buffer
+    /// (the weight gradient's `a^T`, whose depth is the batch).
+    pub(crate) fn fill_from_transpose(&mut self, source: &[f32], rows: usize, depth: usize) {
+        assert_eq!(source.len(), rows * depth, "bf16 rows: source length");
+        let stride = self.stride_for(depth);
+        let data = self.reshape(rows, depth);
+        // Blocks of 16 source rows keep both the reads and the writes within a few cache lines.
+        const BLOCK: usize = 16;
+        for k_start in (0..depth).step_by(BLOCK) {
+            let k_end = (k_start + BLOCK).min(depth);
+            for row in 0..rows {
+                let out = &mut data[row * stride + k_start..row * stride + k_end];
+                for (k, value) in (k_start..k_end).zip(out) {
+                    *value = round_to_bf16(source[k * rows + row]);
+                }
+            }
+        }
+    }
+
+    fn stride_for(&self, depth: usize) -> usize {
+        depth.next_multiple_of(TILE_DEPTH)
+    }
+
+    /// Mutable access for fused passes that write the rows themselves: sets the shape, zeroes
+    /// the padding and returns the stored rows, `stride()` apart.
+    pub(crate) fn rows_mut(&mut self, rows: usize, depth: usize) -> &mut [u16] {
+        self.reshape(rows, depth)
+    }
+}
+
+/// A `depth x columns` matrix in bf16, in the VNNI tile layout (the kernel's B operand).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub(crate) struct Bf16Packed {
+    data: Vec<u16>,
+    depth: usize,
+    columns: usize,
+}
+
+impl Bf16Packed {
+    /// The product's inner dimension.
+    pub(crate) fn depth(&self) -> usize {
+        self.depth
+    }
+
+    /// Columns actually meaningful.
+    pub(crate) fn columns(&self) -> usize {
+        self.columns
+    }
+
+    /// Depth stored, a multiple of [`TILE_DEPTH`].
+    pub(crate) fn padded_depth(&self) -> usize {
+        self.depth.next_multiple_of(TILE_DEPTH)
+    }
+
+    /// Columns stored, a multiple of [`TILE_COLUMNS`].
+    pub(crate) fn padded_columns(&self) -> usize {
+        self.columns.next_multiple_of(TILE_COLUMNS)
+    }
+
+    /// `padded_depth() * padded_columns()` values.
+    pub(crate) fn data(&self) -> &[u16] {
+        &self.data
+    }
+
+    /// Values in one 16-column strip: `padded_depth() / 2` pair rows of 32 values.
+    pub(crate) fn strip_length(&self) -> usize {
+        self.padded_depth() * TILE_COLUMNS
+    }
+
+    fn reshape(&mut self, depth: usize, columns: usize) {
+        self.depth = depth;
+        self.columns = columns;
+        let length = self.padded_depth() * self.padded_columns();
+        self.data.clear();
+        self.data.resize(length, 0);
+    }
+
+    /// Packs `value(k, n)` for `k < depth`, `n < columns`.
+    fn fill_with(&mut self, depth: usize, columns: usize, value: impl Fn(usize, usize) -> f32) {
+        self.reshape(depth, columns);
+        let strip_length = self.strip_length();
+        for (strip, out) in self.data.chunks_exact_mut(strip_length).enumerate() {
+            let first = strip * TILE_COLUMNS;
+            let width = (columns - first).min(TILE_COLUMNS);
+            for k in 0..depth {
+                let pair_row = &mut out[(k / 2) * 2 * TILE_COLUMNS..];
+                for n in 0..width {
+                    pair_row[2 * n + k % 2] = round_to_bf16(value(k, first + n));
+                }
+            }
+        }
+    }
+
+    /// Packs the row-major `depth x columns` matrix `source` (weights `W`, or a layer's delta
+    /// with the batch as depth).
+    pub(crate) fn fill_from(&mut self, source: &[f32], depth: usize, columns: usize) {
+        assert_eq!(source.len(), depth * columns, "bf16 pack: source length");
+        self.reshape(depth, columns);
+        let strip_length = self.strip_length();
+        for (strip, out) in self.data.chunks_exact_mut(strip_length).enumerate() {
+            let first = strip * TILE_COLUMNS;
+            let width = (columns - first).min(TILE_COLUMNS);
+            // Two source rows at a time give one pair row; a lone last row pairs with zeros.
+            for (pair, pair_row) in out.chunks_exact_mut(2 * TILE_COLUMNS).enumerate() {
+                let even = 2 * pair;
+                if even >= depth {
+                    break;
+                }
+                let top = &source[even * columns + first..even * columns + first + width];
+                for (n, &x) in top.iter().enumerate() {
+                    pair_row[2 * n] = round_to_bf16(x);
+                }
+                if even + 1 < depth {
+                    let start = (even + 1) * columns + first;
+                    for (n, &x) in source[start..start + width].iter().enumerate() {
+                        pair_row[2 * n + 1] = round_to_bf16(x);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Packs the transpose of the row-major `columns x depth` matrix `source` (`W^T`, for
+    /// back-propagating through a layer).
+    pub(crate) fn fill_from_transpose(&mut self, source: &[f32], depth: usize, columns: usize) {
+        assert_eq!(source.len(), depth * columns, "bf16 pack: source length");
+        self.fill_with(depth, columns, |k, n| source[n * depth + k]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rounding_is_to_nearest_with_ties_to_even() {
+        // 1 + 2^-8 is exactly half-way between 1 and 1 + 2^-7: ties go to the even mantissa (1).
+        assert_eq!(round_to_bf16(1.0 + 2f32.powi(-8)), round_to_bf16(1.0));
+        // 1 + 3 * 2^-8 is half-way between 1 + 2^-7 (odd) and 1 + 2^-6 (even): goes up.
+        assert_eq!(through_bf16(1.0 + 3.0 * 2f32.powi(-8)), 1.0 + 2f32.powi(-6));
+        // Just above half-way rounds up.
+        assert_eq!(
+            through_bf16(1.0 + 2f32.powi(-8) + 2f32.powi(-20)),
+            1.0 + 2f32.powi(-7)
+        );
+        assert_eq!(through_bf16(-2.5), -2.5);
+        assert!(through_bf16(f32::NAN).is_nan());
+        assert!(through_bf16(-f32::NAN).is_nan());
+        assert_eq!(through_bf16(f32::INFINITY), f32::INFINITY);
+        assert_eq!(
+            through_bf16(f32::MAX),
+            f32::INFINITY,
+            "rounds past the largest bf16"
+        );
+        for x in [0.1_f32, -3.7, 1e-3, 123.456] {
+            assert!(((through_bf16(x) - x) / x).abs() <= 2f32.powi(-9));
+        }
+    }
+
+    #[test]
+    fn layouts_place_every_value_and_zero_the_padding() {
+        let (depth, columns) = (35, 19);
+        // Small integers are exact in bf16 (8 significant bits), so every value is recognisable.
+        let source: Vec<f32> = (0..depth * columns).map(|v| (v % 251) as f32).collect();
+        let at = |k: usize, n: usize| source[k * columns + n];
+
+        let mut packed = Bf16Packed::default();
+        packed.fill_from(&source, depth, columns);
+        let mut transposed = Bf16Packed::default();
+        let source_t: Vec<f32> = (0..columns * depth)
+            .map(|i| at(i % depth, i / depth))
+            .collect();
+        transposed.fill_from_transpose(&source_t, depth, columns);
+        assert_eq!(packed, transposed);
+        assert_eq!(packed.data().len(), 64 * 32);
+        for k in 0..packed.padded_depth() {
+            for n in 0..packed.padded_columns() {
+                let index = (n / 16) * packed.strip_length() + (k / 2) * 32 + (n % 16) * 2 + k % 2;
+                let expected = if k < depth && n < columns {
+                    at(k, n)
+                } else {
+                    0.0
+                };
+                assert_eq!(bf16_to_f32(packed.data()[index]), expected, "({k}, {n})");
+            }
+        }
+
+        let mut rows = Bf16Rows::default();
+        rows.fill_from(&source, depth, columns);
+        let mut rows_t = Bf16Rows::default();
+        rows_t.fill_from_transpose(&source_t, depth, columns);
+        assert_eq!(rows, rows_t);
+        assert_eq!((rows.padded_rows(), rows.stride()), (48, 32));
+        for r in 0..48 {
+            for c in 0..32 {
+                let expected = if r < depth && c < columns {
+                    at(r, c)
+                } else {
+                    0.0
+                };
+                assert_eq!(bf16_to_f32(rows.data()[r * 32 + c]), expected, "({r}, {c})");
+            }
+        }
+        // Reuse with a smaller shape re-zeroes the padding.
+        rows.fill_from(&[1.0; 6], 2, 3);
+        assert_eq!(rows.data().len(), 16 * 32);
+        assert_eq!(
+            rows.data().iter().map(|&b| bf16_to_f32(b)).sum::<f32>(),
+            6.0
+        );
+    }
+}
