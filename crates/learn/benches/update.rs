@@ -1,7 +1,9 @@
-//! Single-thread DDPG update throughput and batch-1 actor latency.
+//! DDPG update throughput per kernel (f32 gemm, bf16 AMX) and thread count, and batch-1 actor
+//! latency.
 //!
 //! Shapes of FetchPush: input 28 (observation 25 + goal 3), action 4, baselines' 3 x 256 networks.
-//! Batch 256 is baselines' batch; 4864 = 19 x 256 is one batch per published MPI worker.
+//! Batch 256 is baselines' batch; 2048 = 8 x 256 the 8-worker recipe's; 4864 = 19 x 256 (on
+//! request) one batch per published MPI worker.
 //! Run with `cargo bench -p dynagoal-learn --bench update` (pin it, e.g. `taskset -c 1`, for
 //! stable numbers).
 
@@ -9,6 +11,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use dynagoal_learn::ddpg::{Ddpg, DdpgConfig, TransitionBatch};
+use dynagoal_learn::nn::{self, Kernel};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -60,23 +63,44 @@ fn summary(mut samples: Vec<f64>) -> (f64, f64, f64) {
     )
 }
 
+/// Multiply-adds of one DDPG update's matrix products: five forward passes (target actor,
+/// target critic, critic on the batch's actions, actor, critic on the policy's actions), the
+/// critic's and the actor's parameter gradients, and the deltas back to each network's input
+/// (only the action columns for the critic on the policy's actions).
+fn update_multiply_adds(hidden: &[usize]) -> usize {
+    let sizes = |input: usize, output: usize| -> Vec<usize> {
+        let mut sizes = vec![input];
+        sizes.extend_from_slice(hidden);
+        sizes.push(output);
+        sizes
+    };
+    let products = |sizes: &[usize]| -> usize { sizes.windows(2).map(|w| w[0] * w[1]).sum() };
+    let actor = sizes(INPUT_DIM, ACTION_DIM);
+    let critic = sizes(INPUT_DIM + ACTION_DIM, 1);
+    let (actor_all, critic_all) = (products(&actor), products(&critic));
+    let (actor_first, critic_first) = (actor[0] * actor[1], critic[0] * critic[1]);
+    let forward = 2 * actor_all + 3 * critic_all;
+    let critic_backward = critic_all + (critic_all - critic_first);
+    let policy_backward = (critic_all - critic_first) + ACTION_DIM * critic[1];
+    let actor_backward = actor_all + (actor_all - actor_first);
+    forward + critic_backward + policy_backward + actor_backward
+}
+
+/// Median updates/s of one setting.
 fn bench_updates(
     batch: usize,
     updates_per_repetition: usize,
+    kernel: Kernel,
     parallel_update: bool,
     rng: &mut ChaCha8Rng,
-) {
+) -> f64 {
     let config = DdpgConfig {
         parallel_update,
         ..DdpgConfig::default()
     };
     let mut agent =
         Ddpg::new(&config, INPUT_DIM, ACTION_DIM, rng).expect("default config is valid");
-    let threads = if parallel_update {
-        "2 threads"
-    } else {
-        "1 thread "
-    };
+    agent.set_kernel(kernel).expect("kernel checked available");
     let data = RandomBatch::new(batch, rng);
     let clip = (-1.0 / (1.0 - DISCOUNT), 0.0);
     let mut run = |count: usize| {
@@ -97,16 +121,20 @@ fn bench_updates(
         })
         .collect();
     let (median, min, max) = summary(rates);
+    let threads = if parallel_update { 2 } else { 1 };
     println!(
-        "ddpg update, batch {batch:>5}, {threads}: median {median:8.2} updates/s (min {min:.2}, max {max:.2}; \
-         {REPETITIONS} x {updates_per_repetition} updates)"
+        "ddpg update, {kernel:>8}, batch {batch:>5}, {threads} thread(s): median {median:8.2} updates/s \
+         (min {min:.2}, max {max:.2}; {REPETITIONS} x {updates_per_repetition} updates)",
+        kernel = format!("{kernel:?}"),
     );
+    median
 }
 
-fn bench_actor_latency(rng: &mut ChaCha8Rng) {
+fn bench_actor_latency(kernel: Kernel, rng: &mut ChaCha8Rng) {
     const CALLS: usize = 20_000;
     let mut agent = Ddpg::new(&DdpgConfig::default(), INPUT_DIM, ACTION_DIM, rng)
         .expect("default config is valid");
+    agent.set_kernel(kernel).expect("kernel checked available");
     let input: Vec<f32> = (0..INPUT_DIM)
         .map(|_| rng.random_range(-2.0..2.0))
         .collect();
@@ -129,29 +157,75 @@ fn bench_actor_latency(rng: &mut ChaCha8Rng) {
         .collect();
     let (median, min, max) = summary(latencies);
     println!(
-        "actor, batch 1:          median {median:8.2} us/call (min {min:.2}, max {max:.2}; \
-         {REPETITIONS} x {CALLS} calls)"
+        "actor, {kernel:>8}, batch 1: median {median:8.2} us/call (min {min:.2}, max {max:.2}; \
+         {REPETITIONS} x {CALLS} calls)",
+        kernel = format!("{kernel:?}"),
     );
 }
 
-/// Runs everything, or only the parts named on the command line (`256`, `4864`, `actor`), e.g.
-/// `cargo bench -p dynagoal-learn --bench update -- 256` to profile one shape.
+/// Runs everything, or only the parts named on the command line (`256`, `2048`, `4864`, `actor`,
+/// and `f32` / `amx` for one kernel), e.g. `cargo bench -p dynagoal-learn --bench update -- 256`.
+/// Ends with a table: updates/s per kernel and thread count, GFLOP/s of the update's matrix
+/// products, their share of the AMX tile peak measured in the same run, and AMX / f32.
 fn main() {
     let selected: Vec<String> = std::env::args()
         .skip(1)
         .filter(|a| !a.starts_with('-'))
         .collect();
-    let wanted = |name: &str| selected.is_empty() || selected.iter().any(|s| s == name);
-    let mut rng = ChaCha8Rng::seed_from_u64(0);
-    for parallel_update in [false, true] {
-        if wanted("256") {
-            bench_updates(256, 200, parallel_update, &mut rng);
-        }
-        if wanted("4864") {
-            bench_updates(4864, 10, parallel_update, &mut rng);
+    let named = |names: &[&str]| selected.iter().any(|s| names.contains(&s.as_str()));
+    let wanted = |name: &str| !named(&["256", "2048", "4864", "actor"]) || named(&[name]);
+    let kernel_wanted = |name: &str| !named(&["f32", "amx"]) || named(&[name]);
+    let mut kernels = Vec::new();
+    if kernel_wanted("f32") {
+        kernels.push(Kernel::F32);
+    }
+    if kernel_wanted("amx") {
+        match nn::amx_available() {
+            Ok(()) => kernels.push(Kernel::AmxBf16),
+            Err(reason) => println!("AMX kernel skipped: {reason}"),
         }
     }
+    let peak = nn::amx_tile_peak_gflops(256, 200, REPETITIONS).ok();
+    if let Some(peak) = peak {
+        println!("AMX tile peak, 256^3 on pre-packed bf16 operands: {peak:.0} GFLOP/s");
+    }
+    let flops_per_update = 2.0 * update_multiply_adds(&DdpgConfig::default().hidden) as f64;
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let mut rows = Vec::new();
+    for (batch, updates) in [(256, 200), (2048, 25), (4864, 10)] {
+        if !wanted(&batch.to_string()) || (batch == 4864 && !named(&["4864"])) {
+            continue;
+        }
+        for parallel_update in [false, true] {
+            for &kernel in &kernels {
+                let rate = bench_updates(batch, updates, kernel, parallel_update, &mut rng);
+                rows.push((batch, parallel_update, kernel, rate));
+            }
+        }
+    }
+    if !rows.is_empty() {
+        println!(
+            "\n| batch | threads | kernel | updates/s | GFLOP/s | share of tile peak | vs f32 |"
+        );
+        println!("|---|---|---|---|---|---|---|");
+    }
+    for &(batch, parallel_update, kernel, rate) in &rows {
+        let gflops = rate * flops_per_update * batch as f64 / 1e9;
+        let share = peak.map_or("-".to_string(), |peak| {
+            format!("{:.1}%", 100.0 * gflops / peak)
+        });
+        let baseline = rows
+            .iter()
+            .find(|r| r.0 == batch && r.1 == parallel_update && r.2 == Kernel::F32)
+            .map_or("-".to_string(), |r| format!("{:.2}x", rate / r.3));
+        println!(
+            "| {batch} | {} | {kernel:?} | {rate:.1} | {gflops:.0} | {share} | {baseline} |",
+            if parallel_update { 2 } else { 1 }
+        );
+    }
     if wanted("actor") {
-        bench_actor_latency(&mut rng);
+        for &kernel in &kernels {
+            bench_actor_latency(kernel, &mut rng);
+        }
     }
 }

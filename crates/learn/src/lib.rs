@@ -2,8 +2,8 @@
 //! goal-proposer seam and the training loop ([`train::train`]).
 //!
 //! Boundary: this crate sees environments only through `dynagoal_core` (specs, the pure goal
-//! reward, the `GoalEnv` trait). It never links MuJoCo. Its one `unsafe` call is the GEMM in
-//! `nn/matmul.rs`.
+//! reward, the `GoalEnv` trait). It never links MuJoCo. Its `unsafe` lives in two leaf modules:
+//! the GEMM call in `nn/matmul.rs` and the AMX tile kernel in `nn/amx.rs`.
 
 #![deny(unsafe_code)]
 

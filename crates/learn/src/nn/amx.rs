@@ -53,9 +53,13 @@ fn detect() -> Result<(), &'static str> {
     if !(amx_bf16 && amx_tile) {
         return Err("the CPU has no AMX-BF16 / AMX-TILE (CPUID.7.0:EDX bits 22, 24)");
     }
-    // The f32 <-> bf16 passes and the tile kernel's neighbours are compiled for AVX-512.
-    if !(is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("avx512bw")) {
-        return Err("the CPU has no AVX-512F/BW");
+    // The transpose pass uses AVX-512 and its bf16 conversion.
+    if !(is_x86_feature_detected!("avx512f")
+        && is_x86_feature_detected!("avx512bw")
+        && is_x86_feature_detected!("avx512vl")
+        && is_x86_feature_detected!("avx512bf16"))
+    {
+        return Err("the CPU has no AVX-512F/BW/VL/BF16");
     }
     // SAFETY: `xgetbv` with ECX = 0 is defined whenever CPUID.1:ECX.OSXSAVE is set (checked).
     let xcr0 = unsafe { xgetbv0() };
@@ -157,10 +161,10 @@ pub(crate) fn matmul_bf16(output: &mut [f32], a: &Bf16Rows, b: &Bf16Packed) {
     assert_eq!(a.data().len(), padded_rows * stride, "AMX A operand length");
     assert_eq!(
         b.data().len(),
-        padded_depth * padded_columns,
+        padded_depth / 2 * padded_columns,
         "AMX B operand length"
     );
-    assert_eq!(b.strip_length(), padded_depth * TILE_COLUMNS);
+    assert_eq!(b.strip_length(), padded_depth / 2 * TILE_COLUMNS);
     if rows == 0 || columns == 0 {
         return;
     }
@@ -176,9 +180,9 @@ pub(crate) fn matmul_bf16(output: &mut [f32], a: &Bf16Rows, b: &Bf16Packed) {
     // - A strip at row `r` (< padded_rows, a multiple of 16) and depth `k` (< stride, a
     //   multiple of 32): bytes `[(r * stride + k) * 2, ((r + 15) * stride + k + 32) * 2)`, inside
     //   `a.data()`, whose length `padded_rows * stride` was asserted.
-    // - B strip `s` (< padded_columns / 16) at pair row `k / 2`: the 1 KiB from
-    //   `s * strip_length + (k / 2) * 32` values, inside one strip of `b.data()` (asserted
-    //   `padded_depth * padded_columns` long, strips `strip_length` apart).
+    // - B strip `s` (< padded_columns / 16) at pair row `k / 2`: the 1 KiB (256 pairs) from
+    //   pair `s * strip_length + (k / 2) * 16`, inside one strip of `b.data()` (asserted
+    //   `padded_depth / 2 * padded_columns` pairs long, strips `strip_length` apart).
     // Stores write 16 rows of 16 f32 straight into `output` only for tiles wholly inside its
     // `rows x columns` (checked per tile); others go to the local `edge` tile and are copied.
     // `output` is an exclusive borrow, so nothing else reads it meanwhile.
@@ -198,7 +202,7 @@ pub(crate) fn matmul_bf16(output: &mut [f32], a: &Bf16Rows, b: &Bf16Packed) {
                     let a_tile = a_data.add(row_block * stride + k);
                     std::arch::asm!("tileloadd tmm4, [{}+ {}*1]", in(reg) a_tile, in(reg) a_row_bytes,
                         options(nostack, readonly));
-                    let b_tile = b_strip.add((k / 2) * 2 * TILE_COLUMNS);
+                    let b_tile = b_strip.add((k / 2) * TILE_COLUMNS);
                     std::arch::asm!("tileloadd tmm6, [{}+ {}*1]", in(reg) b_tile, in(reg) ROW_BYTES,
                         options(nostack, readonly));
                     std::arch::asm!("tdpbf16ps tmm0, tmm4, tmm6", options(nomem, nostack));
@@ -284,6 +288,110 @@ impl EdgeTile {
             let start = (first_row + row) * columns + first_column;
             output[start..start + width]
                 .copy_from_slice(&self.0[row * TILE_COLUMNS..row * TILE_COLUMNS + width]);
+        }
+    }
+}
+
+/// One 16 x 16 block of a transpose, rounded to bf16 (ties to even, as
+/// [`super::bf16::round_to_bf16`]): for `i, j < 16`,
+/// `out[(first_row + j) * out_stride + first_depth + i]` becomes the bf16 of
+/// `source[(first_depth + i) * source_stride + first_row + j]`. The weight gradient's `a^T`
+/// operand is the only one that needs a transpose; element by element it costs more than the
+/// product itself.
+///
+/// # Panics
+/// If [`available`] has not succeeded or the block overhangs either slice.
+pub(crate) fn transpose_block_to_bf16(
+    source: &[f32],
+    source_stride: usize,
+    (first_depth, first_row): (usize, usize),
+    out: &mut [u16],
+    out_stride: usize,
+) {
+    if let Err(reason) = available() {
+        panic!("AVX-512 transpose called where AMX is unavailable: {reason}");
+    }
+    assert!(
+        first_row + 16 <= source_stride
+            && (first_depth + 15) * source_stride + first_row + 16 <= source.len(),
+        "transpose block outside the source"
+    );
+    assert!(
+        first_depth + 16 <= out_stride
+            && (first_row + 15) * out_stride + first_depth + 16 <= out.len(),
+        "transpose block outside the output"
+    );
+    // SAFETY: `available()` checked AVX-512F and AVX512-BF16; the asserts above bound every
+    // row read (16 f32 from `(first_depth + i) * source_stride + first_row`) and written (16
+    // bf16 at `(first_row + j) * out_stride + first_depth`).
+    unsafe {
+        transpose_block(
+            source.as_ptr().add(first_depth * source_stride + first_row),
+            source_stride,
+            out.as_mut_ptr().add(first_row * out_stride + first_depth),
+            out_stride,
+        );
+    }
+}
+
+/// # Safety
+/// AVX-512F and AVX512-BF16 present; 16 rows of 16 f32 readable at `source + i * source_stride`
+/// and 16 rows of 16 u16 writable at `out + j * out_stride`.
+#[target_feature(enable = "avx512f,avx512bf16,avx512vl")]
+#[allow(clippy::needless_range_loop)] // Transposes read clearest with explicit indices.
+unsafe fn transpose_block(
+    source: *const f32,
+    source_stride: usize,
+    out: *mut u16,
+    out_stride: usize,
+) {
+    use std::arch::x86_64::*;
+    // SAFETY (loads and stores): bounds are the caller's contract.
+    let row = |i: usize| unsafe { _mm512_loadu_ps(source.add(i * source_stride)) };
+    // Within each 128-bit lane, a 4 x 4 transpose per group of four rows: quads[c][g] holds,
+    // in lane l, column 4 l + c of rows 4 g .. 4 g + 3.
+    let mut quads = [[_mm512_setzero_ps(); 4]; 4];
+    for group in 0..4 {
+        let (r0, r1, r2, r3) = (
+            row(4 * group),
+            row(4 * group + 1),
+            row(4 * group + 2),
+            row(4 * group + 3),
+        );
+        let (low01, high01) = (_mm512_unpacklo_ps(r0, r1), _mm512_unpackhi_ps(r0, r1));
+        let (low23, high23) = (_mm512_unpacklo_ps(r2, r3), _mm512_unpackhi_ps(r2, r3));
+        let pd = _mm512_castps_pd;
+        let ps = _mm512_castpd_ps;
+        quads[0][group] = ps(_mm512_unpacklo_pd(pd(low01), pd(low23)));
+        quads[1][group] = ps(_mm512_unpackhi_pd(pd(low01), pd(low23)));
+        quads[2][group] = ps(_mm512_unpacklo_pd(pd(high01), pd(high23)));
+        quads[3][group] = ps(_mm512_unpackhi_pd(pd(high01), pd(high23)));
+    }
+    // Then a 4 x 4 transpose of the 128-bit lanes: output row 4 l + c is lane l of
+    // quads[c][0..4].
+    for (column, quad) in quads.iter().enumerate() {
+        let q = |group: usize| quad[group];
+        let s0 = _mm512_shuffle_f32x4::<0x44>(q(0), q(1));
+        let s1 = _mm512_shuffle_f32x4::<0xEE>(q(0), q(1));
+        let s2 = _mm512_shuffle_f32x4::<0x44>(q(2), q(3));
+        let s3 = _mm512_shuffle_f32x4::<0xEE>(q(2), q(3));
+        let lanes = [
+            _mm512_shuffle_f32x4::<0x88>(s0, s2),
+            _mm512_shuffle_f32x4::<0xDD>(s0, s2),
+            _mm512_shuffle_f32x4::<0x88>(s1, s3),
+            _mm512_shuffle_f32x4::<0xDD>(s1, s3),
+        ];
+        for (lane, values) in lanes.into_iter().enumerate() {
+            // SAFETY: both are plain 256-bit vectors; every bit pattern is valid for either.
+            let rounded: __m256i =
+                unsafe { std::mem::transmute::<__m256bh, __m256i>(_mm512_cvtneps_pbh(values)) };
+            // SAFETY: row 4 lane + column < 16 of the output block.
+            unsafe {
+                _mm256_storeu_si256(
+                    out.add((4 * lane + column) * out_stride) as *mut __m256i,
+                    rounded,
+                );
+            }
         }
     }
 }

@@ -114,20 +114,29 @@ impl Bf16Rows {
     }
 
     /// Rounds the transpose of the row-major `depth x rows` matrix `source` into this buffer
-    /// (the weight gradient's `a^T`, whose depth is the batch).
+    /// (the weight gradient's `a^T`, whose depth is the batch). Whole 16 x 16 blocks go through
+    /// the AVX-512 transpose (AMX machines have it), the ragged edges element by element.
     pub(crate) fn fill_from_transpose(&mut self, source: &[f32], rows: usize, depth: usize) {
         assert_eq!(source.len(), rows * depth, "bf16 rows: source length");
         let stride = self.stride_for(depth);
         let data = self.reshape(rows, depth);
-        // Blocks of 16 source rows keep both the reads and the writes within a few cache lines.
         const BLOCK: usize = 16;
-        for k_start in (0..depth).step_by(BLOCK) {
-            let k_end = (k_start + BLOCK).min(depth);
-            for row in 0..rows {
-                let out = &mut data[row * stride + k_start..row * stride + k_end];
-                for (k, value) in (k_start..k_end).zip(out) {
-                    *value = round_to_bf16(source[k * rows + row]);
-                }
+        let (full_rows, full_depth) = (rows - rows % BLOCK, depth - depth % BLOCK);
+        for k_start in (0..full_depth).step_by(BLOCK) {
+            for row_start in (0..full_rows).step_by(BLOCK) {
+                super::amx::transpose_block_to_bf16(
+                    source,
+                    rows,
+                    (k_start, row_start),
+                    data,
+                    stride,
+                );
+            }
+        }
+        for row in 0..rows {
+            let k_from = if row < full_rows { full_depth } else { 0 };
+            for k in k_from..depth {
+                data[row * stride + k] = round_to_bf16(source[k * rows + row]);
             }
         }
     }
@@ -143,12 +152,19 @@ impl Bf16Rows {
     }
 }
 
-/// A `depth x columns` matrix in bf16, in the VNNI tile layout (the kernel's B operand).
+/// A `depth x columns` matrix in bf16, in the VNNI tile layout (the kernel's B operand). Each
+/// `u32` is one pair: the bf16 of an even depth index in its low half (the lower address),
+/// the next depth index's in its high half.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub(crate) struct Bf16Packed {
-    data: Vec<u16>,
+    data: Vec<u32>,
     depth: usize,
     columns: usize,
+}
+
+/// Two bf16 values as one VNNI pair.
+fn pair(even: f32, odd: f32) -> u32 {
+    u32::from(round_to_bf16(even)) | (u32::from(round_to_bf16(odd)) << 16)
 }
 
 impl Bf16Packed {
@@ -172,38 +188,27 @@ impl Bf16Packed {
         self.columns.next_multiple_of(TILE_COLUMNS)
     }
 
-    /// `padded_depth() * padded_columns()` values.
-    pub(crate) fn data(&self) -> &[u16] {
+    /// `padded_depth() / 2 * padded_columns()` pairs.
+    pub(crate) fn data(&self) -> &[u32] {
         &self.data
     }
 
-    /// Values in one 16-column strip: `padded_depth() / 2` pair rows of 32 values.
+    /// Pairs in one 16-column strip: `padded_depth() / 2` rows of 16.
     pub(crate) fn strip_length(&self) -> usize {
-        self.padded_depth() * TILE_COLUMNS
+        self.padded_depth() / 2 * TILE_COLUMNS
     }
 
+    /// Sets the shape. The fills write every pair inside `depth x columns` and never the
+    /// padding, so the padding is zeroed only when the shape changes.
     fn reshape(&mut self, depth: usize, columns: usize) {
+        if (depth, columns) == (self.depth, self.columns) && !self.data.is_empty() {
+            return;
+        }
         self.depth = depth;
         self.columns = columns;
-        let length = self.padded_depth() * self.padded_columns();
+        let length = self.padded_depth() / 2 * self.padded_columns();
         self.data.clear();
         self.data.resize(length, 0);
-    }
-
-    /// Packs `value(k, n)` for `k < depth`, `n < columns`.
-    fn fill_with(&mut self, depth: usize, columns: usize, value: impl Fn(usize, usize) -> f32) {
-        self.reshape(depth, columns);
-        let strip_length = self.strip_length();
-        for (strip, out) in self.data.chunks_exact_mut(strip_length).enumerate() {
-            let first = strip * TILE_COLUMNS;
-            let width = (columns - first).min(TILE_COLUMNS);
-            for k in 0..depth {
-                let pair_row = &mut out[(k / 2) * 2 * TILE_COLUMNS..];
-                for n in 0..width {
-                    pair_row[2 * n + k % 2] = round_to_bf16(value(k, first + n));
-                }
-            }
-        }
     }
 
     /// Packs the row-major `depth x columns` matrix `source` (weights `W`, or a layer's delta
@@ -212,23 +217,22 @@ impl Bf16Packed {
         assert_eq!(source.len(), depth * columns, "bf16 pack: source length");
         self.reshape(depth, columns);
         let strip_length = self.strip_length();
-        for (strip, out) in self.data.chunks_exact_mut(strip_length).enumerate() {
-            let first = strip * TILE_COLUMNS;
-            let width = (columns - first).min(TILE_COLUMNS);
-            // Two source rows at a time give one pair row; a lone last row pairs with zeros.
-            for (pair, pair_row) in out.chunks_exact_mut(2 * TILE_COLUMNS).enumerate() {
-                let even = 2 * pair;
-                if even >= depth {
-                    break;
-                }
-                let top = &source[even * columns + first..even * columns + first + width];
-                for (n, &x) in top.iter().enumerate() {
-                    pair_row[2 * n] = round_to_bf16(x);
-                }
-                if even + 1 < depth {
-                    let start = (even + 1) * columns + first;
-                    for (n, &x) in source[start..start + width].iter().enumerate() {
-                        pair_row[2 * n + 1] = round_to_bf16(x);
+        // Two source rows at a time give one pair row per strip; a lone last row pairs with 0.
+        for (index, rows) in source.chunks(2 * columns).enumerate() {
+            let (even, odd) = rows.split_at(columns);
+            for (strip, out) in self.data.chunks_exact_mut(strip_length).enumerate() {
+                let first = strip * TILE_COLUMNS;
+                let width = (columns - first).min(TILE_COLUMNS);
+                let out = &mut out[index * TILE_COLUMNS..index * TILE_COLUMNS + width];
+                let even = &even[first..first + width];
+                if odd.is_empty() {
+                    for (out, &e) in out.iter_mut().zip(even) {
+                        *out = pair(e, 0.0);
+                    }
+                } else {
+                    for ((out, &e), &o) in out.iter_mut().zip(even).zip(&odd[first..first + width])
+                    {
+                        *out = pair(e, o);
                     }
                 }
             }
@@ -236,10 +240,21 @@ impl Bf16Packed {
     }
 
     /// Packs the transpose of the row-major `columns x depth` matrix `source` (`W^T`, for
-    /// back-propagating through a layer).
+    /// back-propagating through a layer): a pair is two neighbours of one source row.
     pub(crate) fn fill_from_transpose(&mut self, source: &[f32], depth: usize, columns: usize) {
         assert_eq!(source.len(), depth * columns, "bf16 pack: source length");
-        self.fill_with(depth, columns, |k, n| source[n * depth + k]);
+        self.reshape(depth, columns);
+        let strip_length = self.strip_length();
+        if depth == 0 {
+            return;
+        }
+        for (column, row) in source.chunks_exact(depth).enumerate() {
+            let out =
+                &mut self.data[(column / TILE_COLUMNS) * strip_length + column % TILE_COLUMNS..];
+            for (index, values) in row.chunks(2).enumerate() {
+                out[index * TILE_COLUMNS] = pair(values[0], values.get(1).copied().unwrap_or(0.0));
+            }
+        }
     }
 }
 
@@ -287,18 +302,29 @@ mod tests {
             .collect();
         transposed.fill_from_transpose(&source_t, depth, columns);
         assert_eq!(packed, transposed);
-        assert_eq!(packed.data().len(), 64 * 32);
+        assert_eq!(packed.data().len(), 64 * 32 / 2);
         for k in 0..packed.padded_depth() {
             for n in 0..packed.padded_columns() {
-                let index = (n / 16) * packed.strip_length() + (k / 2) * 32 + (n % 16) * 2 + k % 2;
+                let pair = packed.data()[(n / 16) * packed.strip_length() + (k / 2) * 16 + n % 16];
+                let half = if k % 2 == 0 {
+                    pair & 0xffff
+                } else {
+                    pair >> 16
+                };
                 let expected = if k < depth && n < columns {
                     at(k, n)
                 } else {
                     0.0
                 };
-                assert_eq!(bf16_to_f32(packed.data()[index]), expected, "({k}, {n})");
+                assert_eq!(bf16_to_f32(half as u16), expected, "({k}, {n})");
             }
         }
+        // Refilling the same shape keeps the padding zero.
+        let doubled: Vec<f32> = source.iter().map(|x| 2.0 * x).collect();
+        packed.fill_from(&doubled, depth, columns);
+        let mut fresh = Bf16Packed::default();
+        fresh.fill_from(&doubled, depth, columns);
+        assert_eq!(packed, fresh);
 
         let mut rows = Bf16Rows::default();
         rows.fill_from(&source, depth, columns);

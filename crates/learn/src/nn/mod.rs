@@ -130,6 +130,39 @@ pub fn amx_available() -> Result<(), &'static str> {
     amx::available()
 }
 
+/// The AMX kernel's throughput in GFLOP/s on one `size^3` product with both operands already
+/// in bf16 (no conversion): the tile peak that benchmarks quote shares of. Median of
+/// `repeats` timings of `products` products each.
+pub fn amx_tile_peak_gflops(
+    size: usize,
+    products: usize,
+    repeats: usize,
+) -> Result<f64, &'static str> {
+    amx::available()?;
+    let values: Vec<f32> = (0..size * size)
+        .map(|i| ((i % 17) as f32 - 8.0) / 8.0)
+        .collect();
+    let mut a = Bf16Rows::default();
+    a.fill_from(&values, size, size);
+    let mut b = Bf16Packed::default();
+    b.fill_from(&values, size, size);
+    let mut output = vec![0.0; size * size];
+    amx::matmul_bf16(&mut output, &a, &b);
+    let mut rates: Vec<f64> = (0..repeats.max(1))
+        .map(|_| {
+            let start = std::time::Instant::now();
+            for _ in 0..products {
+                amx::matmul_bf16(&mut output, &a, &b);
+                std::hint::black_box(&output);
+            }
+            let flops = 2.0 * (size * size * size * products) as f64;
+            flops / start.elapsed().as_secs_f64() / 1e9
+        })
+        .collect();
+    rates.sort_by(f64::total_cmp);
+    Ok(rates[rates.len() / 2])
+}
+
 /// What the last layer applies to `a_{L-1} W_L + b_L`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum OutputActivation {
