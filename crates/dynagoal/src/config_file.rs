@@ -6,6 +6,7 @@
 
 use anyhow::{Context, bail};
 use dynagoal_learn::config::TrainConfig;
+use dynagoal_learn::nn::KernelChoice;
 use std::path::Path;
 
 /// Per-task presets, one file per task in `configs/`.
@@ -187,10 +188,27 @@ fn load_layers(
             Layer::Assignment(assignment) => apply_override(&mut table, &assignment)?,
         }
     }
-    let config: TrainConfig = toml::Value::Table(table)
+    let mut config: TrainConfig = toml::Value::Table(table)
         .try_into()
         .with_context(|| format!("invalid config (from {origin} and --set)"))?;
+    if let Some(kernel) = kernel_from_environment()? {
+        config.nn.kernel = kernel;
+    }
     Ok(config)
+}
+
+/// The environment variable that forces `nn.kernel` (over config files and `--set`).
+pub const KERNEL_VARIABLE: &str = "DYNAGOAL_NN_KERNEL";
+
+/// `nn.kernel` from [`KERNEL_VARIABLE`], when it is set.
+fn kernel_from_environment() -> anyhow::Result<Option<KernelChoice>> {
+    let Ok(value) = std::env::var(KERNEL_VARIABLE) else {
+        return Ok(None);
+    };
+    toml::Value::String(value.clone())
+        .try_into()
+        .map(Some)
+        .map_err(|_| anyhow::anyhow!("{KERNEL_VARIABLE}={value:?}: expected auto, f32 or amx_bf16"))
 }
 
 /// Applies `a.b.c=value` to a TOML table. The value is parsed as TOML (numbers, booleans,

@@ -260,6 +260,59 @@ fn bad_configs_are_errors_that_name_the_key() {
     let _ = std::fs::remove_dir_all(&run_dir);
 }
 
+/// `nn.kernel` is checked like any key; `DYNAGOAL_NN_KERNEL` overrides it and is checked too;
+/// the kernel that ran is recorded in the resolved config.
+#[test]
+fn kernel_choice_is_validated_forced_by_the_environment_and_recorded() {
+    let run_dir = temp_dir("kernel");
+    let run = run_dir.to_str().unwrap();
+    let train = |kernel_variable: Option<&str>, overrides: &[&str]| -> Output {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_dynagoal"));
+        command.args([
+            "train",
+            "--env",
+            "PointReach-v0",
+            "--epochs",
+            "1",
+            "--run-dir",
+            run,
+        ]);
+        command.args(["--quiet", "--no-tensorboard"]);
+        for assignment in overrides {
+            command.args(["--set", assignment]);
+        }
+        if let Some(value) = kernel_variable {
+            command.env("DYNAGOAL_NN_KERNEL", value);
+        }
+        command.output().unwrap()
+    };
+    let output = train(None, &["nn.kernel=fast"]);
+    assert!(!output.status.success());
+    assert!(
+        stderr(&output).contains("nn.kernel") || stderr(&output).contains("fast"),
+        "{}",
+        stderr(&output)
+    );
+    let output = train(Some("fast"), &[]);
+    assert!(!output.status.success());
+    assert!(
+        stderr(&output).contains("DYNAGOAL_NN_KERNEL"),
+        "{}",
+        stderr(&output)
+    );
+
+    // The variable wins over --set.
+    let output = train(
+        Some("f32"),
+        &["nn.kernel=amx_bf16", "schedule.cycles_per_epoch=1"],
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
+    let config = std::fs::read_to_string(run_dir.join("config.toml")).unwrap();
+    assert!(config.contains("kernel = \"f32\""), "{config}");
+    assert!(config.contains("nn_kernel = \"f32\""), "{config}");
+    let _ = std::fs::remove_dir_all(&run_dir);
+}
+
 #[test]
 fn ddf_run_on_fetch_reach_writes_diagnostics_and_goal_snapshots() {
     let run_dir = temp_dir("ddf");

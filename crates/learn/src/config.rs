@@ -4,6 +4,7 @@
 
 use crate::ddf::{DdfConfig, DistanceBins};
 use crate::ddpg::DdpgConfig;
+use crate::nn::{Kernel, KernelChoice};
 use crate::replay::Relabel;
 use dynagoal_core::EnvSpec;
 use serde::{Deserialize, Serialize};
@@ -18,6 +19,17 @@ pub struct TrainConfig {
     pub schedule: ScheduleConfig,
     /// The DDF goal generator (`--goals ddf` only).
     pub ddf: DdfConfig,
+    /// How the networks compute.
+    pub nn: NnConfig,
+}
+
+/// The neural-network kernels, for every network (actor, critic, targets, DDF classifier).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NnConfig {
+    /// `auto` (AMX bf16 where the CPU and OS allow it, else f32), `f32`, or `amx_bf16`. The
+    /// binary's `DYNAGOAL_NN_KERNEL` environment variable overrides it.
+    pub kernel: KernelChoice,
 }
 
 /// How the TD discount is chosen.
@@ -136,6 +148,8 @@ pub enum ConfigError {
     Ddpg(String),
     #[error(transparent)]
     Ddf(#[from] crate::ddf::DdfConfigError),
+    #[error(transparent)]
+    Kernel(#[from] crate::nn::NnError),
 }
 
 fn check(
@@ -204,6 +218,13 @@ pub struct Derived {
     pub env_steps_per_epoch: usize,
     /// The DDF's distance bins (inclusive upper distance of each), for `--goals ddf`.
     pub ddf_bins: Option<DistanceBins>,
+    /// The kernel `nn.kernel` resolved to on the machine that started the run (runs from
+    /// before kernels existed read as f32, which is what they ran).
+    #[serde(default)]
+    pub nn_kernel: Kernel,
+    /// Why `nn.kernel = "auto"` fell back to f32, if it did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nn_kernel_fallback: Option<String>,
 }
 
 impl TrainConfig {
@@ -294,6 +315,9 @@ impl TrainConfig {
             GoalSource::Ddf => Some(self.ddf.validate(spec.max_episode_steps)?),
             GoalSource::Env => None,
         };
+        // The first resolution makes Linux's AMX permission request; the binary resolves
+        // before any thread exists.
+        let kernel = self.nn.kernel.resolve()?;
         let derived = Derived {
             discount,
             target_clip_low: bound(reward_low),
@@ -306,6 +330,8 @@ impl TrainConfig {
                 * schedule.episodes_per_cycle
                 * spec.max_episode_steps,
             ddf_bins,
+            nn_kernel: kernel.kernel,
+            nn_kernel_fallback: kernel.fallback_reason.map(String::from),
         };
         Ok(ResolvedConfig {
             env_id: spec.id.clone(),

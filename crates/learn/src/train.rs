@@ -331,6 +331,8 @@ pub fn train(
         &mut seeds.rng("init"),
     )
     .map_err(TrainError::Setup)?;
+    ddpg.set_kernel(derived.nn_kernel)
+        .map_err(TrainError::Setup)?;
     let mut actor_layers = vec![input_dim];
     actor_layers.extend(&config.config.ddpg.hidden);
     actor_layers.push(spec.action_dim);

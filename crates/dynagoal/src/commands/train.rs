@@ -294,6 +294,9 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
             (resolved, text, run_dir, None)
         }
     };
+    if let Some(reason) = &resolved.derived.nn_kernel_fallback {
+        eprintln!("nn.kernel = auto: the f32 kernel runs, AMX is unavailable ({reason})");
+    }
     let schedule = &resolved.config.schedule;
     let threads = schedule.rollout_threads.min(schedule.episodes_per_cycle);
     let envs = (0..threads)
@@ -302,13 +305,16 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
 
     let mut proposer: Box<dyn GoalProposer> =
         match (resolved.goals, resolved.derived.ddf_bins.clone()) {
-            (GoalSource::Ddf, Some(bins)) => Box::new(DdfGoals::new(
-                resolved.config.ddf.clone(),
-                bins,
-                resolved.derived.observation_dim,
-                resolved.derived.goal_dim,
-                run_dir.clone(),
-            )),
+            (GoalSource::Ddf, Some(bins)) => Box::new(
+                DdfGoals::new(
+                    resolved.config.ddf.clone(),
+                    bins,
+                    resolved.derived.observation_dim,
+                    resolved.derived.goal_dim,
+                    run_dir.clone(),
+                )
+                .with_kernel(resolved.derived.nn_kernel)?,
+            ),
             _ => Box::new(EnvGoals),
         };
     let metrics_path = run_dir.join(METRICS_FILE);

@@ -633,3 +633,76 @@ fn parallel_and_sequential_updates_are_bit_identical() {
     assert_eq!(sequential_stats, parallel_stats);
     assert_eq!(sequential, parallel);
 }
+
+/// On the AMX kernel: losses and both gradients against the f64 reference within bf16
+/// precision (norm-relative), and the two-thread update still bit-identical to one thread.
+#[test]
+fn amx_update_matches_the_reference_within_bf16_precision_and_threads_do_not_matter() {
+    if let Err(reason) = crate::nn::amx_available() {
+        println!("skipping the AMX DDPG test: {reason}");
+        return;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(10);
+    let mut agent = agent_with_distinct_targets(&mut rng);
+    agent.set_kernel(Kernel::AmxBf16).expect("AMX available");
+    let batch = OwnedBatch::random(&mut rng, BATCH, agent.config().max_action);
+    let reference = ReferenceDdpg::new(&agent, &batch);
+    let stats = agent
+        .compute_gradients(&batch.view(), DISCOUNT, CLIP)
+        .expect("finite");
+    let (expected_actor_loss, expected_mean_q) = reference.actor_loss(&reference.actor.parameters);
+    for (name, actual, expected) in [
+        (
+            "critic loss",
+            stats.critic_loss,
+            reference.critic_loss(&reference.critic.parameters),
+        ),
+        ("actor loss", stats.actor_loss, expected_actor_loss),
+        ("mean Q", stats.mean_q, expected_mean_q),
+    ] {
+        assert!(
+            (f64::from(actual) - expected).abs() <= 2e-2 * expected.abs().max(0.1),
+            "{name}: {actual} vs {expected}"
+        );
+    }
+    let norm_error = |analytic: &[f32], numeric: &[f64]| -> f64 {
+        let difference: f64 = analytic
+            .iter()
+            .zip(numeric)
+            .map(|(&a, &n)| (f64::from(a) - n).powi(2))
+            .sum();
+        (difference / numeric.iter().map(|n| n * n).sum::<f64>()).sqrt()
+    };
+    let critic_error = norm_error(
+        &agent.buffers.critic_gradient,
+        &central_differences(|p| reference.critic_loss(p), &reference.critic.parameters),
+    );
+    let actor_error = norm_error(
+        &agent.buffers.actor_gradient,
+        &central_differences(|p| reference.actor_loss(p).0, &reference.actor.parameters),
+    );
+    println!("norm-relative error: critic gradient {critic_error:.2e}, actor {actor_error:.2e}");
+    assert!(critic_error < 2e-2, "critic gradient: {critic_error:e}");
+    assert!(actor_error < 2e-2, "actor gradient: {actor_error:e}");
+
+    let run = |parallel_update: bool| {
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let config = DdpgConfig {
+            parallel_update,
+            ..small_config()
+        };
+        let mut agent = Ddpg::new(&config, INPUT_DIM, ACTION_DIM, &mut rng).expect("valid config");
+        agent.set_kernel(Kernel::AmxBf16).expect("AMX available");
+        let mut stats = Vec::new();
+        for _ in 0..5 {
+            let batch = OwnedBatch::random(&mut rng, 32, config.max_action);
+            let update = agent
+                .update(&batch.view(), 0.9, (-10.0, 0.0))
+                .expect("finite");
+            stats.push((update.critic_loss, update.actor_loss, update.mean_q));
+            agent.update_target();
+        }
+        (stats, agent.snapshot())
+    };
+    assert_eq!(run(false), run(true));
+}
