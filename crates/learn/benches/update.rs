@@ -86,14 +86,14 @@ fn update_multiply_adds(hidden: &[usize]) -> usize {
     forward + critic_backward + policy_backward + actor_backward
 }
 
-/// Median updates/s of one setting.
+/// Updates/s of one setting.
 fn bench_updates(
     batch: usize,
     updates_per_repetition: usize,
     kernel: Kernel,
     parallel_update: bool,
     rng: &mut ChaCha8Rng,
-) -> f64 {
+) -> Rate {
     let config = DdpgConfig {
         parallel_update,
         ..DdpgConfig::default()
@@ -113,21 +113,69 @@ fn bench_updates(
         }
     };
     run(updates_per_repetition.div_ceil(2).max(3));
-    let rates: Vec<f64> = (0..REPETITIONS)
+    let (wall, cpu): (Vec<f64>, Vec<f64>) = (0..REPETITIONS)
         .map(|_| {
-            let start = Instant::now();
+            let (start, start_cpu) = (Instant::now(), thread_cpu_seconds());
             run(updates_per_repetition);
-            updates_per_repetition as f64 / start.elapsed().as_secs_f64()
+            let count = updates_per_repetition as f64;
+            (
+                count / start.elapsed().as_secs_f64(),
+                count / (thread_cpu_seconds() - start_cpu),
+            )
         })
-        .collect();
-    let (median, min, max) = summary(rates);
+        .unzip();
+    let (median, min, max) = summary(wall);
+    let (cpu_median, _, _) = summary(cpu);
     let threads = if parallel_update { 2 } else { 1 };
     println!(
         "ddpg update, {kernel:>8}, batch {batch:>5}, {threads} thread(s): median {median:8.2} updates/s \
-         (min {min:.2}, max {max:.2}; {REPETITIONS} x {updates_per_repetition} updates)",
+         (min {min:.2}, max {max:.2}; {REPETITIONS} x {updates_per_repetition} updates); \
+         {cpu_median:.2} per CPU-second of the main thread",
         kernel = format!("{kernel:?}"),
     );
-    median
+    Rate {
+        wall: median,
+        cpu: (!parallel_update).then_some(cpu_median),
+    }
+}
+
+/// Updates per second of wall time, and (one thread only) per second the thread ran: on a
+/// shared machine the second is what the code costs, whatever the other load.
+#[derive(Clone, Copy)]
+struct Rate {
+    wall: f64,
+    cpu: Option<f64>,
+}
+
+/// Seconds the calling thread has run on a CPU (Linux `/proc/thread-self/schedstat`, ns).
+fn thread_cpu_seconds() -> f64 {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").unwrap_or_default();
+    let nanoseconds: f64 = text
+        .split_whitespace()
+        .next()
+        .and_then(|field| field.parse().ok())
+        .unwrap_or(f64::NAN);
+    nanoseconds * 1e-9
+}
+
+/// GFLOP/s of the AMX kernel on pre-packed 256^3 operands, median over repeats, per wall and
+/// per CPU second.
+fn tile_peak() -> Option<(f64, f64)> {
+    const SIZE: usize = 256;
+    const PRODUCTS: usize = 200;
+    nn::amx_tile_products(SIZE, 5).ok()?;
+    let flops = 2.0 * (SIZE * SIZE * SIZE * PRODUCTS) as f64;
+    let (wall, cpu): (Vec<f64>, Vec<f64>) = (0..REPETITIONS)
+        .map(|_| {
+            let (start, start_cpu) = (Instant::now(), thread_cpu_seconds());
+            nn::amx_tile_products(SIZE, PRODUCTS).ok();
+            (
+                flops / start.elapsed().as_secs_f64() / 1e9,
+                flops / (thread_cpu_seconds() - start_cpu) / 1e9,
+            )
+        })
+        .unzip();
+    Some((summary(wall).0, summary(cpu).0))
 }
 
 fn bench_actor_latency(kernel: Kernel, rng: &mut ChaCha8Rng) {
@@ -185,9 +233,11 @@ fn main() {
             Err(reason) => println!("AMX kernel skipped: {reason}"),
         }
     }
-    let peak = nn::amx_tile_peak_gflops(256, 200, REPETITIONS).ok();
-    if let Some(peak) = peak {
-        println!("AMX tile peak, 256^3 on pre-packed bf16 operands: {peak:.0} GFLOP/s");
+    let peak = tile_peak();
+    if let Some((wall, cpu)) = peak {
+        println!(
+            "AMX tile peak, 256^3 on pre-packed bf16 operands: {wall:.0} GFLOP/s ({cpu:.0} per CPU-second)"
+        );
     }
     let flops_per_update = 2.0 * update_multiply_adds(&DdpgConfig::default().hidden) as f64;
     let mut rng = ChaCha8Rng::seed_from_u64(0);
@@ -205,22 +255,35 @@ fn main() {
     }
     if !rows.is_empty() {
         println!(
-            "\n| batch | threads | kernel | updates/s | GFLOP/s | share of tile peak | vs f32 |"
+            "\n| batch | threads | kernel | updates/s (wall) | vs f32 | per CPU-second | vs f32 | GFLOP/s (per CPU-s) | share of tile peak (per CPU-s) |"
         );
-        println!("|---|---|---|---|---|---|---|");
+        println!("|---|---|---|---|---|---|---|---|---|");
     }
     for &(batch, parallel_update, kernel, rate) in &rows {
-        let gflops = rate * flops_per_update * batch as f64 / 1e9;
-        let share = peak.map_or("-".to_string(), |peak| {
-            format!("{:.1}%", 100.0 * gflops / peak)
-        });
         let baseline = rows
             .iter()
             .find(|r| r.0 == batch && r.1 == parallel_update && r.2 == Kernel::F32)
-            .map_or("-".to_string(), |r| format!("{:.2}x", rate / r.3));
+            .map(|r| r.3);
+        let ratio = |value: Option<f64>, base: Option<f64>| match (value, base) {
+            (Some(value), Some(base)) => format!("{:.2}x", value / base),
+            _ => "-".to_string(),
+        };
+        let (cpu_rate, gflops, share) = match rate.cpu {
+            Some(cpu) => {
+                let gflops = cpu * flops_per_update * batch as f64 / 1e9;
+                let share = peak.map_or("-".to_string(), |(_, peak)| {
+                    format!("{:.1}%", 100.0 * gflops / peak)
+                });
+                (format!("{cpu:.1}"), format!("{gflops:.0}"), share)
+            }
+            None => ("-".to_string(), "-".to_string(), "-".to_string()),
+        };
         println!(
-            "| {batch} | {} | {kernel:?} | {rate:.1} | {gflops:.0} | {share} | {baseline} |",
-            if parallel_update { 2 } else { 1 }
+            "| {batch} | {} | {kernel:?} | {:.1} | {} | {cpu_rate} | {} | {gflops} | {share} |",
+            if parallel_update { 2 } else { 1 },
+            rate.wall,
+            ratio(Some(rate.wall), baseline.map(|b| b.wall)),
+            ratio(rate.cpu, baseline.and_then(|b| b.cpu)),
         );
     }
     if wanted("actor") {

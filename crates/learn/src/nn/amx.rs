@@ -141,6 +141,22 @@ const ROW_BYTES: usize = 64;
 /// If [`available`] has not succeeded, the inner dimensions differ, or a buffer's length does
 /// not match its shape.
 pub(crate) fn matmul_bf16(output: &mut [f32], a: &Bf16Rows, b: &Bf16Packed) {
+    matmul_bf16_then(output, a, b, |_, _| {});
+}
+
+/// [`matmul_bf16`], calling `finish_rows(rows, values)` on each block of at most 32 output rows
+/// as soon as they are final (`values` is `output[rows.start * columns..rows.end * columns]`),
+/// so an element-wise pass over the product (bias, ReLU, rounding for the next product) reads
+/// them from L1 instead of memory. The kernel does not touch those rows again.
+///
+/// # Panics
+/// As [`matmul_bf16`].
+pub(crate) fn matmul_bf16_then(
+    output: &mut [f32],
+    a: &Bf16Rows,
+    b: &Bf16Packed,
+    mut finish_rows: impl FnMut(std::ops::Range<usize>, &mut [f32]),
+) {
     if let Err(reason) = available() {
         panic!("AMX kernel called where AMX is unavailable: {reason}");
     }
@@ -262,6 +278,12 @@ pub(crate) fn matmul_bf16(output: &mut [f32], a: &Bf16Rows, b: &Bf16Packed) {
                         edge.copy_into(output, columns, (first_row, first_column), rows);
                     }
                 }
+            }
+            // These rows are final and still in cache: hand them to the caller's pass.
+            let finished = row_block..(row_block + 2 * TILE_ROWS).min(rows);
+            if !finished.is_empty() {
+                let values = &mut output[finished.start * columns..finished.end * columns];
+                finish_rows(finished, values);
             }
         }
         std::arch::asm!("tilerelease", options(nomem, nostack));

@@ -215,10 +215,32 @@ impl Bf16Packed {
     /// with the batch as depth).
     pub(crate) fn fill_from(&mut self, source: &[f32], depth: usize, columns: usize) {
         assert_eq!(source.len(), depth * columns, "bf16 pack: source length");
+        self.prepare(depth, columns);
+        self.write_rows(0, source);
+    }
+
+    /// Sets the shape for [`Bf16Packed::write_rows`] calls that will cover every row.
+    pub(crate) fn prepare(&mut self, depth: usize, columns: usize) {
         self.reshape(depth, columns);
+    }
+
+    /// Packs rows `first_row..` of the matrix (an even `first_row`; whole rows of `columns`
+    /// values in `rows`). Two rows at a time give one pair row per strip; a lone last row of
+    /// the matrix pairs with zeros.
+    pub(crate) fn write_rows(&mut self, first_row: usize, rows: &[f32]) {
+        let columns = self.columns;
+        assert!(
+            first_row.is_multiple_of(2)
+                && rows.len().is_multiple_of(columns.max(1))
+                && first_row * columns + rows.len() <= self.depth * columns,
+            "bf16 pack: rows outside the matrix"
+        );
+        if columns == 0 {
+            return;
+        }
         let strip_length = self.strip_length();
-        // Two source rows at a time give one pair row per strip; a lone last row pairs with 0.
-        for (index, rows) in source.chunks(2 * columns).enumerate() {
+        for (offset, rows) in rows.chunks(2 * columns).enumerate() {
+            let index = first_row / 2 + offset;
             let (even, odd) = rows.split_at(columns);
             for (strip, out) in self.data.chunks_exact_mut(strip_length).enumerate() {
                 let first = strip * TILE_COLUMNS;

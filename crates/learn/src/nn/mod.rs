@@ -130,14 +130,9 @@ pub fn amx_available() -> Result<(), &'static str> {
     amx::available()
 }
 
-/// The AMX kernel's throughput in GFLOP/s on one `size^3` product with both operands already
-/// in bf16 (no conversion): the tile peak that benchmarks quote shares of. Median of
-/// `repeats` timings of `products` products each.
-pub fn amx_tile_peak_gflops(
-    size: usize,
-    products: usize,
-    repeats: usize,
-) -> Result<f64, &'static str> {
+/// Runs `products` AMX products of `size^3` with both operands already in bf16 (no
+/// conversion): what benchmarks time as the tile peak they quote shares of.
+pub fn amx_tile_products(size: usize, products: usize) -> Result<(), &'static str> {
     amx::available()?;
     let values: Vec<f32> = (0..size * size)
         .map(|i| ((i % 17) as f32 - 8.0) / 8.0)
@@ -147,20 +142,11 @@ pub fn amx_tile_peak_gflops(
     let mut b = Bf16Packed::default();
     b.fill_from(&values, size, size);
     let mut output = vec![0.0; size * size];
-    amx::matmul_bf16(&mut output, &a, &b);
-    let mut rates: Vec<f64> = (0..repeats.max(1))
-        .map(|_| {
-            let start = std::time::Instant::now();
-            for _ in 0..products {
-                amx::matmul_bf16(&mut output, &a, &b);
-                std::hint::black_box(&output);
-            }
-            let flops = 2.0 * (size * size * size * products) as f64;
-            flops / start.elapsed().as_secs_f64() / 1e9
-        })
-        .collect();
-    rates.sort_by(f64::total_cmp);
-    Ok(rates[rates.len() / 2])
+    for _ in 0..products {
+        amx::matmul_bf16(&mut output, &a, &b);
+        std::hint::black_box(&mut output);
+    }
+    Ok(())
 }
 
 /// What the last layer applies to `a_{L-1} W_L + b_L`.
@@ -595,11 +581,18 @@ impl Mlp {
         for (index, (&layer, packed)) in self.layers.iter().zip(&self.packed).enumerate() {
             let output = &mut activations[index + 1][..batch * layer.outputs];
             let (before, after) = bf16.activations.split_at_mut(index + 1);
-            amx::matmul_bf16(output, &before[index], &packed.weights);
             let bias = &self.parameters[layer.bias()];
             if index < last {
-                add_bias_relu_with_bf16(output, bias, &mut after[0]);
+                // Bias, ReLU and the next layer's bf16 operand, on each block of rows the
+                // kernel has just finished.
+                let stride = layer.outputs.next_multiple_of(bf16::TILE_DEPTH);
+                let next_input = after[0].rows_mut(batch, layer.outputs);
+                amx::matmul_bf16_then(output, &before[index], &packed.weights, |rows, values| {
+                    let rounded = &mut next_input[rows.start * stride..rows.end * stride];
+                    add_bias_relu_with_bf16(values, bias, rounded, stride);
+                });
             } else {
+                amx::matmul_bf16(output, &before[index], &packed.weights);
                 match self.output_activation {
                     OutputActivation::Identity => add_bias(output, bias),
                     OutputActivation::Tanh => add_bias_tanh(output, bias),
@@ -633,6 +626,18 @@ impl Mlp {
             output_gradient,
             &mut delta[..batch * self.output_dim()],
         );
+        // The delta in bf16, as the weight gradient's B operand and as the A operand of
+        // `delta W^T`: written here for the last layer, then by each product's row pass.
+        let wants_parameters = parameter_gradient.is_some();
+        {
+            let layer_delta = &delta[..batch * self.output_dim()];
+            if wants_parameters {
+                bf16.delta_packed
+                    .fill_from(layer_delta, batch, self.output_dim());
+            }
+            bf16.delta_rows
+                .fill_from(layer_delta, batch, self.output_dim());
+        }
         for index in (0..=last).rev() {
             let layer = self.layers[index];
             let packed = &self.packed[index];
@@ -643,22 +648,46 @@ impl Mlp {
                     gradient[layer.weight_offset..].split_at_mut(layer.inputs * layer.outputs);
                 bf16.input_transposed
                     .fill_from_transpose(input, layer.inputs, batch);
-                bf16.delta_packed
-                    .fill_from(layer_delta, batch, layer.outputs);
                 amx::matmul_bf16(weight_gradient, &bf16.input_transposed, &bf16.delta_packed);
                 column_sums(&mut rest[..layer.outputs], layer_delta, layer.outputs);
             }
             if index > 0 {
+                // delta_{l-1} = (delta_l W_l^T) * relu'(z_{l-1}); on each finished block of rows,
+                // the mask and the two bf16 forms the next layer down reads.
                 let previous = &mut delta_previous[..batch * layer.inputs];
-                bf16.delta_rows.fill_from(layer_delta, batch, layer.outputs);
-                amx::matmul_bf16(previous, &bf16.delta_rows, &packed.transposed);
-                mask_by_positive(previous, input);
+                let width = layer.inputs;
+                let stride = width.next_multiple_of(bf16::TILE_DEPTH);
+                if wants_parameters {
+                    bf16.next_delta_packed.prepare(batch, width);
+                }
+                let Bf16Buffers {
+                    delta_rows,
+                    next_delta_rows,
+                    next_delta_packed,
+                    ..
+                } = &mut *bf16;
+                let next_rows = next_delta_rows.rows_mut(batch, width);
+                amx::matmul_bf16_then(previous, delta_rows, &packed.transposed, |rows, values| {
+                    mask_by_positive(values, &input[rows.start * width..rows.end * width]);
+                    for (out_row, row) in next_rows[rows.start * stride..rows.end * stride]
+                        .chunks_exact_mut(stride)
+                        .zip(values.chunks_exact(width))
+                    {
+                        for (out, &x) in out_row.iter_mut().zip(row) {
+                            *out = round_to_bf16(x);
+                        }
+                    }
+                    if wants_parameters {
+                        next_delta_packed.write_rows(rows.start, values);
+                    }
+                });
+                std::mem::swap(&mut bf16.delta_rows, &mut bf16.next_delta_rows);
+                std::mem::swap(&mut bf16.delta_packed, &mut bf16.next_delta_packed);
                 std::mem::swap(delta, delta_previous);
             } else if let Some(wanted) = input_gradient.take() {
                 // The whole input gradient costs little more than some of its columns (the
                 // tile is 16 columns wide anyway); then keep the wanted ones.
                 let full = &mut delta_previous[..batch * layer.inputs];
-                bf16.delta_rows.fill_from(layer_delta, batch, layer.outputs);
                 amx::matmul_bf16(full, &bf16.delta_rows, &packed.transposed);
                 let width = wanted.columns.len();
                 for (out, row) in wanted
@@ -711,6 +740,9 @@ struct Bf16Buffers {
     delta_packed: Bf16Packed,
     /// The layer's delta as the A operand of `delta W^T`.
     delta_rows: Bf16Rows,
+    /// The next layer down's delta, being written while the current one is read.
+    next_delta_packed: Bf16Packed,
+    next_delta_rows: Bf16Rows,
 }
 
 impl MlpWorkspace {
@@ -757,15 +789,11 @@ fn add_bias_relu(matrix: &mut [f32], bias: &[f32]) {
     }
 }
 
-/// [`add_bias_relu`] that also writes the result, rounded to bf16, as the next product's A
-/// operand: one pass over the layer's output instead of two.
-fn add_bias_relu_with_bf16(matrix: &mut [f32], bias: &[f32], next_input: &mut Bf16Rows) {
-    let width = bias.len();
-    let rows = matrix.len() / width;
-    let stride = width.next_multiple_of(bf16::TILE_DEPTH);
-    let rounded = next_input.rows_mut(rows, width);
+/// [`add_bias_relu`] that also writes the result, rounded to bf16, into `rounded` (rows
+/// `stride` apart): the next product's A operand, in the same pass.
+fn add_bias_relu_with_bf16(matrix: &mut [f32], bias: &[f32], rounded: &mut [u16], stride: usize) {
     for (row, rounded_row) in matrix
-        .chunks_exact_mut(width)
+        .chunks_exact_mut(bias.len())
         .zip(rounded.chunks_exact_mut(stride))
     {
         for ((x, &b), out) in row.iter_mut().zip(bias).zip(rounded_row.iter_mut()) {
