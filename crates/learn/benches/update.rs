@@ -158,17 +158,19 @@ fn thread_cpu_seconds() -> f64 {
     nanoseconds * 1e-9
 }
 
-/// GFLOP/s of the AMX kernel on pre-packed 256^3 operands, median over repeats, per wall and
-/// per CPU second.
-fn tile_peak() -> Option<(f64, f64)> {
-    const SIZE: usize = 256;
-    const PRODUCTS: usize = 200;
-    nn::amx_tile_products(SIZE, 5).ok()?;
-    let flops = 2.0 * (SIZE * SIZE * SIZE * PRODUCTS) as f64;
+/// GFLOP/s of `kernel` on one product shape (operands prepared once), median over repeats,
+/// per wall and per CPU second.
+fn product_rate(kernel: Kernel, shape: (usize, usize, usize)) -> Option<(f64, f64)> {
+    let (rows, depth, columns) = shape;
+    let flops_each = 2.0 * (rows * depth * columns) as f64;
+    // About 20 ms of work per repeat at ~500 GFLOP/s.
+    let products = ((1e10 / flops_each) as usize).clamp(3, 20_000);
+    nn::kernel_products(kernel, shape, products.div_ceil(4)).ok()?;
     let (wall, cpu): (Vec<f64>, Vec<f64>) = (0..REPETITIONS)
         .map(|_| {
             let (start, start_cpu) = (Instant::now(), thread_cpu_seconds());
-            nn::amx_tile_products(SIZE, PRODUCTS).ok();
+            nn::kernel_products(kernel, shape, products).ok();
+            let flops = flops_each * products as f64;
             (
                 flops / start.elapsed().as_secs_f64() / 1e9,
                 flops / (thread_cpu_seconds() - start_cpu) / 1e9,
@@ -176,6 +178,50 @@ fn tile_peak() -> Option<(f64, f64)> {
         })
         .unzip();
     Some((summary(wall).0, summary(cpu).0))
+}
+
+/// The AMX tile peak: 256^3 on pre-packed bf16 operands.
+fn tile_peak() -> Option<(f64, f64)> {
+    product_rate(Kernel::AmxBf16, (256, 256, 256))
+}
+
+/// Each kernel on the update's product shapes at `batch` rows (operands prepared, so this is
+/// the products alone, without the conversions the MLP fuses into its passes).
+fn bench_shapes(batch: usize, kernels: &[Kernel]) {
+    let shapes = [
+        ("hidden forward / delta W^T", (batch, 256, 256)),
+        ("input layer forward (critic)", (batch, 32, 256)),
+        ("actor output forward", (batch, 256, 4)),
+        ("critic output forward", (batch, 256, 1)),
+        ("delta W^T through the actor output", (batch, 4, 256)),
+        ("hidden weight gradient", (256, batch, 256)),
+        ("input layer weight gradient", (32, batch, 256)),
+        ("actor output weight gradient", (256, batch, 4)),
+    ];
+    println!(
+        "\n| product at batch {batch} | rows x depth x columns | GFLOP/s per CPU-second: {} |",
+        kernels
+            .iter()
+            .map(|k| format!("{k:?}"))
+            .collect::<Vec<_>>()
+            .join(" | ")
+    );
+    println!("|---|---|{}", "---|".repeat(kernels.len()));
+    for (name, shape) in shapes {
+        let rates: Vec<String> = kernels
+            .iter()
+            .map(|&kernel| {
+                product_rate(kernel, shape).map_or("-".into(), |(_, cpu)| format!("{cpu:.0}"))
+            })
+            .collect();
+        println!(
+            "| {name} | {} x {} x {} | {} |",
+            shape.0,
+            shape.1,
+            shape.2,
+            rates.join(" | ")
+        );
+    }
 }
 
 fn bench_actor_latency(kernel: Kernel, rng: &mut ChaCha8Rng) {
@@ -212,7 +258,8 @@ fn bench_actor_latency(kernel: Kernel, rng: &mut ChaCha8Rng) {
 }
 
 /// Runs everything, or only the parts named on the command line (`256`, `2048`, `4864`, `actor`,
-/// and `f32` / `amx` for one kernel), e.g. `cargo bench -p dynagoal-learn --bench update -- 256`.
+/// `shapes` (on request: each kernel on the update's product shapes), and `f32` / `amx` for one
+/// kernel), e.g. `cargo bench -p dynagoal-learn --bench update -- 256`.
 /// Ends with a table: updates/s per kernel and thread count, GFLOP/s of the update's matrix
 /// products, their share of the AMX tile peak measured in the same run, and AMX / f32.
 fn main() {
@@ -285,6 +332,11 @@ fn main() {
             ratio(Some(rate.wall), baseline.map(|b| b.wall)),
             ratio(rate.cpu, baseline.and_then(|b| b.cpu)),
         );
+    }
+    if named(&["shapes"]) {
+        for batch in [256, 2048] {
+            bench_shapes(batch, &kernels);
+        }
     }
     if wanted("actor") {
         for &kernel in &kernels {

@@ -360,7 +360,6 @@ pub(crate) fn transpose_block_to_bf16(
 /// AVX-512F and AVX512-BF16 present; 16 rows of 16 f32 readable at `source + i * source_stride`
 /// and 16 rows of 16 u16 writable at `out + j * out_stride`.
 #[target_feature(enable = "avx512f,avx512bf16,avx512vl")]
-#[allow(clippy::needless_range_loop)] // Transposes read clearest with explicit indices.
 unsafe fn transpose_block(
     source: *const f32,
     source_stride: usize,
@@ -368,17 +367,73 @@ unsafe fn transpose_block(
     out_stride: usize,
 ) {
     use std::arch::x86_64::*;
-    // SAFETY (loads and stores): bounds are the caller's contract.
-    let row = |i: usize| unsafe { _mm512_loadu_ps(source.add(i * source_stride)) };
+    // SAFETY (loads): bounds are the caller's contract.
+    let rows = std::array::from_fn(|i| unsafe { _mm512_loadu_ps(source.add(i * source_stride)) });
+    for (j, values) in transpose16(rows).into_iter().enumerate() {
+        // SAFETY: both are plain 256-bit vectors; every bit pattern is valid for either.
+        let rounded: __m256i =
+            unsafe { std::mem::transmute::<__m256bh, __m256i>(_mm512_cvtneps_pbh(values)) };
+        // SAFETY: row j < 16 of the output block, the caller's contract.
+        unsafe { _mm256_storeu_si256(out.add(j * out_stride) as *mut __m256i, rounded) };
+    }
+}
+
+/// One 16 x 16 block of a transpose of 32-bit values (here bf16 pairs): for `j, p < 16`,
+/// `out[p * out_stride + j]` becomes `source[(first_row + j) * source_stride + first_column +
+/// p]`, with `out` starting at the block. It packs `W^T` for the kernel, whose pairs are
+/// neighbours in a row of `W`.
+///
+/// # Panics
+/// If [`available`] has not succeeded or the block overhangs either slice.
+pub(crate) fn transpose_pair_block(
+    source: &[u32],
+    source_stride: usize,
+    (first_row, first_column): (usize, usize),
+    out: &mut [u32],
+    out_stride: usize,
+) {
+    if let Err(reason) = available() {
+        panic!("AVX-512 transpose called where AMX is unavailable: {reason}");
+    }
+    assert!(
+        first_column + 16 <= source_stride
+            && (first_row + 15) * source_stride + first_column + 16 <= source.len(),
+        "transpose block outside the source"
+    );
+    assert!(
+        16 <= out_stride && 15 * out_stride + 16 <= out.len(),
+        "transpose block outside the output"
+    );
+    // SAFETY: `available()` checked AVX-512F; the asserts bound the 16 rows of 16 values read
+    // and written.
+    unsafe {
+        use std::arch::x86_64::*;
+        let base = source
+            .as_ptr()
+            .add(first_row * source_stride + first_column);
+        let rows =
+            std::array::from_fn(|j| _mm512_loadu_ps(base.add(j * source_stride) as *const f32));
+        for (p, values) in transpose16(rows).into_iter().enumerate() {
+            _mm512_storeu_ps(out.as_mut_ptr().add(p * out_stride) as *mut f32, values);
+        }
+    }
+}
+
+/// The 16 x 16 transpose of 32-bit lanes: element `j` of output `i` is element `i` of input
+/// `j`. Shuffles only move bits, so it serves f32 and bf16 pairs alike.
+#[target_feature(enable = "avx512f")]
+#[allow(clippy::needless_range_loop)] // Transposes read clearest with explicit indices.
+fn transpose16(rows: [std::arch::x86_64::__m512; 16]) -> [std::arch::x86_64::__m512; 16] {
+    use std::arch::x86_64::*;
     // Within each 128-bit lane, a 4 x 4 transpose per group of four rows: quads[c][g] holds,
     // in lane l, column 4 l + c of rows 4 g .. 4 g + 3.
     let mut quads = [[_mm512_setzero_ps(); 4]; 4];
     for group in 0..4 {
         let (r0, r1, r2, r3) = (
-            row(4 * group),
-            row(4 * group + 1),
-            row(4 * group + 2),
-            row(4 * group + 3),
+            rows[4 * group],
+            rows[4 * group + 1],
+            rows[4 * group + 2],
+            rows[4 * group + 3],
         );
         let (low01, high01) = (_mm512_unpacklo_ps(r0, r1), _mm512_unpackhi_ps(r0, r1));
         let (low23, high23) = (_mm512_unpacklo_ps(r2, r3), _mm512_unpackhi_ps(r2, r3));
@@ -391,29 +446,16 @@ unsafe fn transpose_block(
     }
     // Then a 4 x 4 transpose of the 128-bit lanes: output row 4 l + c is lane l of
     // quads[c][0..4].
+    let mut out = [_mm512_setzero_ps(); 16];
     for (column, quad) in quads.iter().enumerate() {
-        let q = |group: usize| quad[group];
-        let s0 = _mm512_shuffle_f32x4::<0x44>(q(0), q(1));
-        let s1 = _mm512_shuffle_f32x4::<0xEE>(q(0), q(1));
-        let s2 = _mm512_shuffle_f32x4::<0x44>(q(2), q(3));
-        let s3 = _mm512_shuffle_f32x4::<0xEE>(q(2), q(3));
-        let lanes = [
-            _mm512_shuffle_f32x4::<0x88>(s0, s2),
-            _mm512_shuffle_f32x4::<0xDD>(s0, s2),
-            _mm512_shuffle_f32x4::<0x88>(s1, s3),
-            _mm512_shuffle_f32x4::<0xDD>(s1, s3),
-        ];
-        for (lane, values) in lanes.into_iter().enumerate() {
-            // SAFETY: both are plain 256-bit vectors; every bit pattern is valid for either.
-            let rounded: __m256i =
-                unsafe { std::mem::transmute::<__m256bh, __m256i>(_mm512_cvtneps_pbh(values)) };
-            // SAFETY: row 4 lane + column < 16 of the output block.
-            unsafe {
-                _mm256_storeu_si256(
-                    out.add((4 * lane + column) * out_stride) as *mut __m256i,
-                    rounded,
-                );
-            }
-        }
+        let s0 = _mm512_shuffle_f32x4::<0x44>(quad[0], quad[1]);
+        let s1 = _mm512_shuffle_f32x4::<0xEE>(quad[0], quad[1]);
+        let s2 = _mm512_shuffle_f32x4::<0x44>(quad[2], quad[3]);
+        let s3 = _mm512_shuffle_f32x4::<0xEE>(quad[2], quad[3]);
+        out[column] = _mm512_shuffle_f32x4::<0x88>(s0, s2);
+        out[4 + column] = _mm512_shuffle_f32x4::<0xDD>(s0, s2);
+        out[8 + column] = _mm512_shuffle_f32x4::<0x88>(s1, s3);
+        out[12 + column] = _mm512_shuffle_f32x4::<0xDD>(s1, s3);
     }
+    out
 }

@@ -155,11 +155,20 @@ impl Bf16Rows {
 /// A `depth x columns` matrix in bf16, in the VNNI tile layout (the kernel's B operand). Each
 /// `u32` is one pair: the bf16 of an even depth index in its low half (the lower address),
 /// the next depth index's in its high half.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default)]
 pub(crate) struct Bf16Packed {
     data: Vec<u32>,
     depth: usize,
     columns: usize,
+    /// Rows of pairs, kept between calls of [`Bf16Packed::fill_from_transpose`].
+    scratch: Vec<u32>,
+}
+
+/// Equal shapes and contents; the scratch is not part of the value.
+impl PartialEq for Bf16Packed {
+    fn eq(&self, other: &Self) -> bool {
+        (self.depth, self.columns, &self.data) == (other.depth, other.columns, &other.data)
+    }
 }
 
 /// Two bf16 values as one VNNI pair.
@@ -262,19 +271,53 @@ impl Bf16Packed {
     }
 
     /// Packs the transpose of the row-major `columns x depth` matrix `source` (`W^T`, for
-    /// back-propagating through a layer): a pair is two neighbours of one source row.
+    /// back-propagating through a layer): a pair is two neighbours of one source row, so the
+    /// rows are paired first, then whole 16 x 16 blocks of pairs go through the AVX-512
+    /// transpose and the ragged edges pair by pair.
     pub(crate) fn fill_from_transpose(&mut self, source: &[f32], depth: usize, columns: usize) {
         assert_eq!(source.len(), depth * columns, "bf16 pack: source length");
         self.reshape(depth, columns);
-        let strip_length = self.strip_length();
         if depth == 0 {
             return;
         }
-        for (column, row) in source.chunks_exact(depth).enumerate() {
+        let strip_length = self.strip_length();
+        let pairs_per_row = depth.div_ceil(2);
+        let scratch = &mut self.scratch;
+        scratch.clear();
+        scratch.resize(columns * pairs_per_row, 0);
+        // A row of pairs is the row rounded to bf16, two values per u32 (little-endian: the
+        // even index in the low half), plus a zero when the depth is odd.
+        let halves: &mut [u16] = bytemuck::cast_slice_mut(scratch.as_mut_slice());
+        for (out_row, row) in halves
+            .chunks_exact_mut(2 * pairs_per_row)
+            .zip(source.chunks_exact(depth))
+        {
+            for (out, &x) in out_row.iter_mut().zip(row) {
+                *out = round_to_bf16(x);
+            }
+        }
+        let (full_columns, full_pairs) = (
+            columns - columns % TILE_COLUMNS,
+            pairs_per_row - pairs_per_row % TILE_COLUMNS,
+        );
+        for first_column in (0..full_columns).step_by(TILE_COLUMNS) {
+            let strip = &mut self.data[(first_column / TILE_COLUMNS) * strip_length..];
+            for first_pair in (0..full_pairs).step_by(TILE_COLUMNS) {
+                super::amx::transpose_pair_block(
+                    scratch,
+                    pairs_per_row,
+                    (first_column, first_pair),
+                    &mut strip[first_pair * TILE_COLUMNS..],
+                    TILE_COLUMNS,
+                );
+            }
+        }
+        for column in 0..columns {
             let out =
                 &mut self.data[(column / TILE_COLUMNS) * strip_length + column % TILE_COLUMNS..];
-            for (index, values) in row.chunks(2).enumerate() {
-                out[index * TILE_COLUMNS] = pair(values[0], values.get(1).copied().unwrap_or(0.0));
+            let pair_from = if column < full_columns { full_pairs } else { 0 };
+            for index in pair_from..pairs_per_row {
+                out[index * TILE_COLUMNS] = scratch[column * pairs_per_row + index];
             }
         }
     }

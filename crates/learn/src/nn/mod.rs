@@ -130,21 +130,40 @@ pub fn amx_available() -> Result<(), &'static str> {
     amx::available()
 }
 
-/// Runs `products` AMX products of `size^3` with both operands already in bf16 (no
-/// conversion): what benchmarks time as the tile peak they quote shares of.
-pub fn amx_tile_products(size: usize, products: usize) -> Result<(), &'static str> {
-    amx::available()?;
-    let values: Vec<f32> = (0..size * size)
-        .map(|i| ((i % 17) as f32 - 8.0) / 8.0)
-        .collect();
-    let mut a = Bf16Rows::default();
-    a.fill_from(&values, size, size);
-    let mut b = Bf16Packed::default();
-    b.fill_from(&values, size, size);
-    let mut output = vec![0.0; size * size];
-    for _ in 0..products {
-        amx::matmul_bf16(&mut output, &a, &b);
-        std::hint::black_box(&mut output);
+/// Runs `products` products of a `rows x depth` by a `depth x columns` matrix on `kernel`,
+/// operands prepared once (for AMX: already in bf16, no conversion): what benchmarks time to
+/// compare the kernels shape by shape and to find the tile peak. `Err` if AMX cannot run.
+pub fn kernel_products(
+    kernel: Kernel,
+    (rows, depth, columns): (usize, usize, usize),
+    products: usize,
+) -> Result<(), &'static str> {
+    let values =
+        |count: usize| -> Vec<f32> { (0..count).map(|i| ((i % 17) as f32 - 8.0) / 8.0).collect() };
+    let (a, b) = (values(rows * depth), values(depth * columns));
+    let mut output = vec![0.0; rows * columns];
+    match kernel {
+        Kernel::F32 => {
+            for _ in 0..products {
+                matmul(
+                    &mut output,
+                    MatrixView::row_major(&a, rows, depth),
+                    MatrixView::row_major(&b, depth, columns),
+                );
+                std::hint::black_box(&mut output);
+            }
+        }
+        Kernel::AmxBf16 => {
+            amx::available()?;
+            let mut a_rows = Bf16Rows::default();
+            a_rows.fill_from(&a, rows, depth);
+            let mut b_packed = Bf16Packed::default();
+            b_packed.fill_from(&b, depth, columns);
+            for _ in 0..products {
+                amx::matmul_bf16(&mut output, &a_rows, &b_packed);
+                std::hint::black_box(&mut output);
+            }
+        }
     }
     Ok(())
 }
