@@ -180,8 +180,10 @@ fn product_rate(kernel: Kernel, shape: (usize, usize, usize)) -> Option<(f64, f6
     Some((summary(wall).0, summary(cpu).0))
 }
 
-/// The AMX tile peak: 256^3 on pre-packed bf16 operands.
+/// The AMX tile peak: 256^3 on pre-packed bf16 operands. Measured twice, keeping the second:
+/// the first runs partly before the tile unit is at full speed (seen here as ~40% lower).
 fn tile_peak() -> Option<(f64, f64)> {
+    product_rate(Kernel::AmxBf16, (256, 256, 256))?;
     product_rate(Kernel::AmxBf16, (256, 256, 256))
 }
 

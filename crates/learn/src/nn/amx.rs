@@ -1,17 +1,18 @@
-//! The AMX bf16 matrix product: run-time detection and the tile kernel, the crate's second
-//! `unsafe` leaf (the first is [`super::matmul`]).
+//! The AMX bf16 matrix product: run-time detection, the tile kernel and the AVX-512
+//! transposes that prepare its operands; the crate's second `unsafe` leaf (the first is
+//! [`super::matmul`]).
 //!
 //! Stable Rust has no tile intrinsics, so each tile instruction is one `asm!` statement; the
 //! compiler never allocates `tmm` registers, so statements cannot clobber each other's tiles.
 //! The kernel blocks `C` in 32 x 32 pieces: `tmm0..tmm3` accumulate four 16 x 16 f32 tiles,
 //! `tmm4`/`tmm5` hold two 16-row A strips and `tmm6`/`tmm7` two 16-column B strips of one
 //! 32-deep k-slice, so each k-slice loads four tiles for four `tdpbf16ps` (what keeps the
-//! tile unit busy; measured in `../shared/notes/amx.md`).
+//! tile unit busy: 1,250 GFLOP/s on 256^3 here, `cargo bench --bench update -- shapes`).
 //!
 //! Soundness rests on two things checked here, never assumed: [`available`] has succeeded (the
 //! CPU has AMX-BF16 and AVX-512, the OS saves tile state, Linux granted this process the tile
-//! data permission), and the operands' lengths match their padded shapes ([`matmul_bf16`]
-//! asserts them before the first instruction).
+//! data permission), and the operands' lengths match their padded shapes (every public
+//! function here asserts them before its first vector or tile instruction).
 
 use std::sync::OnceLock;
 
