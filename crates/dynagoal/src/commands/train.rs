@@ -369,6 +369,9 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
             (resolved, text, run_dir, None)
         }
     };
+    if let Some(reason) = &resolved.derived.nn_kernel_fallback {
+        eprintln!("nn.kernel = auto: the f32 kernel runs, AMX is unavailable ({reason})");
+    }
     let schedule = &resolved.config.schedule;
     let threads = schedule.rollout_threads.min(schedule.episodes_per_cycle);
     let envs = (0..threads)

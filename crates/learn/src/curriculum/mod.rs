@@ -98,6 +98,8 @@ pub enum CurriculumError {
         "--goals ddf needs derived.ddf_bins in the resolved config; resolve the config with --goals ddf"
     )]
     MissingDdfBins,
+    #[error(transparent)]
+    Kernel(#[from] crate::nn::NnError),
 }
 
 /// The proposer of `config.goals`. `run_dir` receives a proposer's own diagnostics files.
@@ -108,16 +110,19 @@ pub fn build_proposer(
     let derived = &config.derived;
     Ok(match config.goals {
         GoalSource::Env => Box::new(EnvGoals),
-        GoalSource::Ddf => Box::new(DdfGoals::new(
-            config.config.ddf.clone(),
-            derived
-                .ddf_bins
-                .clone()
-                .ok_or(CurriculumError::MissingDdfBins)?,
-            derived.observation_dim,
-            derived.goal_dim,
-            run_dir.to_path_buf(),
-        )),
+        GoalSource::Ddf => Box::new(
+            DdfGoals::new(
+                config.config.ddf.clone(),
+                derived
+                    .ddf_bins
+                    .clone()
+                    .ok_or(CurriculumError::MissingDdfBins)?,
+                derived.observation_dim,
+                derived.goal_dim,
+                run_dir.to_path_buf(),
+            )
+            .with_kernel(derived.nn_kernel)?,
+        ),
         GoalSource::Mega => mega_goals(config, mega::Variant::Mega),
         GoalSource::Omega => mega_goals(config, mega::Variant::Omega),
     })
