@@ -21,8 +21,9 @@ pub const MAX_SEARCH_DEPTH: usize = 3;
 pub struct RunInfo {
     pub dir: PathBuf,
     pub env_id: String,
-    /// The goal method (`env`, `ddf`, ...) as written in `config.toml`. Kept as text: plots and
-    /// reports only label and group by it, and must read runs of methods this build lacks.
+    /// The method: the run's `label` where it has one (a DDF variant, say), else its goal
+    /// source (`env`, `ddf`, ...) as written in `config.toml`. Kept as text: plots and reports
+    /// only label and group by it, and must read runs of methods this build lacks.
     pub goals: String,
     pub seed: u64,
     /// Evaluation episodes per epoch (`schedule.eval_episodes`), when the config says.
@@ -36,6 +37,8 @@ pub struct RunConfig {
     pub env_id: String,
     pub goals: String,
     pub seed: u64,
+    #[serde(default)]
+    pub label: Option<String>,
     #[serde(default)]
     pub config: Option<RunTrainConfig>,
 }
@@ -70,7 +73,7 @@ impl RunInfo {
         Ok(Self {
             dir: dir.to_path_buf(),
             env_id: config.env_id,
-            goals: config.goals,
+            goals: config.label.unwrap_or(config.goals),
             seed: config.seed,
             eval_episodes: config
                 .config
@@ -329,5 +332,22 @@ mod tests {
             .to_string();
         assert!(error.contains("line 2: expected 2 fields"), "{error}");
         assert_eq!(Metrics::parse("").unwrap().rows(), 0);
+    }
+
+    #[test]
+    fn a_label_names_the_method_instead_of_the_goal_source() {
+        let root = fixture::temp_dir("unit-runs-label");
+        let run = root.join("FetchReach-v4__ddf__seed0");
+        fixture::write_run(&run, &fixture::RUNS[2]);
+        let config = std::fs::read_to_string(run.join(CONFIG_FILE)).unwrap();
+        std::fs::write(
+            run.join(CONFIG_FILE),
+            config.replace("seed = 0\n", "seed = 0\nlabel = \"ddf_balanced\"\n"),
+        )
+        .unwrap();
+        let groups = read_groups(std::slice::from_ref(&root)).unwrap();
+        let methods: Vec<&String> = groups["FetchReach-v4"].keys().collect();
+        assert_eq!(methods, ["ddf_balanced"]);
+        std::fs::remove_dir_all(root).unwrap();
     }
 }

@@ -1304,3 +1304,43 @@ fn env_kwargs_build_the_env_and_are_saved_for_resume_and_eval() {
     assert_eq!(lines[2]["truncated"], serde_json::json!(true));
     assert!(lines[2]["reward"].as_f64().unwrap() > 0.0, "dense reward");
 }
+
+#[test]
+fn a_label_is_recorded_in_the_run_config_and_checked() {
+    let run_dir = temp_dir("label");
+    let run = run_dir.to_str().unwrap();
+    let train = |label: &str| {
+        dynagoal(
+            &[
+                "train",
+                "--env",
+                "PointReach-v0",
+                "--epochs",
+                "1",
+                "--set",
+                "schedule.cycles_per_epoch=1",
+                "--label",
+                label,
+                "--run-dir",
+                run,
+                "--quiet",
+                "--no-tensorboard",
+            ],
+            None,
+        )
+    };
+    let refused = train("ddf | balanced");
+    assert!(!refused.status.success());
+    assert!(stderr(&refused).contains("--label"), "{}", stderr(&refused));
+    let output = train("ddf_balanced");
+    assert!(output.status.success(), "{}", stderr(&output));
+    let config = std::fs::read_to_string(run_dir.join("config.toml")).unwrap();
+    assert!(config.contains("label = \"ddf_balanced\""), "{config}");
+    let report = dynagoal(&["report", run], None);
+    assert!(
+        String::from_utf8_lossy(&report.stdout).contains("| ddf_balanced | 1 |"),
+        "{}",
+        String::from_utf8_lossy(&report.stdout)
+    );
+    std::fs::remove_dir_all(run_dir).unwrap();
+}

@@ -198,6 +198,10 @@ pub struct ResolvedConfig {
     pub env_id: String,
     pub goals: GoalSource,
     pub seed: u64,
+    /// What reports and plots call this run's method (`--label`, e.g. a DDF variant's preset);
+    /// its goal source when absent. Changes no result.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub label: Option<String>,
     pub config: TrainConfig,
     pub derived: Derived,
 }
@@ -369,6 +373,7 @@ impl TrainConfig {
             env_id: spec.id.clone(),
             goals,
             seed,
+            label: None,
             config: self,
             derived,
         })

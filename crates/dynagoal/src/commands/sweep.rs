@@ -47,6 +47,9 @@ pub struct SweepArgs {
     /// Env keyword arguments (JSON) for every cell, as `train --env-kwargs`.
     #[arg(long, value_name = "JSON")]
     env_kwargs: Option<String>,
+    /// Every cell's `train --label` (one sweep directory per labelled variant).
+    #[arg(long, value_name = "NAME")]
+    label: Option<String>,
     /// Directory holding one run directory per cell.
     #[arg(long, required = true)]
     out: Option<PathBuf>,
@@ -209,6 +212,9 @@ fn train_arguments(cell: &Cell, start: Start, args: &SweepArgs, run_dir: &Path) 
     if let Some(json) = &args.env_kwargs {
         arguments.extend(["--env-kwargs".into(), json.into()]);
     }
+    if let Some(label) = &args.label {
+        arguments.extend(["--label".into(), label.into()]);
+    }
     arguments
 }
 
@@ -285,6 +291,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         "seeds": seeds, "epochs": args.epochs,
         "config": args.config, "presets": args.presets, "set": args.overrides,
         "env_kwargs": args.env_kwargs,
+        "label": args.label,
         "cells": cells.iter().map(Cell::name).collect::<Vec<_>>(),
     });
     check_same_settings(&out, &manifest)?;

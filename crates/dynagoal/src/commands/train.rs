@@ -65,7 +65,7 @@ pub struct TrainArgs {
     /// config.toml); with --epochs N, extend it (finished or not) to N epochs.
     /// --set may change only what leaves the results alone (the epochs, threads and checkpoint
     /// interval).
-    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["env", "config", "presets", "run_dir", "env_kwargs"])]
+    #[arg(long, value_name = "RUN_DIR", conflicts_with_all = ["env", "config", "presets", "run_dir", "env_kwargs", "label"])]
     resume: Option<PathBuf>,
     /// Where training goals come from.
     #[arg(long, value_enum, default_value = "env")]
@@ -89,7 +89,11 @@ pub struct TrainArgs {
     /// '{"maze_map": [[1,1,1,1],[1,"r","g",1],[1,1,1,1]], "max_episode_steps": 200}'.
     #[arg(long, value_name = "JSON")]
     env_kwargs: Option<String>,
-    /// Default: runs/<env>__<goals>__seed<S>__<UTC time>/.
+    /// What `report` and `plot` call this run's method (default: the goal source), e.g.
+    /// `ddf_balanced` for a DDF variant; letters, digits, `_`, `-`, `.` and `+`.
+    #[arg(long, value_name = "NAME")]
+    label: Option<String>,
+    /// Default: runs/<env>__<label or goals>__seed<S>__<UTC time>/.
     #[arg(long)]
     run_dir: Option<PathBuf>,
     /// Print only errors.
@@ -294,9 +298,10 @@ fn prepare_resume(
     let config: TrainConfig = table.try_into().context("invalid --set value")?;
     let probe =
         dynagoal_envs::make_with(&resolved.env_id, &resolved.config.env, &AssetDir::locate())?;
-    let changed = config
+    let mut changed = config
         .resolve(probe.spec(), resolved.goals, resolved.seed)
         .context("invalid config")?;
+    changed.label = resolved.label.clone();
     debug_assert!(changed.same_run_as(&resolved));
     // A checkpoint inside an epoch needs that epoch finished too.
     let reached = state.progress.epoch + usize::from(state.progress.cycle > 0);
@@ -319,6 +324,18 @@ fn prepare_resume(
         }
     }
     Ok((resolved, text, state))
+}
+
+/// A label names a method in Markdown tables, legends and directory names: keep it to
+/// characters that are safe in all three.
+fn check_label(label: &str) -> anyhow::Result<()> {
+    let allowed = |c: char| c.is_ascii_alphanumeric() || "_-.+".contains(c);
+    if label.is_empty() || !label.chars().all(allowed) {
+        bail!(
+            "--label {label:?}: use letters, digits and _ - . + only (e.g. --label ddf_balanced)"
+        );
+    }
+    Ok(())
 }
 
 pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
@@ -351,13 +368,17 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
                 env_kwargs.as_ref(),
             )?;
             let probe = dynagoal_envs::make_with(&env_id, &config.env, &assets)?;
-            let resolved = config
+            let mut resolved = config
                 .resolve(probe.spec(), goals, args.seed)
                 .context("invalid config")?;
+            if let Some(label) = &args.label {
+                check_label(label)?;
+            }
+            resolved.label = args.label.clone();
             let run_dir = args.run_dir.clone().unwrap_or_else(|| {
                 PathBuf::from("runs").join(format!(
                     "{env_id}__{}__seed{}__{}",
-                    goals.name(),
+                    resolved.label.as_deref().unwrap_or(goals.name()),
                     args.seed,
                     utc_timestamp()
                 ))
