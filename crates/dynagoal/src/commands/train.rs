@@ -4,11 +4,12 @@ use crate::config_file;
 use anyhow::{Context, bail};
 use clap::Args;
 use dynagoal_envs::AssetDir;
-use dynagoal_learn::checkpoint::{CHECKPOINT_FILE, TrainState};
+use dynagoal_learn::checkpoint::TrainState;
 use dynagoal_learn::config::{GoalSource, ResolvedConfig, TrainConfig};
 use dynagoal_learn::curriculum::build_proposer;
 use dynagoal_learn::metrics::{CsvSink, EpochMetrics, MetricSink};
 use dynagoal_learn::policy::{Policy, write_atomically};
+use dynagoal_learn::tensor_file::Integrity;
 use dynagoal_learn::tensorboard::TensorBoardSink;
 use dynagoal_learn::train::{POLICY_FILE, RunControl, TrainError, evaluate, train};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -20,6 +21,40 @@ pub const CONFIG_FILE: &str = "config.toml";
 pub const METRICS_FILE: &str = "metrics.csv";
 /// Written when a run finishes; its presence marks a finished run (the sweep skips those).
 pub const SUMMARY_FILE: &str = "summary.json";
+/// `HOST PID` of the `train` process working on a run, removed when it exits (`sweep status`
+/// reads it; a SIGKILL leaves it, and a dead pid on the same host says so).
+pub const RUNNING_FILE: &str = "running";
+
+/// This machine's name, as the running marker records it.
+pub fn host_name() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map_or_else(|_| "unknown".into(), |name| name.trim().to_string())
+}
+
+/// The host and pid a running marker names.
+pub fn read_running_marker(path: &Path) -> Option<(String, u32)> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let (host, pid) = text.trim().rsplit_once(' ')?;
+    Some((host.to_string(), pid.parse().ok()?))
+}
+
+/// Removes the running marker when training ends, however it ends.
+struct RunningMarker(PathBuf);
+
+impl RunningMarker {
+    fn create(run_dir: &Path) -> Self {
+        let path = run_dir.join(RUNNING_FILE);
+        // Only `sweep status` reads it: a run dir that refuses it still trains.
+        let _ = std::fs::write(&path, format!("{} {}", host_name(), std::process::id()));
+        Self(path)
+    }
+}
+
+impl Drop for RunningMarker {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
 
 #[derive(Args)]
 pub struct TrainArgs {
@@ -210,20 +245,17 @@ fn prepare_resume(
     args: &TrainArgs,
 ) -> anyhow::Result<(ResolvedConfig, String, TrainState)> {
     let (mut resolved, mut text) = read_resolved(run_dir)?;
-    let checkpoint_path = run_dir.join(CHECKPOINT_FILE);
-    if !checkpoint_path.exists() {
-        bail!(
-            "{} has no checkpoint (it stopped before its first one); start the run again with a new --run-dir",
-            run_dir.display()
-        );
-    }
     // The checkpoint may differ from config.toml in the resume settings (an extension can be
     // interrupted before its first checkpoint); in nothing else.
     let config_matches = |written: &str| {
         toml::from_str::<ResolvedConfig>(written)
             .is_ok_and(|written| written.same_run_as(&resolved))
     };
-    let state = TrainState::load(&checkpoint_path, &resolved.env_id, &config_matches)?;
+    let resumed = TrainState::load_for_resume(run_dir, &resolved.env_id, &config_matches)?;
+    for warning in &resumed.warnings {
+        eprintln!("warning: {warning}");
+    }
+    let state = resumed.state;
     let mut overrides = args.overrides.clone();
     if let Some(epochs) = args.epochs {
         overrides.push(format!("schedule.epochs={epochs}"));
@@ -378,6 +410,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         config_toml: &resolved_text,
         stop: &stop,
     };
+    let marker = RunningMarker::create(&run_dir);
     let result = train(
         &resolved,
         envs,
@@ -386,6 +419,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         &run_dir,
         control,
     );
+    drop(marker);
     bar.finish_and_clear();
     let summary = match result {
         Ok(summary) => summary,
@@ -424,7 +458,14 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
 
 pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
     let (resolved, _) = read_resolved(&args.run_dir)?;
-    let policy = Policy::load(&args.run_dir.join(POLICY_FILE), &resolved.env_id)?;
+    let policy_path = args.run_dir.join(POLICY_FILE);
+    let (policy, integrity) = Policy::load(&policy_path, &resolved.env_id)?;
+    if integrity == Integrity::Unchecked {
+        eprintln!(
+            "warning: {} predates policy checksums (format version 1): its data cannot be verified",
+            policy_path.display()
+        );
+    }
     let env = dynagoal_envs::make(&resolved.env_id, &AssetDir::locate())?;
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
