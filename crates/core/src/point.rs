@@ -5,8 +5,8 @@
 //! the one being tested. Observation = position; achieved goal = position.
 
 use crate::env::{
-    EnvError, EnvSpec, GoalEnv, GoalObservation, ResetOptions, StepOutcome, validate_action,
-    validate_goal, validate_reset,
+    EnvError, EnvSpec, EpisodeClock, GoalEnv, GoalObservation, ResetOptions, StepOutcome,
+    validate_reset,
 };
 use crate::reward::{GoalReward, RewardShape, SuccessBoundary};
 use rand::{Rng, SeedableRng};
@@ -25,8 +25,7 @@ pub struct PointReach {
     rng: ChaCha8Rng,
     position: [f64; 2],
     goal: [f64; 2],
-    elapsed_steps: usize,
-    is_reset: bool,
+    clock: EpisodeClock,
 }
 
 impl Default for PointReach {
@@ -37,6 +36,11 @@ impl Default for PointReach {
 
 impl PointReach {
     pub fn new() -> Self {
+        Self::with_max_episode_steps(MAX_EPISODE_STEPS)
+    }
+
+    /// The env with another time limit (Gymnasium's `max_episode_steps` keyword).
+    pub fn with_max_episode_steps(max_episode_steps: usize) -> Self {
         Self {
             spec: EnvSpec {
                 id: POINT_REACH_ID.to_string(),
@@ -45,7 +49,7 @@ impl PointReach {
                 action_dim: 2,
                 action_low: -1.0,
                 action_high: 1.0,
-                max_episode_steps: MAX_EPISODE_STEPS,
+                max_episode_steps,
                 dt: 1.0,
                 reward: GoalReward {
                     shape: RewardShape::SparseNegative,
@@ -58,8 +62,7 @@ impl PointReach {
             rng: ChaCha8Rng::seed_from_u64(0),
             position: [0.0; 2],
             goal: [0.0; 2],
-            elapsed_steps: 0,
-            is_reset: false,
+            clock: EpisodeClock::new(max_episode_steps),
         }
     }
 
@@ -97,37 +100,30 @@ impl GoalEnv for PointReach {
                 self.rng.random_range(-1.0..1.0),
             ],
         };
-        self.elapsed_steps = 0;
-        self.is_reset = true;
+        self.clock.start();
         self.write(out);
         Ok(())
     }
 
     fn set_goal(&mut self, goal: &[f64], out: &mut GoalObservation) -> Result<(), EnvError> {
-        validate_goal(&self.spec, goal)?;
-        if !self.is_reset {
-            return Err(EnvError::NotReset(self.spec.id.clone()));
-        }
+        self.clock.check_set_goal(&self.spec, goal)?;
         self.goal = [goal[0], goal[1]];
         self.write(out);
         Ok(())
     }
 
     fn step(&mut self, action: &[f32], out: &mut GoalObservation) -> Result<StepOutcome, EnvError> {
-        validate_action(&self.spec, action)?;
-        if !self.is_reset {
-            return Err(EnvError::NotReset(self.spec.id.clone()));
-        }
+        self.clock.check_step(&self.spec, action)?;
         for (position, &a) in self.position.iter_mut().zip(action) {
             let a = f64::from(a.clamp(self.spec.action_low, self.spec.action_high));
             *position = (*position + a * STEP_SCALE).clamp(-1.0, 1.0);
         }
-        self.elapsed_steps += 1;
+        let truncated = self.clock.tick();
         self.write(out);
         Ok(StepOutcome {
             reward: self.spec.reward.reward(&self.position, &self.goal),
             terminated: false,
-            truncated: self.elapsed_steps >= self.spec.max_episode_steps,
+            truncated,
             is_success: self.spec.reward.is_success(&self.position, &self.goal),
             warning: None,
         })

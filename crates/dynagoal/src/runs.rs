@@ -40,10 +40,13 @@ pub struct RunConfig {
     pub config: Option<RunTrainConfig>,
 }
 
-/// The parts of `config.toml`'s `[config]` table that reports read.
+/// The parts of `config.toml`'s `[config]` table that reports and plots read.
 #[derive(Clone, Debug, Deserialize)]
 pub struct RunTrainConfig {
     pub schedule: Option<RunSchedule>,
+    /// The env kwargs (for drawing a custom maze's walls).
+    #[serde(default)]
+    pub env: dynagoal_core::EnvKwargs,
 }
 
 #[derive(Clone, Debug, Deserialize)]

@@ -260,6 +260,59 @@ fn bad_configs_are_errors_that_name_the_key() {
     let _ = std::fs::remove_dir_all(&run_dir);
 }
 
+/// `nn.kernel` is checked like any key; `DYNAGOAL_NN_KERNEL` overrides it and is checked too;
+/// the kernel that ran is recorded in the resolved config.
+#[test]
+fn kernel_choice_is_validated_forced_by_the_environment_and_recorded() {
+    let run_dir = temp_dir("kernel");
+    let run = run_dir.to_str().unwrap();
+    let train = |kernel_variable: Option<&str>, overrides: &[&str]| -> Output {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_dynagoal"));
+        command.args([
+            "train",
+            "--env",
+            "PointReach-v0",
+            "--epochs",
+            "1",
+            "--run-dir",
+            run,
+        ]);
+        command.args(["--quiet", "--no-tensorboard"]);
+        for assignment in overrides {
+            command.args(["--set", assignment]);
+        }
+        if let Some(value) = kernel_variable {
+            command.env("DYNAGOAL_NN_KERNEL", value);
+        }
+        command.output().unwrap()
+    };
+    let output = train(None, &["nn.kernel=fast"]);
+    assert!(!output.status.success());
+    assert!(
+        stderr(&output).contains("nn.kernel") || stderr(&output).contains("fast"),
+        "{}",
+        stderr(&output)
+    );
+    let output = train(Some("fast"), &[]);
+    assert!(!output.status.success());
+    assert!(
+        stderr(&output).contains("DYNAGOAL_NN_KERNEL"),
+        "{}",
+        stderr(&output)
+    );
+
+    // The variable wins over --set.
+    let output = train(
+        Some("f32"),
+        &["nn.kernel=amx_bf16", "schedule.cycles_per_epoch=1"],
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
+    let config = std::fs::read_to_string(run_dir.join("config.toml")).unwrap();
+    assert!(config.contains("kernel = \"f32\""), "{config}");
+    assert!(config.contains("nn_kernel = \"f32\""), "{config}");
+    let _ = std::fs::remove_dir_all(&run_dir);
+}
+
 #[test]
 fn ddf_run_on_fetch_reach_writes_diagnostics_and_goal_snapshots() {
     let run_dir = temp_dir("ddf");
@@ -366,6 +419,8 @@ fn sweep_runs_every_cell_once_and_resumes_restarts_or_extends_the_rest() {
         out_text,
         "--jobs",
         "2",
+        "--env-kwargs",
+        r#"{"max_episode_steps": 10}"#,
     ];
     let first = dynagoal(&args, None);
     assert!(first.status.success(), "{}", stderr(&first));
@@ -380,6 +435,15 @@ fn sweep_runs_every_cell_once_and_resumes_restarts_or_extends_the_rest() {
         assert!(
             out.join(cell).join("summary.json").is_file(),
             "{cell} did not finish"
+        );
+        // Every cell's env was built with the sweep's env kwargs.
+        let config: toml::Table =
+            toml::from_str(&std::fs::read_to_string(out.join(cell).join("config.toml")).unwrap())
+                .unwrap();
+        assert_eq!(
+            config["derived"]["max_episode_steps"].as_integer(),
+            Some(10),
+            "{cell}"
         );
     }
     let manifest: serde_json::Value =
@@ -996,4 +1060,247 @@ fn a_run_killed_at_random_moments_and_inside_checkpoint_writes_resumes_exactly()
     for dir in [reference, killed] {
         std::fs::remove_dir_all(dir).unwrap();
     }
+}
+
+#[test]
+fn negative_numbers_after_a_space_are_values_not_options() {
+    // Mazes are centred on the origin: half of every coordinate is negative.
+    let rollout = |args: &[&str]| {
+        let mut full = vec!["env", "rollout", "--seed", "1", "--actions", "-"];
+        full.extend_from_slice(args);
+        let output = dynagoal(&full, Some(""));
+        assert!(output.status.success(), "{args:?}: {}", stderr(&output));
+        let text = String::from_utf8(output.stdout).unwrap();
+        let first: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+        first
+    };
+    let maze = rollout(&[
+        "--env",
+        "AntMaze_UMaze-v5",
+        "--start",
+        "-3,1",
+        "--goal",
+        "-0.5,2",
+    ]);
+    assert_eq!(maze["achieved_goal"], serde_json::json!([-3.0, 1.0]));
+    assert_eq!(maze["desired_goal"], serde_json::json!([-0.5, 2.0]));
+    let fetch = rollout(&[
+        "--env",
+        "FetchPush-v4",
+        "--object-xy",
+        "-1.25,0.75",
+        "--goal",
+        "-1.3,0.7,0.42",
+    ]);
+    assert_eq!(fetch["observation"][3].as_f64(), Some(-1.25));
+    assert_eq!(fetch["desired_goal"], serde_json::json!([-1.3, 0.7, 0.42]));
+
+    // A negative number reaches the parser of its option, which names the problem.
+    let cases: [(&[&str], &str); 5] = [
+        (
+            &[
+                "train",
+                "--env",
+                "PointReach-v0",
+                "--set",
+                "agent.gaussian_noise=-1",
+            ],
+            "agent.gaussian_noise",
+        ),
+        (
+            &["train", "--env", "PointReach-v0", "--epochs", "-2"],
+            "invalid value '-2' for '--epochs",
+        ),
+        (
+            &["train", "--env", "PointReach-v0", "--seed", "-1"],
+            "invalid value '-1' for '--seed",
+        ),
+        (
+            &["bench", "env", "--env", "PointReach-v0", "--steps", "-5"],
+            "invalid value '-5' for '--steps",
+        ),
+        (
+            &[
+                "env",
+                "rollout",
+                "--env",
+                "AntMaze_UMaze-v5",
+                "--actions",
+                "-",
+                "--goal",
+                "-1",
+            ],
+            "--goal: expected 2 numbers",
+        ),
+    ];
+    for (args, expected) in cases {
+        let output = dynagoal(args, Some(""));
+        assert!(!output.status.success(), "{args:?} succeeded");
+        let message = stderr(&output);
+        assert!(message.contains(expected), "{args:?}: {message}");
+        assert!(
+            !message.contains("unexpected argument"),
+            "{args:?}: {message}"
+        );
+    }
+}
+
+#[test]
+fn env_kwargs_build_the_env_and_are_saved_for_resume_and_eval() {
+    let run_dir = temp_dir("env-kwargs");
+    let run = run_dir.to_str().unwrap();
+    let small = [
+        "--set",
+        "schedule.cycles_per_epoch=2",
+        "--set",
+        "agent.updates_per_cycle=2",
+        "--set",
+        "agent.batch_size=16",
+        "--set",
+        "schedule.eval_episodes=2",
+        "--set",
+        "schedule.checkpoint_every=1",
+    ];
+    let mut args = vec![
+        "train",
+        "--env",
+        "PointMaze_UMaze-v3",
+        "--preset",
+        "pointmaze_umaze_fixed",
+        "--env-kwargs",
+        r#"{"max_episode_steps": 20}"#,
+        "--epochs",
+        "1",
+        "--run-dir",
+        run,
+        "--quiet",
+        "--no-tensorboard",
+    ];
+    args.extend_from_slice(&small);
+    let output = dynagoal(&args, None);
+    assert!(output.status.success(), "{}", stderr(&output));
+    // The resolved config keeps the preset's map and the command line's episode length.
+    let text = std::fs::read_to_string(run_dir.join("config.toml")).unwrap();
+    let config: toml::Table = toml::from_str(&text).unwrap();
+    let env = &config["config"]["env"];
+    assert_eq!(env["max_episode_steps"].as_integer(), Some(20), "{text}");
+    assert_eq!(env["maze_map"][1][1].as_str(), Some("r"), "{text}");
+    assert_eq!(env["maze_map"][3][1].as_str(), Some("g"), "{text}");
+    assert_eq!(
+        config["derived"]["max_episode_steps"].as_integer(),
+        Some(20)
+    );
+    let metrics = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
+    assert!(
+        metrics.lines().nth(1).unwrap().starts_with("0,80,"),
+        "2 cycles x 2 episodes x 20 steps: {metrics}"
+    );
+    // Resume and eval rebuild the same env from config.toml.
+    let output = dynagoal(
+        &[
+            "train",
+            "--resume",
+            run,
+            "--epochs",
+            "2",
+            "--quiet",
+            "--no-tensorboard",
+        ],
+        None,
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
+    let metrics = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
+    assert!(
+        metrics.lines().nth(2).unwrap().starts_with("1,160,"),
+        "{metrics}"
+    );
+    for extra in [
+        None,
+        Some(r#"{"maze_map": [[1,1,1,1],[1,"r","g",1],[1,1,1,1]]}"#),
+    ] {
+        let mut args = vec!["eval", run, "--episodes", "2"];
+        if let Some(json) = extra {
+            args.extend_from_slice(&["--env-kwargs", json]);
+        }
+        let output = dynagoal(&args, None);
+        assert!(output.status.success(), "{extra:?}: {}", stderr(&output));
+        assert!(String::from_utf8_lossy(&output.stdout).contains("success rate"));
+    }
+    let output = dynagoal(
+        &["train", "--resume", run, "--env-kwargs", "{}", "--quiet"],
+        None,
+    );
+    assert!(!output.status.success(), "--env-kwargs with --resume");
+    let _ = std::fs::remove_dir_all(&run_dir);
+
+    // Bad kwargs name the key and the rule, before any run directory is made.
+    let cases = [
+        (
+            "FetchReach-v4",
+            r#"{"maze_map": [[1, 0, 1]]}"#,
+            "maze_map does not apply",
+        ),
+        (
+            "PointMaze_UMaze-v3",
+            r#"{"maze_mpa": []}"#,
+            "unknown field `maze_mpa`",
+        ),
+        (
+            "AntMaze_UMaze-v5",
+            r#"{"maze_map": [[1, 1, 1], [1, "r", 1], [1, 1]]}"#,
+            "maze_map row 2 has 2 cells but row 0 has 3",
+        ),
+        (
+            "PointMaze_UMaze-v3",
+            r#"{"reward_type": "shaped"}"#,
+            "unknown variant `shaped`",
+        ),
+    ];
+    for (env, json, expected) in cases {
+        let bad_dir = temp_dir("env-kwargs-bad");
+        let output = dynagoal(
+            &[
+                "train",
+                "--env",
+                env,
+                "--env-kwargs",
+                json,
+                "--run-dir",
+                bad_dir.to_str().unwrap(),
+                "--quiet",
+            ],
+            None,
+        );
+        assert!(!output.status.success(), "{json} accepted");
+        assert!(
+            stderr(&output).contains(expected),
+            "{json}: {}",
+            stderr(&output)
+        );
+        assert!(!bad_dir.exists(), "{json}: a run directory was made");
+    }
+
+    // Rollouts take them too: a 2-step time limit truncates the second step.
+    let output = dynagoal(
+        &[
+            "env",
+            "rollout",
+            "--env",
+            "PointMaze_UMaze-v3",
+            "--env-kwargs",
+            r#"{"max_episode_steps": 2, "reward_type": "dense"}"#,
+            "--actions",
+            "-",
+        ],
+        Some("1 0\n1 0\n"),
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
+    let lines: Vec<serde_json::Value> = String::from_utf8(output.stdout)
+        .unwrap()
+        .lines()
+        .map(|line| serde_json::from_str(line).unwrap())
+        .collect();
+    assert_eq!(lines[1]["truncated"], serde_json::json!(false));
+    assert_eq!(lines[2]["truncated"], serde_json::json!(true));
+    assert!(lines[2]["reward"].as_f64().unwrap() > 0.0, "dense reward");
 }

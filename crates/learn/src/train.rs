@@ -325,13 +325,15 @@ impl LoopState {
     /// A fresh run: initial networks, empty buffer, RNGs derived from the seed.
     fn new(config: &ResolvedConfig, spec: &EnvSpec, seeds: &SeedTree) -> Result<Self, TrainError> {
         let input_dim = spec.observation_dim + spec.goal_dim;
-        let ddpg = Ddpg::new(
+        let mut ddpg = Ddpg::new(
             &config.config.ddpg,
             input_dim,
             spec.action_dim,
             &mut seeds.rng("init"),
         )
         .map_err(TrainError::Setup)?;
+        ddpg.set_kernel(config.derived.nn_kernel)
+            .map_err(TrainError::Setup)?;
         let mut actor_layers = vec![input_dim];
         actor_layers.extend(&config.config.ddpg.hidden);
         actor_layers.push(spec.action_dim);

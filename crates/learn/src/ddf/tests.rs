@@ -386,9 +386,9 @@ fn a_start_radius_keeps_candidates_from_episodes_that_began_nearby() {
     assert_eq!(chain.goals.eligible.len(), 1024);
 }
 
-/// The outcome of an episode whose goal was (not) `proposed`.
-fn report(proposed: bool, final_success: bool) -> EpisodeReport {
-    EpisodeReport {
+/// A training episode's report: whether its goal was proposed, and reached at the end.
+fn outcome(proposed: bool, final_success: bool) -> crate::curriculum::EpisodeReport {
+    crate::curriculum::EpisodeReport {
         proposed,
         reached_once: final_success,
         final_success,
@@ -447,11 +447,11 @@ fn competence_moves_the_target_and_survives_a_checkpoint() {
     };
     let (mut goals, ..) = untrained(config.clone());
     for _ in 0..10 {
-        goals.record_outcome(&report(true, true));
+        goals.record_outcome(&outcome(true, true));
     }
     // Episodes with the env's goal do not count.
     for _ in 0..10 {
-        goals.record_outcome(&report(false, false));
+        goals.record_outcome(&outcome(false, false));
     }
     let TargetBin::Quantile { quantile, .. } = goals.effective_target() else {
         panic!("a quantile target");
@@ -470,21 +470,21 @@ fn competence_moves_the_target_and_survives_a_checkpoint() {
         ..DdfConfig::default()
     });
     for _ in 0..10 {
-        banded.record_outcome(&report(true, true));
+        banded.record_outcome(&outcome(true, true));
     }
     assert_eq!(
         banded.effective_target(),
         TargetBin::Band { low: 2, high: 3 }
     );
     for _ in 0..50 {
-        banded.record_outcome(&report(true, true));
+        banded.record_outcome(&outcome(true, true));
     }
     assert_eq!(
         banded.effective_target(),
         TargetBin::Band { low: 3, high: 4 }
     );
     for _ in 0..100 {
-        banded.record_outcome(&report(true, false));
+        banded.record_outcome(&outcome(true, false));
     }
     assert_eq!(
         banded.effective_target(),
