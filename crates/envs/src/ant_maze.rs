@@ -428,3 +428,45 @@ impl GoalEnv for AntMazeEnv {
         Ok(outcome)
     }
 }
+
+impl crate::render::Renderable for AntMazeEnv {
+    /// The goal marker is the `target` site at the goal, at half the wall height, as
+    /// `update_target_site_pos` places it.
+    fn scene(&mut self) -> crate::render::Scene<'_> {
+        let site = self.sim.id(ObjectKind::Site, "target").ok();
+        let position = [self.goal[0], self.goal[1], self.maze.target_height()];
+        crate::render::Scene {
+            goal_marker: site.map(|site| (site, position)),
+            sim: &mut self.sim,
+        }
+    }
+
+    /// The whole maze from above at 55 degrees. Gymnasium's default free camera looks at the
+    /// median geom from 4 m, which shows only the centre cells (implementation notes).
+    fn camera(&self) -> crate::render::FreeCamera {
+        let walls = self.maze.wall_rectangles();
+        let (x_min, y_min, x_max, y_max) = walls.iter().fold(
+            (
+                f64::INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NEG_INFINITY,
+            ),
+            |(a, b, c, d), wall| {
+                (
+                    a.min(wall[0]),
+                    b.min(wall[1]),
+                    c.max(wall[2]),
+                    d.max(wall[3]),
+                )
+            },
+        );
+        let span = (x_max - x_min).max(y_max - y_min);
+        crate::render::FreeCamera {
+            lookat: [(x_min + x_max) / 2.0, (y_min + y_max) / 2.0, 0.0],
+            distance: 1.35 * span,
+            azimuth: 90.0,
+            elevation: -55.0,
+        }
+    }
+}

@@ -589,3 +589,26 @@ pub fn mat2euler(mat: &[f64; 9]) -> [f64; 3] {
         [0.0, -(-at(0, 2)).atan2(cy), -(-at(1, 0)).atan2(at(1, 1))]
     }
 }
+
+/// Gymnasium-Robotics' `DEFAULT_CAMERA_CONFIG` for the Fetch tasks.
+pub const FETCH_CAMERA: crate::render::FreeCamera = crate::render::FreeCamera {
+    lookat: [1.3, 0.75, 0.55],
+    distance: 2.5,
+    azimuth: 132.0,
+    elevation: -14.0,
+};
+
+impl crate::render::Renderable for FetchEnv {
+    /// The goal marker is the `target0` site at the goal, as `_render_callback` places it.
+    fn scene(&mut self) -> crate::render::Scene<'_> {
+        let site = self.sim.id(ObjectKind::Site, "target0").ok();
+        crate::render::Scene {
+            goal_marker: site.map(|site| (site, self.goal)),
+            sim: &mut self.sim,
+        }
+    }
+
+    fn camera(&self) -> crate::render::FreeCamera {
+        FETCH_CAMERA
+    }
+}

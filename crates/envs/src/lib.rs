@@ -10,6 +10,8 @@ pub mod ant_maze;
 pub mod assets;
 pub mod fetch;
 pub mod maze;
+#[allow(unsafe_code)] // MuJoCo's renderer and the EGL context; see the module's invariants.
+pub mod render;
 #[allow(unsafe_code)] // The MuJoCo FFI boundary; see the module's invariants.
 mod sim;
 

@@ -187,6 +187,15 @@ impl Sim {
         Ok(Self { model, data })
     }
 
+    /// The raw model and data, for the rendering module (`render.rs`), which keeps the same
+    /// rules; `&mut self` keeps the access exclusive while the pointers are used.
+    pub(crate) fn raw_model_mut(&mut self) -> *mut ffi::mjModel {
+        self.model
+    }
+    pub(crate) fn raw_data_mut(&mut self) -> *mut ffi::mjData {
+        self.data
+    }
+
     fn m(&self) -> &ffi::mjModel {
         // SAFETY: non-null and valid for the life of self (module invariant).
         unsafe { &*self.model }

@@ -1,0 +1,167 @@
+//! MuJoCo's offscreen renderer through the envs crate's API: frames follow the state, the goal
+//! marker is drawn where the goal projects, and rendering changes nothing in the simulation.
+//! Needs libEGL and Mesa (scripts/setup.sh --render installs them).
+
+use dynagoal_core::{GoalEnv, GoalObservation, ResetOptions};
+use dynagoal_envs::render::{Frame, Renderable, Renderer};
+use dynagoal_envs::{AssetDir, make_ant_maze, make_fetch};
+
+const WIDTH: u32 = 160;
+const HEIGHT: u32 = 120;
+
+fn renderer(env: &mut dyn Renderable) -> Renderer {
+    Renderer::new(env, WIDTH, HEIGHT).unwrap_or_else(|error| panic!("{error}"))
+}
+
+fn is_red([red, green, blue]: [u8; 3]) -> bool {
+    red > 100 && u16::from(red) > 2 * u16::from(green) && u16::from(red) > 2 * u16::from(blue)
+}
+
+/// Whether any pixel within `radius` of the point `at` (column, row) is red.
+fn red_near(frame: &Frame, at: (f64, f64), radius: i64) -> bool {
+    let (column, row) = (at.0 as i64, at.1 as i64);
+    (-radius..=radius).any(|dy| {
+        (-radius..=radius).any(|dx| {
+            let (x, y) = (column + dx, row + dy);
+            (0..i64::from(frame.width)).contains(&x)
+                && (0..i64::from(frame.height)).contains(&y)
+                && is_red(frame.pixel(x as u32, y as u32))
+        })
+    })
+}
+
+fn differing_pixels(a: &Frame, b: &Frame) -> usize {
+    a.rgb
+        .chunks(3)
+        .zip(b.rgb.chunks(3))
+        .filter(|(p, q)| p != q)
+        .count()
+}
+
+#[test]
+fn frames_follow_the_state_and_have_the_requested_size() {
+    let mut env = make_fetch("FetchPush-v4", &AssetDir::locate()).unwrap();
+    let mut observation = GoalObservation::for_spec(env.spec());
+    env.reset(&ResetOptions::seeded(3), &mut observation)
+        .unwrap();
+    let mut renderer = renderer(&mut env);
+    let first = renderer.render(&mut env, "").unwrap();
+    assert_eq!((first.width, first.height), (WIDTH, HEIGHT));
+    assert_eq!(first.rgb.len(), (3 * WIDTH * HEIGHT) as usize);
+    let again = renderer.render(&mut env, "").unwrap();
+    assert_eq!(first, again, "the same state renders the same frame");
+    for _ in 0..10 {
+        env.step(&[1.0, 0.0, -1.0, 1.0], &mut observation).unwrap();
+    }
+    let moved = renderer.render(&mut env, "").unwrap();
+    assert!(
+        differing_pixels(&first, &moved) > 100,
+        "the moved arm changes the picture ({} pixels differ)",
+        differing_pixels(&first, &moved)
+    );
+    let captioned = renderer.render(&mut env, "episode 1").unwrap();
+    assert!(
+        differing_pixels(&moved, &captioned) > 50,
+        "the caption is drawn"
+    );
+}
+
+#[test]
+fn the_fetch_goal_marker_is_drawn_where_the_goal_projects() {
+    let mut env = make_fetch("FetchReach-v4", &AssetDir::locate()).unwrap();
+    let mut observation = GoalObservation::for_spec(env.spec());
+    let (goal_a, goal_b) = ([1.45, 0.6, 0.6], [1.25, 0.55, 0.7]);
+    let options = ResetOptions {
+        goal: Some(goal_a.to_vec()),
+        ..ResetOptions::seeded(0)
+    };
+    env.reset(&options, &mut observation).unwrap();
+    let mut renderer = renderer(&mut env);
+    let camera = env.camera();
+    let project = |goal| {
+        camera
+            .project(goal, WIDTH, HEIGHT, renderer.fovy_degrees())
+            .unwrap()
+    };
+    let (at_a, at_b) = (project(goal_a), project(goal_b));
+    assert!(
+        at_a.0 > 0.0 && at_a.0 < f64::from(WIDTH) && at_b.1 > 0.0 && at_b.1 < f64::from(HEIGHT)
+    );
+    let frame_a = renderer.render(&mut env, "").unwrap();
+    env.set_goal(&goal_b, &mut observation).unwrap();
+    let frame_b = renderer.render(&mut env, "").unwrap();
+    assert!(red_near(&frame_a, at_a, 1), "marker at goal A in frame A");
+    assert!(
+        !red_near(&frame_a, at_b, 3),
+        "nothing red at goal B in frame A"
+    );
+    assert!(red_near(&frame_b, at_b, 1), "marker at goal B in frame B");
+    assert!(!red_near(&frame_b, at_a, 3), "the marker left goal A");
+}
+
+#[test]
+fn the_maze_goal_marker_is_drawn_where_the_goal_projects() {
+    let mut env = make_ant_maze("AntMaze_UMaze-v5", &AssetDir::locate()).unwrap();
+    let mut observation = GoalObservation::for_spec(env.spec());
+    let goal = [4.0, 4.0];
+    let options = ResetOptions {
+        goal: Some(goal.to_vec()),
+        initial_xy: Some([-4.0, -4.0]),
+        ..ResetOptions::seeded(0)
+    };
+    env.reset(&options, &mut observation).unwrap();
+    let mut renderer = renderer(&mut env);
+    let frame = renderer.render(&mut env, "").unwrap();
+    let camera = env.camera();
+    let fovy = renderer.fovy_degrees();
+    // The marker is centred at half the wall height (z = 1).
+    let at_goal = camera
+        .project([goal[0], goal[1], 1.0], WIDTH, HEIGHT, fovy)
+        .unwrap();
+    let at_start = camera
+        .project([-4.0, -4.0, 1.0], WIDTH, HEIGHT, fovy)
+        .unwrap();
+    assert!(red_near(&frame, at_goal, 1), "marker at the goal");
+    assert!(!red_near(&frame, at_start, 3), "nothing red at the start");
+}
+
+#[test]
+fn rendering_changes_nothing_in_the_simulation() {
+    let assets = AssetDir::locate();
+    let mut rendered = make_fetch("FetchPush-v4", &assets).unwrap();
+    let mut plain = make_fetch("FetchPush-v4", &assets).unwrap();
+    let mut observation_rendered = GoalObservation::for_spec(plain.spec());
+    let mut observation_plain = observation_rendered.clone();
+    rendered
+        .reset(&ResetOptions::seeded(5), &mut observation_rendered)
+        .unwrap();
+    plain
+        .reset(&ResetOptions::seeded(5), &mut observation_plain)
+        .unwrap();
+    let mut renderer = renderer(&mut rendered);
+    for step in 0..20 {
+        let action = [0.5, -0.3, if step < 10 { -1.0 } else { 0.4 }, 0.2];
+        renderer.render(&mut rendered, "").unwrap();
+        rendered.step(&action, &mut observation_rendered).unwrap();
+        plain.step(&action, &mut observation_plain).unwrap();
+        assert_eq!(observation_rendered, observation_plain, "step {step}");
+    }
+}
+
+#[test]
+fn a_renderer_refuses_another_model() {
+    let assets = AssetDir::locate();
+    let mut push = make_fetch("FetchPush-v4", &assets).unwrap();
+    let mut reach = make_fetch("FetchReach-v4", &assets).unwrap();
+    let mut observation = GoalObservation::for_spec(reach.spec());
+    reach
+        .reset(&ResetOptions::seeded(0), &mut observation)
+        .unwrap();
+    let mut renderer = renderer(&mut push);
+    let error = renderer.render(&mut reach, "").unwrap_err();
+    assert!(error.to_string().contains("another model"), "{error}");
+    assert!(
+        Renderer::new(&mut push, 8, 8).is_err(),
+        "too small a frame is an error"
+    );
+}
