@@ -80,3 +80,4 @@ ln -s "libmujoco.so.$mujoco_version" "$lib/libmujoco.so"
 mv "$tmp/gymnasium_robotics/envs/assets" "$deps/assets"
 touch "$stamp"
 echo "setup: MuJoCo $mujoco_version, the Fetch assets and the Ant model are in $deps" >&2
+"$root/scripts/setup_render.sh"  # libEGL + Mesa for videos; never fatal here

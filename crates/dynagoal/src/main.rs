@@ -5,9 +5,11 @@
 
 mod commands;
 mod config_file;
+mod help;
 mod runs;
+mod video;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -25,8 +27,9 @@ struct Cli {
 enum Command {
     /// Train DDPG + HER; writes a run directory (config.toml, metrics.csv, policy.safetensors).
     Train(commands::train::TrainArgs),
-    /// Success rate of a run directory's saved policy on the env's own goals.
-    Eval(commands::train::EvalArgs),
+    /// Success rate (with its 95% interval), return and goal distance of a run directory's
+    /// saved policy on the env's own goals; optionally a video of the episodes.
+    Eval(commands::eval::EvalArgs),
     /// Figures from run directories (learning curves, goal snapshots).
     Plot {
         #[command(subcommand)]
@@ -46,6 +49,16 @@ enum Command {
         #[command(subcommand)]
         command: commands::bench::BenchCommand,
     },
+    /// Print a shell completion script (bash, zsh, fish, elvish, powershell).
+    Completions {
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
+}
+
+/// The command line with every subcommand's worked examples.
+fn cli_command() -> clap::Command {
+    help::with_examples(Cli::command())
 }
 
 fn main() -> ExitCode {
@@ -59,14 +72,78 @@ fn main() -> ExitCode {
 }
 
 fn try_main() -> anyhow::Result<()> {
-    let cli = Cli::parse();
+    let cli =
+        Cli::from_arg_matches(&cli_command().get_matches()).unwrap_or_else(|error| error.exit());
     match cli.command {
         Command::Train(args) => commands::train::run_train(args),
-        Command::Eval(args) => commands::train::run_eval(args),
+        Command::Eval(args) => commands::eval::run(args),
         Command::Sweep(args) => commands::sweep::run(args),
         Command::Plot { command } => commands::plot::run(command),
         Command::Report(args) => commands::report::run(args),
         Command::Env { command } => commands::env::run(command),
         Command::Bench { command } => commands::bench::run(command),
+        Command::Completions { shell } => {
+            clap_complete::generate(
+                shell,
+                &mut cli_command(),
+                "dynagoal",
+                &mut std::io::stdout(),
+            );
+            Ok(())
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every subcommand, as its path of names.
+    fn subcommand_paths(command: &clap::Command, path: Vec<String>, out: &mut Vec<Vec<String>>) {
+        for sub in command.get_subcommands() {
+            let mut sub_path = path.clone();
+            sub_path.push(sub.get_name().to_string());
+            out.push(sub_path.clone());
+            subcommand_paths(sub, sub_path, out);
+        }
+    }
+
+    #[test]
+    fn every_subcommand_help_ends_with_examples_that_parse() {
+        let mut paths = Vec::new();
+        subcommand_paths(&cli_command(), Vec::new(), &mut paths);
+        for path in paths.iter().filter(|path| path[0] != "help") {
+            let mut command = cli_command();
+            let mut sub = &mut command;
+            for name in path {
+                sub = sub.find_subcommand_mut(name).unwrap();
+            }
+            let help = sub.render_long_help().to_string();
+            let examples = help
+                .split("Examples:")
+                .nth(1)
+                .unwrap_or_else(|| panic!("{path:?} has no examples"));
+            let lines = examples
+                .lines()
+                .filter(|line| line.trim_start().starts_with("dynagoal "));
+            assert!(
+                (1..=3).contains(&lines.clone().count()),
+                "{path:?}: {examples}"
+            );
+            for line in lines {
+                let words: Vec<&str> = line.split_whitespace().collect();
+                assert!(
+                    words[1..].starts_with(&path.iter().map(String::as_str).collect::<Vec<_>>()),
+                    "{path:?}: {line}"
+                );
+                if let Err(error) = cli_command().try_get_matches_from(&words) {
+                    panic!("{path:?}: example {line:?} does not parse: {error}");
+                }
+            }
+        }
+        assert!(
+            help::example_lines().count() >= 2 * 8,
+            "two or more per top-level command"
+        );
     }
 }

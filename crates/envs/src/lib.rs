@@ -33,6 +33,8 @@ pub enum MakeError {
         id: String,
         source: fetch::FetchError,
     },
+    #[error("{id} is not simulated by MuJoCo and cannot be rendered")]
+    NotRenderable { id: String },
     #[error("could not build {id}: {source}")]
     AntMaze {
         id: String,
@@ -110,6 +112,20 @@ fn ant_maze_configurations() -> impl Iterator<Item = (&'static MazeMap, AntMazeO
 pub fn make(id: &str, assets: &AssetDir) -> Result<Box<dyn GoalEnv>, MakeError> {
     if id == POINT_REACH_ID {
         return Ok(Box::new(PointReach::new()));
+    }
+    if id.starts_with("AntMaze_") {
+        return Ok(Box::new(make_ant_maze(id, assets)?));
+    }
+    Ok(Box::new(make_fetch(id, assets)?))
+}
+
+/// Builds an environment that MuJoCo can render (every Fetch and AntMaze id).
+pub fn make_renderable(
+    id: &str,
+    assets: &AssetDir,
+) -> Result<Box<dyn render::RenderableEnv>, MakeError> {
+    if id == POINT_REACH_ID {
+        return Err(MakeError::NotRenderable { id: id.to_string() });
     }
     if id.starts_with("AntMaze_") {
         return Ok(Box::new(make_ant_maze(id, assets)?));

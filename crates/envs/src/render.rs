@@ -24,10 +24,20 @@ use std::ffi::{CStr, CString, c_char};
 const MAX_GEOMS: i32 = 1000;
 /// Mesa's `EGL_PLATFORM_SURFACELESS_MESA`: a display that needs no window system.
 const PLATFORM_SURFACELESS_MESA: egl::Enum = 0x31DD;
+/// libEGL's soname (glvnd's dispatcher on Debian, which picks Mesa or a GPU vendor's driver).
+const EGL_LIBRARY: &str = "libEGL.so.1";
 /// The Debian packages that provide libEGL with Mesa's software rasteriser.
-pub const RENDER_PACKAGES: &str = "libegl1 libegl-mesa0 libgl1-mesa-dri";
-const FIX: &str = "install them with `apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri` \
-                   (scripts/setup.sh --render does it)";
+macro_rules! render_packages {
+    () => {
+        "libegl1 libegl-mesa0 libgl1-mesa-dri"
+    };
+}
+pub const RENDER_PACKAGES: &str = render_packages!();
+const FIX: &str = concat!(
+    "on Debian or Ubuntu run `apt-get install ",
+    render_packages!(),
+    "` (scripts/setup_render.sh does it)"
+);
 
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
@@ -119,6 +129,11 @@ pub trait Renderable {
     fn camera(&self) -> FreeCamera;
 }
 
+/// A goal environment that can be rendered; [`crate::make_renderable`] builds one by id.
+pub trait RenderableEnv: dynagoal_core::GoalEnv + Renderable {}
+
+impl<T: dynagoal_core::GoalEnv + Renderable> RenderableEnv for T {}
+
 /// One RGB frame, rows from the top, 3 bytes a pixel.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Frame {
@@ -146,19 +161,7 @@ struct GlContext {
 
 impl GlContext {
     fn new(width: u32, height: u32) -> Result<Self, RenderError> {
-        // RTLD_GLOBAL: MuJoCo's GL loader finds `eglGetProcAddress` among the process's global
-        // symbols; a locally loaded libEGL would be invisible to it.
-        // SAFETY: loading libEGL runs only its initialisers, which have no preconditions.
-        let library = unsafe {
-            libloading::os::unix::Library::open(
-                Some("libEGL.so.1"),
-                libloading::os::unix::RTLD_NOW | libloading::os::unix::RTLD_GLOBAL,
-            )
-        }
-        .map_err(|error| RenderError::NoEgl(error.to_string()))?;
-        // SAFETY: the library is libEGL; the loader checks every EGL 1.4 symbol is present.
-        let egl = unsafe { EglInstance::load_required_from(library.into()) }
-            .map_err(|error| RenderError::NoEgl(error.to_string()))?;
+        let egl = load_egl(EGL_LIBRARY)?;
         let no_context =
             |what: &str, error: egl::Error| RenderError::NoContext(format!("{what}: {error}"));
         let display = surfaceless_display(&egl)
@@ -267,6 +270,23 @@ impl GlContext {
         }
         Ok(())
     }
+}
+
+/// Opens libEGL by file name, visible to MuJoCo.
+fn load_egl(file_name: &str) -> Result<EglInstance, RenderError> {
+    // RTLD_GLOBAL: MuJoCo's GL loader finds `eglGetProcAddress` among the process's global
+    // symbols; a locally loaded libEGL would be invisible to it.
+    // SAFETY: loading libEGL runs only its initialisers, which have no preconditions.
+    let library = unsafe {
+        libloading::os::unix::Library::open(
+            Some(file_name),
+            libloading::os::unix::RTLD_NOW | libloading::os::unix::RTLD_GLOBAL,
+        )
+    }
+    .map_err(|error| RenderError::NoEgl(error.to_string()))?;
+    // SAFETY: the library is libEGL; the loader checks every EGL 1.4 symbol is present.
+    unsafe { EglInstance::load_required_from(library.into()) }
+        .map_err(|error| RenderError::NoEgl(error.to_string()))
 }
 
 /// A display on Mesa's surfaceless platform (EGL 1.5's `eglGetPlatformDisplay`), if offered.
@@ -481,5 +501,44 @@ impl Renderer {
             height: self.height,
             rgb,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_missing_egl_is_an_error_naming_the_library_and_the_fix() {
+        let error = load_egl("libEGL-that-is-not-installed.so.1").err().unwrap();
+        let message = error.to_string();
+        assert!(matches!(error, RenderError::NoEgl(_)), "{message}");
+        assert!(message.contains("libEGL.so.1"), "{message}");
+        assert!(
+            message.contains(&format!("apt-get install {RENDER_PACKAGES}")),
+            "{message}"
+        );
+    }
+
+    #[test]
+    fn projection_follows_mujoco_camera_conventions() {
+        let camera = FreeCamera {
+            lookat: [1.0, 2.0, 3.0],
+            distance: 2.0,
+            azimuth: 90.0,
+            elevation: -45.0,
+        };
+        let centre = camera.project([1.0, 2.0, 3.0], 200, 100, 45.0).unwrap();
+        assert!((centre.0 - 100.0).abs() < 1e-9 && (centre.1 - 50.0).abs() < 1e-9);
+        // Azimuth 90 looks along +y, so +x is to the right (y up, z towards the viewer).
+        let right = camera.project([1.1, 2.0, 3.0], 200, 100, 45.0).unwrap();
+        assert!(right.0 > 100.0 && (right.1 - 50.0).abs() < 1e-9);
+        let above = camera.project([1.0, 2.0, 3.1], 200, 100, 45.0).unwrap();
+        assert!(above.1 < 50.0, "higher points are nearer the top");
+        assert_eq!(
+            camera.project([1.0, 0.0, 5.0], 200, 100, 45.0),
+            None,
+            "behind the camera"
+        );
     }
 }

@@ -1,6 +1,6 @@
 //! MuJoCo's offscreen renderer through the envs crate's API: frames follow the state, the goal
 //! marker is drawn where the goal projects, and rendering changes nothing in the simulation.
-//! Needs libEGL and Mesa (scripts/setup.sh --render installs them).
+//! Needs libEGL and Mesa (scripts/setup_render.sh installs them).
 
 use dynagoal_core::{GoalEnv, GoalObservation, ResetOptions};
 use dynagoal_envs::render::{Frame, Renderable, Renderer};

@@ -12,6 +12,7 @@ pub mod config;
 pub mod curriculum;
 pub mod ddf;
 pub mod ddpg;
+pub mod evaluation;
 pub mod metrics;
 pub mod nn;
 pub mod normalizer;

@@ -653,29 +653,14 @@ pub fn train(
     })
 }
 
-/// Success rate of a saved policy over `episodes` episodes on the env's own goals.
+/// Success rate of a saved policy over `episodes` episodes on the env's own goals
+/// ([`crate::evaluation`] has the per-episode results and the interval).
 pub fn evaluate(
     policy: &Policy,
     env: &mut dyn GoalEnv,
     episodes: usize,
     seed: u64,
 ) -> Result<f64, TrainError> {
-    let seeds = SeedTree::new(seed);
-    let mut observation = GoalObservation::for_spec(env.spec());
-    let mut scratch = policy.scratch();
-    let mut action = vec![0.0; env.spec().action_dim];
-    let mut successes = 0;
-    for index in 0..episodes {
-        let reset_seed = seeds.derive_seed(&format!("evaluate/reset/{index}"));
-        env.reset(&ResetOptions::seeded(reset_seed), &mut observation)?;
-        loop {
-            policy.act(&observation, &mut scratch, &mut action);
-            let step = env.step(&action, &mut observation)?;
-            if step.terminated || step.truncated {
-                successes += usize::from(step.is_success);
-                break;
-            }
-        }
-    }
-    Ok(successes as f64 / episodes.max(1) as f64)
+    let results = crate::evaluation::evaluate_episodes(policy, env, episodes, seed, |_, _| {})?;
+    Ok(crate::evaluation::EvaluationSummary::from_episodes(&results).success_rate)
 }

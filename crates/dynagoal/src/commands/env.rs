@@ -18,6 +18,8 @@ pub enum EnvCommand {
     Rollout(RolloutArgs),
     /// List the environment ids.
     List,
+    /// Render an episode of an env (random or given actions) into a GIF, headless.
+    Render(super::render::RenderArgs),
 }
 
 #[derive(Args)]
@@ -55,6 +57,7 @@ struct Line<'a> {
 pub fn run(command: EnvCommand) -> anyhow::Result<()> {
     match command {
         EnvCommand::Rollout(args) => rollout(args),
+        EnvCommand::Render(args) => super::render::run(args),
         EnvCommand::List => {
             for id in dynagoal_envs::valid_ids() {
                 println!("{id}");
@@ -89,7 +92,7 @@ pub fn parse_numbers<T: std::str::FromStr>(
     Ok(values)
 }
 
-fn read_actions(source: &str, action_dim: usize) -> anyhow::Result<Vec<Vec<f32>>> {
+pub fn read_actions(source: &str, action_dim: usize) -> anyhow::Result<Vec<Vec<f32>>> {
     let reader: Box<dyn BufRead> = if source == "-" {
         Box::new(std::io::stdin().lock())
     } else {

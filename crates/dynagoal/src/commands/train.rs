@@ -9,9 +9,9 @@ use dynagoal_learn::config::{GoalSource, ResolvedConfig, TrainConfig};
 use dynagoal_learn::curriculum::{EnvGoals, GoalProposer};
 use dynagoal_learn::ddf::DdfGoals;
 use dynagoal_learn::metrics::{CsvSink, EpochMetrics, MetricSink};
-use dynagoal_learn::policy::{Policy, write_atomically};
+use dynagoal_learn::policy::write_atomically;
 use dynagoal_learn::tensorboard::TensorBoardSink;
-use dynagoal_learn::train::{POLICY_FILE, RunControl, TrainError, evaluate, train};
+use dynagoal_learn::train::{RunControl, TrainError, train};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -77,17 +77,6 @@ impl From<GoalsArg> for GoalSource {
             GoalsArg::Ddf => GoalSource::Ddf,
         }
     }
-}
-
-#[derive(Args)]
-pub struct EvalArgs {
-    /// A run directory written by `dynagoal train`.
-    run_dir: PathBuf,
-    #[arg(long, default_value_t = 100)]
-    episodes: usize,
-    /// Seed of the evaluation episodes' goals.
-    #[arg(long, default_value_t = 12345)]
-    seed: u64,
 }
 
 /// `YYYYMMDD-HHMMSS` in UTC, for default run-directory names.
@@ -166,7 +155,7 @@ impl MetricSink for ProgressSink {
 }
 
 /// Reads a run directory's resolved config, returning it with its exact text.
-fn read_resolved(run_dir: &Path) -> anyhow::Result<(ResolvedConfig, String)> {
+pub fn read_resolved(run_dir: &Path) -> anyhow::Result<(ResolvedConfig, String)> {
     let path = run_dir.join(CONFIG_FILE);
     let text = std::fs::read_to_string(&path).with_context(|| {
         format!(
@@ -406,20 +395,5 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
             run_dir.display()
         );
     }
-    Ok(())
-}
-
-pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
-    let (resolved, _) = read_resolved(&args.run_dir)?;
-    let policy = Policy::load(&args.run_dir.join(POLICY_FILE), &resolved.env_id)?;
-    let mut env = dynagoal_envs::make(&resolved.env_id, &AssetDir::locate())?;
-    if args.episodes == 0 {
-        bail!("--episodes must be at least 1");
-    }
-    let success = evaluate(&policy, env.as_mut(), args.episodes, args.seed)?;
-    println!(
-        "{}: success rate {success:.3} over {} episodes (env goals, deterministic policy)",
-        resolved.env_id, args.episodes
-    );
     Ok(())
 }

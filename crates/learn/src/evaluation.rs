@@ -1,0 +1,196 @@
+//! Evaluating a saved policy: per-episode results on the env's own goals, and a summary that
+//! states its uncertainty (a 95% Wilson score interval on the success rate).
+//!
+//! Episodes are reset from seeds derived from one evaluation seed by episode index, so an
+//! evaluation is reproducible and the first N episodes of a longer one are the same N episodes.
+//! The policy acts deterministically; success is `is_success` at the episode's last step (as the
+//! training loop's test episodes and baselines' `test/success_rate`).
+
+use crate::policy::Policy;
+use dynagoal_core::{EnvError, GoalEnv, GoalObservation, GoalReward, ResetOptions, SeedTree};
+use serde::Serialize;
+
+/// The standard normal quantile of 0.975: a two-sided 95% interval.
+pub const Z_95: f64 = 1.959_963_984_540_054;
+
+/// The Wilson score interval for `successes` out of `trials` at normal quantile `z`
+/// (Wilson 1927): unlike the normal approximation it stays inside [0, 1] and is not empty at 0
+/// or `trials` successes. `(0, 1)` for no trials.
+pub fn wilson_interval(successes: usize, trials: usize, z: f64) -> (f64, f64) {
+    if trials == 0 {
+        return (0.0, 1.0);
+    }
+    let n = trials as f64;
+    let p = successes as f64 / n;
+    let z2 = z * z;
+    let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
+    let half_width = z / (1.0 + z2 / n) * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
+    (
+        (centre - half_width).max(0.0),
+        (centre + half_width).min(1.0),
+    )
+}
+
+/// One evaluation episode's outcome.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct EpisodeResult {
+    pub success: bool,
+    /// Undiscounted sum of rewards.
+    pub episode_return: f64,
+    /// Distance between the achieved and desired goal after the last step.
+    pub final_goal_distance: f64,
+    pub steps: usize,
+}
+
+/// Where an evaluation is, for an observer (a video recorder): after a reset (`step` 0,
+/// `outcome` `None`) or after each step.
+#[derive(Clone, Copy, Debug)]
+pub struct EvaluationMoment {
+    pub episode: usize,
+    pub step: usize,
+    pub outcome: Option<dynagoal_core::StepOutcome>,
+}
+
+/// Runs `episodes` evaluation episodes, calling `observe` with the env after each reset and
+/// each step.
+pub fn evaluate_episodes<E: GoalEnv + ?Sized>(
+    policy: &Policy,
+    env: &mut E,
+    episodes: usize,
+    seed: u64,
+    mut observe: impl FnMut(&mut E, EvaluationMoment),
+) -> Result<Vec<EpisodeResult>, EnvError> {
+    let seeds = SeedTree::new(seed);
+    let mut observation = GoalObservation::for_spec(env.spec());
+    let mut scratch = policy.scratch();
+    let mut action = vec![0.0; env.spec().action_dim];
+    let mut results = Vec::with_capacity(episodes);
+    for episode in 0..episodes {
+        let reset_seed = seeds.derive_seed(&format!("evaluate/reset/{episode}"));
+        env.reset(&ResetOptions::seeded(reset_seed), &mut observation)?;
+        observe(
+            env,
+            EvaluationMoment {
+                episode,
+                step: 0,
+                outcome: None,
+            },
+        );
+        let mut episode_return = 0.0;
+        let mut step = 0;
+        loop {
+            policy.act(&observation, &mut scratch, &mut action);
+            let outcome = env.step(&action, &mut observation)?;
+            step += 1;
+            episode_return += outcome.reward;
+            observe(
+                env,
+                EvaluationMoment {
+                    episode,
+                    step,
+                    outcome: Some(outcome),
+                },
+            );
+            if outcome.terminated || outcome.truncated {
+                results.push(EpisodeResult {
+                    success: outcome.is_success,
+                    episode_return,
+                    final_goal_distance: GoalReward::distance(
+                        &observation.achieved_goal,
+                        &observation.desired_goal,
+                    ),
+                    steps: step,
+                });
+                break;
+            }
+        }
+    }
+    Ok(results)
+}
+
+/// What `dynagoal eval` reports.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EvaluationSummary {
+    pub episodes: usize,
+    pub successes: usize,
+    pub success_rate: f64,
+    /// 95% Wilson interval of the success rate.
+    pub success_interval_95: [f64; 2],
+    pub mean_return: f64,
+    pub mean_final_goal_distance: f64,
+}
+
+impl EvaluationSummary {
+    pub fn from_episodes(results: &[EpisodeResult]) -> Self {
+        let episodes = results.len();
+        let successes = results.iter().filter(|result| result.success).count();
+        let mean = |value: fn(&EpisodeResult) -> f64| {
+            results.iter().map(value).sum::<f64>() / episodes.max(1) as f64
+        };
+        let (low, high) = wilson_interval(successes, episodes, Z_95);
+        Self {
+            episodes,
+            successes,
+            success_rate: successes as f64 / episodes.max(1) as f64,
+            success_interval_95: [low, high],
+            mean_return: mean(|result| result.episode_return),
+            mean_final_goal_distance: mean(|result| result.final_goal_distance),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn assert_close(actual: (f64, f64), expected: (f64, f64)) {
+        assert!(
+            (actual.0 - expected.0).abs() < 5e-5 && (actual.1 - expected.1).abs() < 5e-5,
+            "{actual:?} vs {expected:?}"
+        );
+    }
+
+    #[test]
+    fn wilson_intervals_match_published_values() {
+        // Newcombe (1998), "Two-sided confidence intervals for the single proportion",
+        // Statistics in Medicine 17, Table I, method 3 (score interval without correction).
+        assert_close(wilson_interval(81, 263, Z_95), (0.2553, 0.3662));
+        assert_close(wilson_interval(15, 148, Z_95), (0.0624, 0.1605));
+        assert_close(wilson_interval(0, 20, Z_95), (0.0, 0.1611));
+        assert_close(wilson_interval(1, 29, Z_95), (0.0061, 0.1718));
+        // Symmetry: k of n and n - k of n mirror each other.
+        let (low, high) = wilson_interval(3, 10, Z_95);
+        assert_close(wilson_interval(7, 10, Z_95), (1.0 - high, 1.0 - low));
+        assert_eq!(wilson_interval(0, 0, Z_95), (0.0, 1.0));
+    }
+
+    #[test]
+    fn wilson_intervals_narrow_with_more_trials_and_hold_the_rate() {
+        let (low_10, high_10) = wilson_interval(9, 10, Z_95);
+        let (low_1000, high_1000) = wilson_interval(900, 1000, Z_95);
+        assert!(low_10 < low_1000 && high_1000 < high_10);
+        assert!(low_1000 < 0.9 && 0.9 < high_1000);
+    }
+
+    #[test]
+    fn a_summary_averages_the_episodes() {
+        let episode = |success, episode_return, final_goal_distance| EpisodeResult {
+            success,
+            episode_return,
+            final_goal_distance,
+            steps: 50,
+        };
+        let summary = EvaluationSummary::from_episodes(&[
+            episode(true, -10.0, 0.01),
+            episode(false, -50.0, 0.2),
+            episode(true, -20.0, 0.03),
+            episode(true, -4.0, 0.02),
+        ]);
+        assert_eq!((summary.episodes, summary.successes), (4, 3));
+        assert_eq!(summary.success_rate, 0.75);
+        assert_eq!(summary.mean_return, -21.0);
+        assert!((summary.mean_final_goal_distance - 0.065).abs() < 1e-12);
+        let (low, high) = wilson_interval(3, 4, Z_95);
+        assert_eq!(summary.success_interval_95, [low, high]);
+    }
+}
