@@ -25,6 +25,8 @@ pub struct RunInfo {
     /// reports only label and group by it, and must read runs of methods this build lacks.
     pub goals: String,
     pub seed: u64,
+    /// Test episodes per epoch, when the run's config says.
+    pub eval_episodes: Option<usize>,
     pub metrics: Metrics,
 }
 
@@ -34,6 +36,22 @@ pub struct RunConfig {
     pub env_id: String,
     pub goals: String,
     pub seed: u64,
+    #[serde(default)]
+    pub config: ConfigTables,
+}
+
+/// The parts of the resolved config's `[config]` table that reports read; all optional, so that
+/// hand-made or older run directories still read.
+#[derive(Clone, Debug, Default, Deserialize)]
+pub struct ConfigTables {
+    #[serde(default)]
+    pub schedule: ScheduleTable,
+}
+
+#[derive(Clone, Debug, Default, Deserialize)]
+pub struct ScheduleTable {
+    /// Test episodes per epoch: the trials behind each `test_success` value.
+    pub eval_episodes: Option<usize>,
 }
 
 impl RunConfig {
@@ -54,6 +72,7 @@ impl RunInfo {
             env_id: config.env_id,
             goals: config.goals,
             seed: config.seed,
+            eval_episodes: config.config.schedule.eval_episodes,
             metrics,
         })
     }

@@ -5,6 +5,7 @@
 use crate::runs::{self, RunInfo};
 use anyhow::{Context, ensure};
 use clap::Args;
+use dynagoal_learn::evaluation::{Z_95, wilson_interval};
 use std::fmt::Write;
 use std::path::PathBuf;
 
@@ -78,7 +79,8 @@ pub fn render(inputs: &[PathBuf], thresholds: [f64; 2]) -> anyhow::Result<String
         writeln!(
             out,
             "\n*Final test success*: mean ± std (population, ddof 0) over seeds of `test_success` at the last \
-             epoch all seeds reached (*epochs*: how many that is). *Env steps to X*: `env_steps` of a seed's first \
+             epoch all seeds reached (*epochs*: how many that is); for a single run, its rate with the 95% Wilson \
+             interval over that epoch's test episodes. *Env steps to X*: `env_steps` of a seed's first \
              epoch with `test_success` ≥ X, over its whole run, averaged over the k of n seeds that reached X \
              (— if none). *Wall time*: mean over seeds of `wall_time_s` in each run's last row."
         )?;
@@ -108,8 +110,20 @@ impl MethodRow {
             .iter()
             .map(|run| Ok(run.column("test_success")?[common - 1]))
             .collect::<anyhow::Result<Vec<f64>>>()?;
-        let (mean, std) = runs::mean_std(&finals);
-        let final_success = format!("{mean:.3} ± {std:.3}");
+        let final_success = match (seeds, seeds[0].eval_episodes) {
+            ([_], Some(episodes)) if episodes > 0 => {
+                let successes = (finals[0] * episodes as f64).round() as usize;
+                let (low, high) = wilson_interval(successes, episodes, Z_95);
+                format!(
+                    "{:.3} (95% CI {low:.3}–{high:.3}, {episodes} episodes)",
+                    finals[0]
+                )
+            }
+            _ => {
+                let (mean, std) = runs::mean_std(&finals);
+                format!("{mean:.3} ± {std:.3}")
+            }
+        };
 
         let mut steps_to = [String::new(), String::new()];
         for (cell, threshold) in steps_to.iter_mut().zip(thresholds) {
@@ -214,6 +228,24 @@ mod tests {
             (cli.args.threshold_low, cli.args.threshold_high),
             (0.2, 0.7)
         );
+    }
+
+    #[test]
+    fn a_single_run_reports_its_rate_with_the_wilson_interval() {
+        let root = fixture::temp_dir("unit-report-single");
+        let run = root.join("one");
+        fixture::write_run(&run, &fixture::RUNS[0]);
+        let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
+        std::fs::write(
+            run.join("config.toml"),
+            format!("{config}\n[config.schedule]\neval_episodes = 10\n"),
+        )
+        .unwrap();
+        let report = render(std::slice::from_ref(&run), [0.5, 0.9]).unwrap();
+        // The run's last test success is 10 of 10 episodes: Wilson's interval is [0.722, 1].
+        let expected = "| env | 1 | 5 | 1.000 (95% CI 0.722–1.000, 10 episodes) |";
+        assert!(report.contains(expected), "{expected} in\n{report}");
+        std::fs::remove_dir_all(&root).unwrap();
     }
 
     #[test]
