@@ -34,8 +34,14 @@ impl FrameArgs {
 
 /// The GIF delay unit: a hundredth of a second.
 const GIF_TICKS_PER_SECOND: u32 = 100;
-/// Quantiser effort of `gif::Frame::from_rgb_speed` (1 best, 30 fastest); 10 is its default.
-const GIF_QUANTISER_SPEED: i32 = 10;
+/// NeuQuant's sampling factor (1 best, 30 fastest); 10 is the `gif` crate's default.
+const NEUQUANT_SAMPLING: i32 = 10;
+/// Palette entries NeuQuant chooses; the rest of the 256 are the fixed marker reds.
+const NEUQUANT_COLOURS: usize = 240;
+/// Shades of the goal markers' red (both Fetch's and AntMaze's are `rgba="1 0 0 .."`), from
+/// shadow to highlight. NeuQuant gives no entry to a colour that covers a few dozen pixels of a
+/// frame, so without these the marker turns grey or black in the GIF.
+const MARKER_REDS: usize = 256 - NEUQUANT_COLOURS;
 
 enum Sink {
     Gif(gif::Encoder<BufWriter<std::fs::File>>),
@@ -108,12 +114,14 @@ impl VideoRecorder {
     fn write(&mut self, frame: &Frame) -> anyhow::Result<()> {
         match &mut self.sink {
             Sink::Gif(encoder) => {
+                let (palette, indices) = quantise(&frame.rgb);
                 // The size was checked to fit u16 when the encoder was made.
-                let mut gif_frame = gif::Frame::from_rgb_speed(
+                let mut gif_frame = gif::Frame::from_palette_pixels(
                     frame.width as u16,
                     frame.height as u16,
-                    &frame.rgb,
-                    GIF_QUANTISER_SPEED,
+                    indices,
+                    palette,
+                    None,
                 );
                 gif_frame.delay = self.delay_ticks;
                 encoder.write_frame(&gif_frame)?;
@@ -140,6 +148,44 @@ impl VideoRecorder {
         }
         Ok(self.frames)
     }
+}
+
+/// A 256-colour palette for an RGB frame (NeuQuant's plus the marker reds) and each pixel's
+/// nearest entry.
+fn quantise(rgb: &[u8]) -> (Vec<u8>, Vec<u8>) {
+    let rgba: Vec<u8> = rgb
+        .chunks_exact(3)
+        .flat_map(|pixel| [pixel[0], pixel[1], pixel[2], u8::MAX])
+        .collect();
+    let neuquant = color_quant::NeuQuant::new(NEUQUANT_SAMPLING, NEUQUANT_COLOURS, &rgba);
+    let mut palette = neuquant.color_map_rgb();
+    for shade in 0..MARKER_REDS {
+        let red = 60 + (195 * shade / (MARKER_REDS - 1)) as u8;
+        palette.extend_from_slice(&[red, red / 12, red / 12]);
+    }
+    let entries: Vec<[i32; 3]> = palette
+        .chunks_exact(3)
+        .map(|entry| [entry[0], entry[1], entry[2]].map(i32::from))
+        .collect();
+    // Rendered frames repeat colours a lot; remember each colour's entry.
+    let mut nearest = std::collections::HashMap::new();
+    let indices = rgb
+        .chunks_exact(3)
+        .map(|pixel| {
+            *nearest
+                .entry([pixel[0], pixel[1], pixel[2]])
+                .or_insert_with(|| {
+                    let pixel = [pixel[0], pixel[1], pixel[2]].map(i32::from);
+                    let distance = |entry: &[i32; 3]| -> i32 {
+                        (0..3).map(|i| (entry[i] - pixel[i]).pow(2)).sum()
+                    };
+                    (0..entries.len())
+                        .min_by_key(|&index| distance(&entries[index]))
+                        .unwrap_or(0) as u8
+                })
+        })
+        .collect();
+    (palette, indices)
 }
 
 fn gif_size(frame: &FrameArgs) -> anyhow::Result<(u16, u16)> {
@@ -186,4 +232,44 @@ pub fn caption(title: &str, step: usize, is_success: Option<bool>) -> String {
         Some(false) => "not reached",
     };
     format!("{title}\nstep {step}: {state}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_small_red_marker_keeps_its_colour_in_the_palette() {
+        // A smooth green-grey scene (many colours) with a 4 x 4 red marker.
+        let (width, height) = (120, 90);
+        let mut rgb = Vec::new();
+        for row in 0..height {
+            for column in 0..width {
+                let red_marker = (50..54).contains(&column) && (40..44).contains(&row);
+                rgb.extend_from_slice(&match red_marker {
+                    true => [230, 12, 10],
+                    false => [
+                        (column * 2) as u8,
+                        120 + (row / 2) as u8,
+                        (column + row) as u8,
+                    ],
+                });
+            }
+        }
+        let (palette, indices) = quantise(&rgb);
+        assert_eq!(palette.len(), 3 * 256);
+        assert_eq!(indices.len(), width * height);
+        let colour = |index: u8| &palette[3 * index as usize..3 * index as usize + 3];
+        let marker = colour(indices[41 * width + 51]);
+        assert!(
+            marker[0] > 200 && marker[1] < 30 && marker[2] < 30,
+            "{marker:?}"
+        );
+        let background = colour(indices[10 * width + 100]);
+        let original = &rgb[3 * (10 * width + 100)..3 * (10 * width + 100) + 3];
+        let error: i32 = (0..3)
+            .map(|i| (i32::from(background[i]) - i32::from(original[i])).abs())
+            .sum();
+        assert!(error < 30, "{background:?} vs {original:?}");
+    }
 }

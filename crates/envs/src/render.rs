@@ -382,11 +382,13 @@ impl Renderer {
             ffi::mjr_defaultContext(&mut *mujoco.context);
             ffi::mjv_defaultOption(&mut mujoco.option);
             ffi::mjv_defaultPerturb(&mut mujoco.perturb);
-            ffi::mjr_makeContext(
-                model,
-                &mut *mujoco.context,
-                ffi::mjtFontScale::mjFONTSCALE_150 as i32,
-            );
+            // Gymnasium's 150% font suits its 480-pixel frames; smaller frames get 100%.
+            let font_scale = if height >= 400 {
+                ffi::mjtFontScale::mjFONTSCALE_150
+            } else {
+                ffi::mjtFontScale::mjFONTSCALE_100
+            };
+            ffi::mjr_makeContext(model, &mut *mujoco.context, font_scale as i32);
             ffi::mjr_setBuffer(
                 ffi::mjtFramebuffer::mjFB_OFFSCREEN as i32,
                 &mut *mujoco.context,
