@@ -170,13 +170,10 @@ impl GlContext {
             .ok_or_else(|| RenderError::NoContext("no EGL display".into()))?;
         egl.initialize(display)
             .map_err(|error| no_context("eglInitialize", error))?;
-        let terminate = |error: RenderError| {
-            let _ = egl.terminate(display);
-            error
-        };
         egl.bind_api(egl::OPENGL_API)
-            .map_err(|error| terminate(no_context("eglBindAPI(OpenGL)", error)))?;
-        // Python MuJoCo's EGL context attributes.
+            .map_err(|error| no_context("eglBindAPI(OpenGL)", error))?;
+        // Python MuJoCo's EGL context attributes. Failures below leave the display initialised:
+        // it is shared by the process (see Drop).
         let attributes = [
             egl::RED_SIZE,
             8,
@@ -200,11 +197,11 @@ impl GlContext {
         ];
         let config = egl
             .choose_first_config(display, &attributes)
-            .map_err(|error| terminate(no_context("eglChooseConfig", error)))?
-            .ok_or_else(|| terminate(RenderError::NoContext("no OpenGL config".into())))?;
+            .map_err(|error| no_context("eglChooseConfig", error))?
+            .ok_or_else(|| RenderError::NoContext("no OpenGL config".into()))?;
         let context = egl
             .create_context(display, config, None, &[egl::NONE])
-            .map_err(|error| terminate(no_context("eglCreateContext", error)))?;
+            .map_err(|error| no_context("eglCreateContext", error))?;
         // Surfaceless first (MuJoCo draws into its own framebuffer); a small pbuffer otherwise.
         let mut surface = None;
         if egl
@@ -228,7 +225,7 @@ impl GlContext {
                 Ok(made) => surface = Some(made),
                 Err(error) => {
                     let _ = egl.destroy_context(display, context);
-                    return Err(terminate(no_context("eglMakeCurrent", error)));
+                    return Err(no_context("eglMakeCurrent", error));
                 }
             }
         }
