@@ -200,6 +200,25 @@ fn env_render_writes_one_frame_per_state() {
     ]));
     assert_eq!(gif_frames(&maze).0, 8);
 
+    // MP4 goes through ffmpeg; without it, the error says so and names the alternative.
+    let without_ffmpeg = Command::new(env!("CARGO_BIN_EXE_dynagoal"))
+        .args([
+            "env",
+            "render",
+            "--env",
+            "FetchReach-v4",
+            "--width",
+            "32",
+            "--height",
+            "32",
+        ])
+        .arg("--video")
+        .arg(root.join("reach.mp4"))
+        .env("PATH", "")
+        .output()
+        .unwrap();
+    failed_with(&without_ffmpeg, "an MP4 needs ffmpeg on PATH");
+    failed_with(&without_ffmpeg, "or write a .gif");
     failed_with(
         &dynagoal(&[
             "env",
