@@ -11,6 +11,20 @@ type Examples = (
 
 const EXAMPLES: &[Examples] = &[
     (
+        &[],
+        &[
+            (
+                "Train a FetchPush policy",
+                "dynagoal train --env FetchPush-v4 --goals env --seed 0",
+            ),
+            (
+                "Evaluate it and watch three episodes",
+                "dynagoal eval runs/my_run --episodes 3 --video push.gif",
+            ),
+            ("Tab completion for bash", "dynagoal completions bash"),
+        ],
+    ),
+    (
         &["train"],
         &[
             (

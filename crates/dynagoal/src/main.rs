@@ -110,9 +110,13 @@ mod tests {
 
     #[test]
     fn every_subcommand_help_ends_with_examples_that_parse() {
-        let mut paths = Vec::new();
+        // The root's help, then every subcommand's.
+        let mut paths = vec![Vec::new()];
         subcommand_paths(&cli_command(), Vec::new(), &mut paths);
-        for path in paths.iter().filter(|path| path[0] != "help") {
+        for path in paths
+            .iter()
+            .filter(|path| path.first().is_none_or(|name| name != "help"))
+        {
             let mut command = cli_command();
             let mut sub = &mut command;
             for name in path {
