@@ -2,8 +2,9 @@
 //! (v5, and v4's observation) and PointMaze tasks (v3).
 //!
 //! Boundaries: this crate knows nothing of learning; it is the only crate that links MuJoCo, and
-//! [`sim`] is its only module with `unsafe`. Environments are built by Gymnasium id with [`make`],
-//! or with Gymnasium's keyword arguments ([`EnvKwargs`]) with [`make_with`].
+//! [`sim`] and [`render`] are its only modules with `unsafe`. Environments are built by Gymnasium
+//! id with [`make`], or with Gymnasium's keyword arguments ([`EnvKwargs`]) with [`make_with`];
+//! [`make_renderable_with`] builds one that MuJoCo can draw.
 
 #![deny(unsafe_code)]
 
@@ -13,6 +14,8 @@ pub mod fetch;
 pub mod maze;
 pub mod maze_env;
 pub mod point_maze;
+#[allow(unsafe_code)] // MuJoCo's renderer and the EGL context; see the module's invariants.
+pub mod render;
 #[allow(unsafe_code)] // The MuJoCo FFI boundary; see the module's invariants.
 mod sim;
 
@@ -36,6 +39,8 @@ pub enum MakeError {
         id: String,
         source: fetch::FetchError,
     },
+    #[error("{id} is not simulated by MuJoCo and cannot be rendered")]
+    NotRenderable { id: String },
     #[error("could not build {id}: {source}")]
     Maze {
         id: String,
@@ -129,6 +134,30 @@ fn registered_mazes() -> impl Iterator<Item = MazeTask> {
 
 fn is_maze_id(id: &str) -> bool {
     id.starts_with("AntMaze_") || id.starts_with("PointMaze_")
+}
+
+/// Builds an environment that MuJoCo can render (every Fetch and maze id), with Gymnasium's
+/// keyword arguments as [`make_with`] takes them.
+pub fn make_renderable_with(
+    id: &str,
+    kwargs: &EnvKwargs,
+    assets: &AssetDir,
+) -> Result<Box<dyn render::RenderableEnv>, MakeError> {
+    if id == POINT_REACH_ID {
+        return Err(MakeError::NotRenderable { id: id.to_string() });
+    }
+    if is_maze_id(id) {
+        return Ok(Box::new(make_maze(id, kwargs, assets)?));
+    }
+    Ok(Box::new(make_fetch_with(id, kwargs, assets)?))
+}
+
+/// [`make_renderable_with`] the registered configuration.
+pub fn make_renderable(
+    id: &str,
+    assets: &AssetDir,
+) -> Result<Box<dyn render::RenderableEnv>, MakeError> {
+    make_renderable_with(id, &EnvKwargs::default(), assets)
 }
 
 /// Builds an environment from its Gymnasium id, e.g. `FetchPush-v4` or `PointMaze_UMaze-v3`.

@@ -22,6 +22,7 @@ use crate::curriculum::{
     CurriculumContext, EpisodeReport, GOALS_FILE, GoalProposer, GoalSnapshots,
 };
 use crate::ddpg::{Ddpg, DdpgError, TransitionBatch, UpdateStats};
+use crate::evaluation::{EpisodeResult, evaluate_episodes, reset_seeds};
 use crate::metrics::{EpochMetrics, MetricSink};
 use crate::policy::{Policy, PolicyError, PolicyScratch};
 use crate::replay::{Episode, EpisodeSource, ReplayBuffer, ReplayError, TransitionSample};
@@ -430,42 +431,60 @@ fn curriculum_context<'a>(
 }
 
 /// The result of an evaluation.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Evaluation {
     /// Share of episodes that ended in success (`is_success` at the last step).
     pub success: f64,
     /// MuJoCo warnings seen.
     pub sim_warnings: u64,
+    /// Every episode's result, in episode order.
+    pub episodes: Vec<EpisodeResult>,
 }
 
 /// The one evaluation: `episodes` episodes of the deterministic `policy` on the env's own goals,
-/// episode `i` reset with `reset_seed(i)`, in waves of one episode per worker.
+/// episode `i` reset with `reset_seed(i)` and run by worker `i % workers` (all in parallel).
+/// Episodes are reset by seed and the runner keeps no state between them, so the results do not
+/// depend on the number of workers.
 fn evaluate_on(
     workers: &mut [Worker],
     policy: &Policy,
     episodes: usize,
-    reset_seed: impl Fn(usize) -> u64,
+    reset_seed: impl Fn(usize) -> u64 + Sync,
 ) -> Result<Evaluation, TrainError> {
+    let lanes = workers.len().min(episodes);
+    let run = |lane: usize, worker: &mut Worker| {
+        let indices = (lane..episodes).step_by(lanes);
+        evaluate_episodes(policy, worker.env.as_mut(), indices, &reset_seed, |_, _| {})
+    };
+    let per_lane: Vec<Vec<EpisodeResult>> = match lanes {
+        0 => Vec::new(),
+        1 => vec![run(0, &mut workers[0])?],
+        _ => std::thread::scope(|scope| {
+            let handles: Vec<_> = workers[..lanes]
+                .iter_mut()
+                .enumerate()
+                .map(|(lane, worker)| {
+                    let run = &run;
+                    scope.spawn(move || run(lane, worker))
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|handle| handle.join().expect("evaluation thread panicked"))
+                .collect::<Result<_, _>>()
+        })?,
+    };
+    let results: Vec<EpisodeResult> = (0..episodes)
+        .map(|index| per_lane[index % lanes][index / lanes])
+        .collect();
     let mut success = Mean::default();
-    let mut sim_warnings = 0;
-    let mut index = 0;
-    while index < episodes {
-        let wave = workers.len().min(episodes - index);
-        for worker in &mut workers[..wave] {
-            worker.reset(reset_seed(index))?;
-            index += 1;
-        }
-        let outcomes = run_wave(&mut workers[..wave], vec![(); wave], |worker, ()| {
-            run_episode(worker, policy, None, None)
-        })?;
-        for outcome in outcomes {
-            success.add(f64::from(u8::from(outcome.final_success)));
-            sim_warnings += outcome.sim_warnings;
-        }
+    for result in &results {
+        success.add(f64::from(u8::from(result.success)));
     }
     Ok(Evaluation {
         success: success.get(),
-        sim_warnings,
+        sim_warnings: results.iter().map(|result| result.sim_warnings).sum(),
+        episodes: results,
     })
 }
 
@@ -765,7 +784,7 @@ pub fn train(
 }
 
 /// A saved policy on the env's own goals: the loop's evaluation over `episodes` episodes (one
-/// per env at a time), reset seeds derived from `seed`.
+/// per env at a time), reset seeds derived from `seed` ([`crate::evaluation::reset_seeds`]).
 pub fn evaluate(
     policy: &Policy,
     envs: Vec<Box<dyn GoalEnv>>,
@@ -775,9 +794,6 @@ pub fn evaluate(
     if envs.is_empty() {
         return Err(TrainError::Envs("no environments".into()));
     }
-    let seeds = SeedTree::new(seed);
     let mut workers = workers_for(envs, policy);
-    evaluate_on(&mut workers, policy, episodes, |index| {
-        seeds.derive_seed(&format!("evaluate/reset/{index}"))
-    })
+    evaluate_on(&mut workers, policy, episodes, reset_seeds(seed))
 }

@@ -8,10 +8,9 @@ use dynagoal_learn::checkpoint::TrainState;
 use dynagoal_learn::config::{GoalSource, ResolvedConfig, TrainConfig};
 use dynagoal_learn::curriculum::build_proposer;
 use dynagoal_learn::metrics::{CsvSink, EpochMetrics, MetricSink};
-use dynagoal_learn::policy::{Policy, write_atomically};
-use dynagoal_learn::tensor_file::Integrity;
+use dynagoal_learn::policy::write_atomically;
 use dynagoal_learn::tensorboard::TensorBoardSink;
-use dynagoal_learn::train::{POLICY_FILE, RunControl, TrainError, evaluate, train};
+use dynagoal_learn::train::{RunControl, TrainError, train};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -123,21 +122,6 @@ impl From<GoalsArg> for GoalSource {
     }
 }
 
-#[derive(Args)]
-pub struct EvalArgs {
-    /// A run directory written by `dynagoal train`.
-    run_dir: PathBuf,
-    #[arg(long, default_value_t = 100, allow_negative_numbers = true)]
-    episodes: usize,
-    /// Seed of the evaluation episodes' goals.
-    #[arg(long, default_value_t = 12345, allow_negative_numbers = true)]
-    seed: u64,
-    /// Env keyword arguments (JSON) over the run's own (from its config.toml), e.g. another
-    /// maze_map of the same size class.
-    #[arg(long, value_name = "JSON")]
-    env_kwargs: Option<String>,
-}
-
 /// `YYYYMMDD-HHMMSS` in UTC, for default run-directory names.
 fn utc_timestamp() -> String {
     let seconds = std::time::SystemTime::now()
@@ -238,7 +222,7 @@ fn resolved_text(resolved: &ResolvedConfig) -> anyhow::Result<String> {
 }
 
 /// Reads a run directory's resolved config, returning it with its exact text.
-fn read_resolved(run_dir: &Path) -> anyhow::Result<(ResolvedConfig, String)> {
+pub fn read_resolved(run_dir: &Path) -> anyhow::Result<(ResolvedConfig, String)> {
     let path = run_dir.join(CONFIG_FILE);
     let text = std::fs::read_to_string(&path).with_context(|| {
         format!(
@@ -473,44 +457,5 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
             run_dir.display()
         );
     }
-    Ok(())
-}
-
-pub fn run_eval(args: EvalArgs) -> anyhow::Result<()> {
-    let (resolved, _) = read_resolved(&args.run_dir)?;
-    let policy_path = args.run_dir.join(POLICY_FILE);
-    let (policy, integrity) = Policy::load(&policy_path, &resolved.env_id)?;
-    if integrity == Integrity::Unchecked {
-        eprintln!(
-            "warning: {} predates policy checksums (format version 1): its data cannot be verified",
-            policy_path.display()
-        );
-    }
-    let mut kwargs = resolved.config.env.clone();
-    if let Some(json) = &args.env_kwargs {
-        kwargs = kwargs.overlaid_with(&config_file::parse_env_kwargs(json)?);
-    }
-    let env = dynagoal_envs::make_with(&resolved.env_id, &kwargs, &AssetDir::locate())?;
-    let spec = env.spec();
-    if (spec.observation_dim, spec.goal_dim, spec.action_dim)
-        != (
-            resolved.derived.observation_dim,
-            resolved.derived.goal_dim,
-            resolved.derived.action_dim,
-        )
-    {
-        bail!(
-            "--env-kwargs give {} other observation, goal or action sizes than the policy was trained on",
-            resolved.env_id
-        );
-    }
-    if args.episodes == 0 {
-        bail!("--episodes must be at least 1");
-    }
-    let success = evaluate(&policy, vec![env], args.episodes, args.seed)?.success;
-    println!(
-        "{}: success rate {success:.3} over {} episodes (env goals, deterministic policy)",
-        resolved.env_id, args.episodes
-    );
     Ok(())
 }

@@ -1,0 +1,145 @@
+//! `dynagoal eval RUN_DIR`: a saved policy on the env's own goals (the run's env kwargs, or
+//! others of the same sizes), with the success rate's 95% Wilson interval, mean return and mean
+//! final goal distance; optionally a video of the episodes. Both paths run the training loop's
+//! episode runner ([`dynagoal_learn::evaluation`]) with the same reset seeds.
+
+use crate::commands::train::read_resolved;
+use crate::config_file;
+use crate::video::{FrameArgs, VideoRecorder, caption};
+use anyhow::bail;
+use clap::Args;
+use dynagoal_core::EnvSpec;
+use dynagoal_envs::AssetDir;
+use dynagoal_learn::evaluation::{EvaluationSummary, evaluate_episodes, reset_seeds};
+use dynagoal_learn::policy::Policy;
+use dynagoal_learn::tensor_file::Integrity;
+use dynagoal_learn::train::{POLICY_FILE, evaluate};
+use serde::Serialize;
+use std::path::PathBuf;
+
+#[derive(Args)]
+pub struct EvalArgs {
+    /// A run directory written by `dynagoal train`.
+    run_dir: PathBuf,
+    #[arg(long, default_value_t = 100, allow_negative_numbers = true)]
+    episodes: usize,
+    /// Seed of the evaluation episodes' goals.
+    #[arg(long, default_value_t = 12345, allow_negative_numbers = true)]
+    seed: u64,
+    /// Env keyword arguments (JSON) over the run's own (from its config.toml), e.g. another
+    /// maze_map of the same size class.
+    #[arg(long, value_name = "JSON")]
+    env_kwargs: Option<String>,
+    /// Print one JSON object instead of a sentence.
+    #[arg(long)]
+    json: bool,
+    /// Render the episodes into FILE.gif (or FILE.mp4 with ffmpeg), headless, captioned with the
+    /// episode and whether its goal is reached.
+    #[arg(long, value_name = "FILE")]
+    video: Option<PathBuf>,
+    #[command(flatten)]
+    frame: FrameArgs,
+}
+
+#[derive(Serialize)]
+struct JsonReport<'a> {
+    env_id: &'a str,
+    seed: u64,
+    #[serde(flatten)]
+    summary: &'a EvaluationSummary,
+}
+
+pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    let (resolved, _) = read_resolved(&args.run_dir)?;
+    let env_id = resolved.env_id.as_str();
+    let policy_path = args.run_dir.join(POLICY_FILE);
+    let (policy, integrity) = Policy::load(&policy_path, env_id)?;
+    if integrity == Integrity::Unchecked {
+        eprintln!(
+            "warning: {} predates policy checksums (format version 1): its data cannot be verified",
+            policy_path.display()
+        );
+    }
+    if args.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let mut kwargs = resolved.config.env.clone();
+    if let Some(json) = &args.env_kwargs {
+        kwargs = kwargs.overlaid_with(&config_file::parse_env_kwargs(json)?);
+    }
+    let assets = AssetDir::locate();
+    let check_sizes = |spec: &EnvSpec| {
+        let derived = &resolved.derived;
+        if (spec.observation_dim, spec.goal_dim, spec.action_dim)
+            != (
+                derived.observation_dim,
+                derived.goal_dim,
+                derived.action_dim,
+            )
+        {
+            bail!(
+                "--env-kwargs give {env_id} other observation, goal or action sizes than the \
+                 policy was trained on"
+            );
+        }
+        Ok(())
+    };
+    let results = match &args.video {
+        None => {
+            let env = dynagoal_envs::make_with(env_id, &kwargs, &assets)?;
+            check_sizes(env.spec())?;
+            evaluate(&policy, vec![env], args.episodes, args.seed)?.episodes
+        }
+        Some(path) => {
+            let mut env = dynagoal_envs::make_renderable_with(env_id, &kwargs, &assets)?;
+            check_sizes(env.spec())?;
+            let dt = env.spec().dt;
+            let mut recorder = VideoRecorder::create(path, &args.frame, dt, env.as_mut())?;
+            let mut failure = None;
+            let results = evaluate_episodes(
+                &policy,
+                env.as_mut(),
+                0..args.episodes,
+                reset_seeds(args.seed),
+                |env, at| {
+                    let last = at.outcome.is_some_and(|o| o.terminated || o.truncated);
+                    if failure.is_some() || !args.frame.keeps(at.step, last) {
+                        return;
+                    }
+                    let title =
+                        format!("{env_id}  episode {} of {}", at.episode + 1, args.episodes);
+                    let text = caption(&title, at.step, at.outcome.map(|o| o.is_success));
+                    failure = recorder.record(env, &text).err();
+                },
+            )?;
+            if let Some(error) = failure {
+                return Err(error);
+            }
+            let frames = recorder.finish()?;
+            if !args.json {
+                println!("wrote {} ({frames} frames)", path.display());
+            }
+            results
+        }
+    };
+    let summary = EvaluationSummary::from_episodes(&results);
+    if args.json {
+        let report = JsonReport {
+            env_id,
+            seed: args.seed,
+            summary: &summary,
+        };
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        let [low, high] = summary.success_interval_95;
+        println!(
+            "{env_id}: success rate {:.3} (95% CI {low:.3}-{high:.3}, Wilson) over {} episodes; \
+             mean return {:.2}, mean final goal distance {:.4} (env goals, deterministic policy)",
+            summary.success_rate,
+            summary.episodes,
+            summary.mean_return,
+            summary.mean_final_goal_distance
+        );
+    }
+    Ok(())
+}
