@@ -15,7 +15,7 @@ pub const BOOTSTRAP_RESAMPLES: usize = 10_000;
 pub const BOOTSTRAP_SEED: u64 = 0x5EED_B007;
 
 /// The normal quantile of a two-sided 95% interval.
-pub const Z_95: f64 = 1.959_963_984_540_054;
+pub use dynagoal_learn::evaluation::Z_95;
 
 /// A point estimate with a two-sided confidence interval.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -96,18 +96,18 @@ pub fn quantile_of_sorted(sorted: &[f64], q: f64) -> f64 {
     }
 }
 
-/// The Wilson score interval of a success rate, `successes` of `trials`, at normal quantile `z`:
-/// unlike the normal approximation it stays inside [0, 1] and is not empty at 0 or n successes.
+/// The Wilson score interval of a success rate, `successes` of `trials`, at normal quantile `z`
+/// ([`dynagoal_learn::evaluation::wilson_interval`], the one implementation, as an [`Interval`]).
 pub fn wilson(successes: u64, trials: u64, z: f64) -> Interval {
-    let n = trials as f64;
-    let p = successes as f64 / n;
-    let z2 = z * z;
-    let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
-    let half = z / (1.0 + z2 / n) * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
+    let (low, high) = dynagoal_learn::evaluation::wilson_interval(
+        usize::try_from(successes).unwrap_or(usize::MAX),
+        usize::try_from(trials).unwrap_or(usize::MAX),
+        z,
+    );
     Interval {
-        estimate: p,
-        low: (centre - half).max(0.0),
-        high: (centre + half).min(1.0),
+        estimate: successes as f64 / trials as f64,
+        low,
+        high,
     }
 }
 

@@ -1,13 +1,16 @@
 //! HER + DDPG must solve the bundled PointReach-v0 goal env, and must do markedly worse without
-//! hindsight relabelling: the end-to-end check that every piece of the learner works together.
+//! hindsight relabelling: the end-to-end check that every piece of the learner works together;
+//! and a saved policy evaluates the same however its episodes are spread over envs.
 
 use dynagoal_core::GoalEnv;
 use dynagoal_core::point::PointReach;
 use dynagoal_learn::config::{GoalSource, TrainConfig};
 use dynagoal_learn::curriculum::EnvGoals;
+use dynagoal_learn::evaluation::{evaluate_episodes, reset_seeds};
 use dynagoal_learn::metrics::{EpochMetrics, MetricSink};
+use dynagoal_learn::policy::Policy;
 use dynagoal_learn::replay::Relabel;
-use dynagoal_learn::train::{RunControl, train};
+use dynagoal_learn::train::{POLICY_FILE, RunControl, evaluate, train};
 use std::sync::atomic::AtomicBool;
 
 /// Keeps every row in memory.
@@ -106,4 +109,65 @@ fn same_seed_gives_identical_metrics_whatever_the_thread_count() {
     let one = metrics(1);
     assert_eq!(one, metrics(1), "same seed, same thread count");
     assert_eq!(one, metrics(2), "one vs two rollout threads");
+}
+
+#[test]
+fn a_saved_policy_evaluates_the_same_on_one_env_or_several_and_with_the_observer_runner() {
+    let mut config = preset();
+    config.schedule.epochs = 1;
+    let env = PointReach::new();
+    let resolved = config.resolve(env.spec(), GoalSource::Env, 4).unwrap();
+    let run_dir = std::env::temp_dir().join(format!("dynagoal-evaluation-{}", std::process::id()));
+    std::fs::create_dir_all(&run_dir).unwrap();
+    let stop = AtomicBool::new(false);
+    let control = RunControl {
+        resume: None,
+        config_toml: "",
+        stop: &stop,
+    };
+    let envs: Vec<Box<dyn GoalEnv>> = vec![Box::new(env)];
+    train(
+        &resolved,
+        envs,
+        &mut EnvGoals,
+        &mut Rows::default(),
+        &run_dir,
+        control,
+    )
+    .unwrap();
+    let (policy, _) = Policy::load(
+        &run_dir.join(POLICY_FILE),
+        dynagoal_core::point::POINT_REACH_ID,
+    )
+    .unwrap();
+    std::fs::remove_dir_all(&run_dir).unwrap();
+
+    let (episodes, seed) = (11, 77);
+    let on_envs = |count: usize| {
+        let envs = (0..count)
+            .map(|_| Box::new(PointReach::new()) as Box<dyn GoalEnv>)
+            .collect();
+        evaluate(&policy, envs, episodes, seed).unwrap()
+    };
+    let one = on_envs(1);
+    assert_eq!(one.episodes.len(), episodes);
+    assert_eq!(one, on_envs(3), "episode i on env i % 3");
+    assert_eq!(one, on_envs(16), "more envs than episodes");
+    let mut observed_steps = 0;
+    let direct = evaluate_episodes(
+        &policy,
+        &mut PointReach::new(),
+        0..episodes,
+        reset_seeds(seed),
+        |_, moment| observed_steps += usize::from(moment.outcome.is_some()),
+    )
+    .unwrap();
+    assert_eq!(
+        direct, one.episodes,
+        "the video path runs the same episodes"
+    );
+    let steps: usize = direct.iter().map(|result| result.steps).sum();
+    assert_eq!(observed_steps, steps);
+    let successes = direct.iter().filter(|result| result.success).count();
+    assert_eq!(one.success, successes as f64 / episodes as f64);
 }
