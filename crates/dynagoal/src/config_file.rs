@@ -153,6 +153,11 @@ fn merge(base: &mut toml::Table, overlay: toml::Table) {
 
 /// Parses `--env-kwargs JSON` (Gymnasium's keyword arguments, e.g. `{"maze_map": [[1, 1, 1],
 /// [1, "r", 1], [1, "g", 1], [1, 1, 1]]}`); an unknown key or a bad cell is named.
+/// `--env-kwargs` when given, else no kwargs.
+pub fn env_kwargs_arg(json: Option<&str>) -> anyhow::Result<EnvKwargs> {
+    Ok(json.map(parse_env_kwargs).transpose()?.unwrap_or_default())
+}
+
 pub fn parse_env_kwargs(json: &str) -> anyhow::Result<EnvKwargs> {
     serde_json::from_str(json).with_context(|| {
         format!(

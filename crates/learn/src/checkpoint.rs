@@ -157,6 +157,29 @@ pub struct ProposerState {
     pub tensors: Vec<(String, Vec<f32>)>,
 }
 
+impl ProposerState {
+    /// `meta` as JSON beside `tensors`.
+    pub fn new(meta: &impl serde::Serialize, tensors: Vec<(String, Vec<f32>)>) -> Self {
+        Self {
+            meta: serde_json::to_value(meta).expect("plain data"),
+            tensors,
+        }
+    }
+
+    /// The JSON part as `T`; errors name `owner` (e.g. "DDF state").
+    pub fn meta<T: serde::de::DeserializeOwned>(&self, owner: &str) -> Result<T, String> {
+        serde_json::from_value(self.meta.clone()).map_err(|e| format!("{owner}: {e}"))
+    }
+
+    /// The tensor called `name`, if the state has one.
+    pub fn tensor(&self, name: &str) -> Option<Vec<f32>> {
+        self.tensors
+            .iter()
+            .find(|(candidate, _)| candidate == name)
+            .map(|(_, values)| values.clone())
+    }
+}
+
 /// Everything a checkpoint holds.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TrainState {

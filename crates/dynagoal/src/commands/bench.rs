@@ -136,12 +136,7 @@ fn bench_env(args: EnvBenchArgs) -> anyhow::Result<()> {
     } else {
         args.env
     };
-    let kwargs = args
-        .env_kwargs
-        .as_deref()
-        .map(crate::config_file::parse_env_kwargs)
-        .transpose()?
-        .unwrap_or_default();
+    let kwargs = crate::config_file::env_kwargs_arg(args.env_kwargs.as_deref())?;
     let default_python =
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../.venv-reference/bin/python");
     let python = match args.python.as_deref() {

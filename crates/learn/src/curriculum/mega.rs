@@ -733,22 +733,12 @@ impl GoalProposer for MegaGoals {
                 self.env_goals.iter().flatten().copied().collect(),
             ));
         }
-        ProposerState {
-            meta: serde_json::to_value(saved).expect("plain data"),
-            tensors,
-        }
+        ProposerState::new(&saved, tensors)
     }
 
     fn load_state(&mut self, state: ProposerState) -> Result<(), String> {
-        let saved: SavedState =
-            serde_json::from_value(state.meta).map_err(|e| format!("MEGA state: {e}"))?;
-        let tensor = |name: &str| {
-            state
-                .tensors
-                .iter()
-                .find(|(n, _)| n == name)
-                .map(|(_, values)| values.clone())
-        };
+        let saved: SavedState = state.meta("MEGA state")?;
+        let tensor = |name: &str| state.tensor(name);
         let env_goals = tensor(ENV_GOALS).unwrap_or_default();
         if !env_goals.len().is_multiple_of(self.goal_dim) {
             return Err(format!(

@@ -858,15 +858,11 @@ impl GoalProposer for DdfGoals {
                 ]
             })
             .unwrap_or_default();
-        ProposerState {
-            meta: serde_json::to_value(saved).expect("plain data"),
-            tensors,
-        }
+        ProposerState::new(&saved, tensors)
     }
 
     fn load_state(&mut self, state: ProposerState) -> Result<(), String> {
-        let saved: SavedState =
-            serde_json::from_value(state.meta).map_err(|e| format!("DDF state: {e}"))?;
+        let saved: SavedState = state.meta("DDF state")?;
         if saved.stats.chosen_bins.len() != self.bins.count() {
             return Err(format!(
                 "DDF state has {} bins, the config {}",
@@ -876,10 +872,7 @@ impl GoalProposer for DdfGoals {
         }
         let tensor = |name: &str| {
             state
-                .tensors
-                .iter()
-                .find(|(n, _)| n == name)
-                .map(|(_, v)| v.clone())
+                .tensor(name)
                 .ok_or_else(|| format!("DDF state has no {name}"))
         };
         self.classifier = match saved.classifier {
