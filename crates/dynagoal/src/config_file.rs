@@ -213,22 +213,6 @@ enum Layer {
     Assignment(String),
 }
 
-/// Reads the config for `env_id`, applies overrides and deserialises it (not yet validated).
-pub fn load(
-    env_id: &str,
-    file: Option<&Path>,
-    overrides: &[String],
-) -> anyhow::Result<TrainConfig> {
-    load_layers(
-        env_id,
-        file,
-        overrides
-            .iter()
-            .map(|assignment| Layer::Assignment(assignment.clone()))
-            .collect(),
-    )
-}
-
 fn load_layers(
     env_id: &str,
     file: Option<&Path>,
@@ -315,6 +299,14 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> anyhow::Resu
 mod tests {
     use super::*;
 
+    fn load(
+        env_id: &str,
+        file: Option<&Path>,
+        overrides: &[String],
+    ) -> anyhow::Result<TrainConfig> {
+        load_with_presets(env_id, file, &[], overrides, None)
+    }
+
     #[test]
     fn presets_overlay_the_task_config_and_set_wins() {
         let config = load_with_presets(
@@ -327,10 +319,34 @@ mod tests {
         .unwrap();
         assert_eq!(config.schedule.episodes_per_cycle, 38);
         assert_eq!(
-            config.schedule.epochs, 50,
+            config.schedule.epochs, 20,
             "the task config is kept under the overlay"
         );
         assert_eq!(config.agent.batch_size, 1000);
+
+        // The object tasks default to the 8-worker recipe; her_1_worker gives back the
+        // baselines 1-worker recipe and changes nothing else.
+        let default = load_with_presets("FetchPush-v4", None, &[], &[], None).unwrap();
+        assert_eq!(
+            (
+                default.schedule.episodes_per_cycle,
+                default.agent.batch_size
+            ),
+            (16, 2048)
+        );
+        let one_worker =
+            load_with_presets("FetchPush-v4", None, &["her_1_worker".into()], &[], None).unwrap();
+        assert_eq!(
+            (
+                one_worker.schedule.episodes_per_cycle,
+                one_worker.agent.batch_size
+            ),
+            (2, 256)
+        );
+        let mut expected = default.clone();
+        expected.schedule.episodes_per_cycle = 2;
+        expected.agent.batch_size = 256;
+        assert_eq!(one_worker, expected);
         for (name, _) in OVERLAYS {
             load_with_presets("FetchReach-v4", None, &[name.to_string()], &[], None).unwrap();
         }

@@ -14,7 +14,7 @@ const EXAMPLES: &[Examples] = &[
         &[],
         &[
             (
-                "Train a FetchPush policy",
+                "Train a FetchPush policy (about 17 min on 2 cores)",
                 "dynagoal train --env FetchPush-v4 --goals env --seed 0",
             ),
             (
@@ -32,8 +32,8 @@ const EXAMPLES: &[Examples] = &[
                 "dynagoal train --env FetchPush-v4 --goals env --seed 0",
             ),
             (
-                "The paper's DDF curriculum, 8-worker recipe, 20 epochs",
-                "dynagoal train --env FetchPush-v4 --goals ddf --preset her_8_workers --epochs 20",
+                "The paper's DDF curriculum on the baselines 1-worker recipe, 50 epochs",
+                "dynagoal train --env FetchPush-v4 --goals ddf --preset her_1_worker --epochs 50",
             ),
             (
                 "Continue a stopped run, extending it to 60 epochs",

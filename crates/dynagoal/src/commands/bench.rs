@@ -25,6 +25,10 @@ pub struct TrainBenchArgs {
     /// Timed epochs (after one warm-up epoch).
     #[arg(long, default_value_t = 3, allow_negative_numbers = true)]
     epochs: usize,
+    /// Bundled presets to overlay, as for `dynagoal train` (e.g. her_1_worker: the recipe of the
+    /// stable-baselines3 comparison).
+    #[arg(long = "preset", value_name = "NAME")]
+    presets: Vec<String>,
     /// Config overrides, as for `dynagoal train`.
     #[arg(long = "set", value_name = "KEY=VALUE", allow_hyphen_values = true)]
     overrides: Vec<String>,
@@ -191,7 +195,8 @@ fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
     let assets = AssetDir::locate();
     let mut overrides = args.overrides.clone();
     overrides.push(format!("schedule.epochs={}", args.epochs + 1));
-    let config = crate::config_file::load(&args.env, None, &overrides)?;
+    let config =
+        crate::config_file::load_with_presets(&args.env, None, &args.presets, &overrides, None)?;
     let probe = dynagoal_envs::make_with(&args.env, &config.env, &assets)?;
     let resolved = config.resolve(probe.spec(), dynagoal_learn::config::GoalSource::Env, 0)?;
     let schedule = &resolved.config.schedule;

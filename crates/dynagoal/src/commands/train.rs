@@ -7,10 +7,11 @@ use dynagoal_envs::AssetDir;
 use dynagoal_learn::checkpoint::TrainState;
 use dynagoal_learn::config::{GoalSource, ResolvedConfig, TrainConfig};
 use dynagoal_learn::curriculum::build_proposer;
+use dynagoal_learn::evaluation::{Z_95, wilson_interval};
 use dynagoal_learn::metrics::{CsvSink, EpochMetrics, MetricSink};
 use dynagoal_learn::policy::write_atomically;
 use dynagoal_learn::tensorboard::TensorBoardSink;
-use dynagoal_learn::train::{RunControl, TrainError, train};
+use dynagoal_learn::train::{RunControl, TrainError, TrainSummary, train};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -472,14 +473,60 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
     )
     .with_context(|| format!("cannot write {SUMMARY_FILE}"))?;
     if !args.quiet {
-        println!(
-            "done: {} epochs, {} env steps in {:.0} s, final test success {:.3}; run directory {}",
-            summary.epochs,
-            summary.env_steps,
-            summary.wall_time_s,
-            summary.final_test_success,
-            run_dir.display()
+        print!(
+            "{}",
+            end_of_run_summary(&summary, schedule.eval_episodes, &run_dir)
         );
     }
     Ok(())
+}
+
+/// What a user needs when a run ends: how good the policy is (with the interval its few test
+/// episodes allow), what it cost, and the next commands.
+fn end_of_run_summary(summary: &TrainSummary, eval_episodes: usize, run_dir: &Path) -> String {
+    let successes = (summary.final_test_success * eval_episodes as f64).round() as usize;
+    let (low, high) = wilson_interval(successes, eval_episodes, Z_95);
+    let minutes = summary.wall_time_s / 60.0;
+    let dir = run_dir.display();
+    format!(
+        "done: {epochs} epochs, {steps} env steps in {minutes:.1} min\n\
+         final test success {success:.3} [{low:.3}, {high:.3}] (95% Wilson, {eval_episodes} episodes of the last epoch)\n\
+         run directory: {dir}\n\
+         next:\n  \
+           dynagoal eval {dir} --episodes 200          # success over 200 fresh episodes, with its interval\n  \
+           dynagoal plot curves {dir}                  # the learning curve (PNG + SVG)\n  \
+           dynagoal eval {dir} --episodes 3 --video policy.gif   # watch it\n",
+        epochs = summary.epochs,
+        steps = summary.env_steps,
+        success = summary.final_test_success,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn end_of_run_summary_states_the_interval_and_the_next_commands() {
+        let summary = TrainSummary {
+            epochs: 20,
+            env_steps: 800_000,
+            final_test_success: 0.9,
+            wall_time_s: 1_020.0,
+        };
+        let text = end_of_run_summary(&summary, 10, Path::new("runs/push"));
+        // 9 of 10: Wilson 95% is [0.596, 0.982].
+        assert!(
+            text.contains("final test success 0.900 [0.596, 0.982]"),
+            "{text}"
+        );
+        assert!(text.contains("800000 env steps in 17.0 min"), "{text}");
+        for command in [
+            "dynagoal eval runs/push --episodes 200",
+            "dynagoal plot curves runs/push",
+            "dynagoal eval runs/push --episodes 3 --video policy.gif",
+        ] {
+            assert!(text.contains(command), "{command} missing from {text}");
+        }
+    }
 }
