@@ -9,13 +9,13 @@
 //! usable the run refuses, naming both. Files of format version 1 (before checksums) load with a
 //! warning that they could not be verified; version 2 requires the checksums.
 //!
-//! Large arrays (networks, Adam moments, normaliser sums, the replay buffer's used slots, the
-//! proposer's tensors) are tensors; everything else (counters, RNG states, the resolved config
+//! Large arrays (the agent's networks and Adam moments, normaliser sums, the replay buffer's used
+//! slots, the proposer's tensors) are tensors; everything else (counters, RNG states, the resolved config
 //! it was written for) is JSON in the header metadata. The format carries a version; a file of
 //! another version, another env or another config is refused with a message saying so.
 
-use crate::ddpg::DdpgSnapshot;
-use crate::nn::AdamState;
+use crate::agent::{AgentState, Statistics};
+use crate::ddpg::DDPG_TENSORS;
 use crate::normalizer::NormalizerState;
 use crate::policy::{sync_directory, write_temporary};
 use crate::replay::{EpisodeDims, ReplayBufferState};
@@ -123,6 +123,44 @@ impl Mean {
     }
 }
 
+/// Running means of an agent's named statistics, in the agent's order.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StatisticMeans(Vec<(String, Mean)>);
+
+impl StatisticMeans {
+    /// Empty means for `names`.
+    pub fn new(names: &[&str]) -> Self {
+        Self(
+            names
+                .iter()
+                .map(|name| (name.to_string(), Mean::default()))
+                .collect(),
+        )
+    }
+
+    /// Adds one update's values (the agent reports its names in [`Self::new`]'s order).
+    pub fn add(&mut self, statistics: &Statistics) {
+        debug_assert_eq!(statistics.len(), self.0.len());
+        for ((name, mean), (reported, value)) in self.0.iter_mut().zip(statistics) {
+            debug_assert_eq!(name, reported);
+            mean.add(f64::from(*value));
+        }
+    }
+
+    /// Each statistic's mean (NaN before its first value).
+    pub fn get(&self) -> Vec<(String, f64)> {
+        self.0
+            .iter()
+            .map(|(name, mean)| (name.clone(), mean.get()))
+            .collect()
+    }
+
+    /// Whether these are the means of exactly `names`, in order.
+    pub fn has_names(&self, names: &[&str]) -> bool {
+        self.0.len() == names.len() && self.0.iter().zip(names).all(|((name, _), n)| name == n)
+    }
+}
+
 /// Where the loop is, including the accumulators of a half-finished epoch.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Progress {
@@ -137,9 +175,8 @@ pub struct Progress {
     pub epoch_wall_time_s: f64,
     pub epoch_start_steps: u64,
     pub train_success: Mean,
-    pub critic_loss: Mean,
-    pub actor_loss: Mean,
-    pub mean_q: Mean,
+    /// The agent's statistics of this epoch's updates.
+    pub statistics: StatisticMeans,
     pub sim_warnings: u64,
     /// The last epoch's test success (`None` before the first evaluation or when undefined).
     pub test_success: Option<f64>,
@@ -187,7 +224,7 @@ pub struct TrainState {
     /// The resolved config (TOML) the run was started with.
     pub config_toml: String,
     pub progress: Progress,
-    pub ddpg: DdpgSnapshot,
+    pub agent: AgentState,
     pub observation_normalizer: NormalizerState,
     pub goal_normalizer: NormalizerState,
     pub replay: ReplayBufferState,
@@ -219,8 +256,8 @@ struct Meta {
     replay: ReplayMeta,
     replay_rng: ChaCha8Rng,
     curriculum_rng: ChaCha8Rng,
-    actor_adam_step: u64,
-    critic_adam_step: u64,
+    agent: serde_json::Value,
+    agent_tensors: Vec<String>,
     observation_count: f64,
     goal_count: f64,
     proposer: serde_json::Value,
@@ -246,26 +283,9 @@ impl TrainState {
         let used_slots = replay.episodes_stored_total.min(replay.slot_count as u64) as usize;
         let (dims, steps) = (replay.dims, replay.max_episode_steps);
         let mut file = TensorWriter::default();
-        file.f32s("ddpg.actor", &self.ddpg.actor);
-        file.f32s("ddpg.critic", &self.ddpg.critic);
-        file.f32s("ddpg.target_actor", &self.ddpg.target_actor);
-        file.f32s("ddpg.target_critic", &self.ddpg.target_critic);
-        file.f32s(
-            "ddpg.actor_adam.first_moment",
-            &self.ddpg.actor_optimizer.first_moment,
-        );
-        file.f32s(
-            "ddpg.actor_adam.second_moment",
-            &self.ddpg.actor_optimizer.second_moment,
-        );
-        file.f32s(
-            "ddpg.critic_adam.first_moment",
-            &self.ddpg.critic_optimizer.first_moment,
-        );
-        file.f32s(
-            "ddpg.critic_adam.second_moment",
-            &self.ddpg.critic_optimizer.second_moment,
-        );
+        for (name, values) in &self.agent.tensors {
+            file.f32s(name.clone(), values);
+        }
         file.f64s(
             "normalizer.observation.sum",
             &self.observation_normalizer.sum,
@@ -315,8 +335,13 @@ impl TrainState {
             },
             replay_rng: self.replay_rng.clone(),
             curriculum_rng: self.curriculum_rng.clone(),
-            actor_adam_step: self.ddpg.actor_optimizer.step,
-            critic_adam_step: self.ddpg.critic_optimizer.step,
+            agent: self.agent.meta.clone(),
+            agent_tensors: self
+                .agent
+                .tensors
+                .iter()
+                .map(|(name, _)| name.clone())
+                .collect(),
             observation_count: self.observation_normalizer.count,
             goal_count: self.goal_normalizer.count,
             proposer: self.proposer.meta.clone(),
@@ -473,8 +498,10 @@ impl TrainState {
                 "format version {version}, this build reads {UNCHECKED_FORMAT_VERSION} and {CHECKPOINT_FORMAT_VERSION}"
             )));
         }
-        let meta: Meta =
+        let mut meta_json: serde_json::Value =
             serde_json::from_str(&field("state")?).map_err(|e| corrupt(e.to_string()))?;
+        upgrade_pre_agent_meta(&mut meta_json);
+        let meta: Meta = serde_json::from_value(meta_json).map_err(|e| corrupt(e.to_string()))?;
         if let Some((env_id, config_matches)) = expected {
             if meta.env_id != env_id {
                 return Err(CheckpointError::Mismatch {
@@ -531,21 +558,13 @@ impl TrainState {
             episodes_stored_total: replay_meta.episodes_stored_total,
             env_steps_stored_total: replay_meta.env_steps_stored_total,
         };
-        let ddpg = DdpgSnapshot {
-            actor: f32s("ddpg.actor")?,
-            critic: f32s("ddpg.critic")?,
-            target_actor: f32s("ddpg.target_actor")?,
-            target_critic: f32s("ddpg.target_critic")?,
-            actor_optimizer: AdamState {
-                step: meta.actor_adam_step,
-                first_moment: f32s("ddpg.actor_adam.first_moment")?,
-                second_moment: f32s("ddpg.actor_adam.second_moment")?,
-            },
-            critic_optimizer: AdamState {
-                step: meta.critic_adam_step,
-                first_moment: f32s("ddpg.critic_adam.first_moment")?,
-                second_moment: f32s("ddpg.critic_adam.second_moment")?,
-            },
+        let agent = AgentState {
+            meta: meta.agent,
+            tensors: meta
+                .agent_tensors
+                .iter()
+                .map(|name| Ok((name.clone(), f32s(name)?)))
+                .collect::<Result<Vec<_>, CheckpointError>>()?,
         };
         let proposer_tensors = meta
             .proposer_tensors
@@ -556,7 +575,7 @@ impl TrainState {
             env_id: meta.env_id,
             config_toml: meta.config_toml,
             progress: meta.progress,
-            ddpg,
+            agent,
             observation_normalizer: NormalizerState {
                 sum: f64s("normalizer.observation.sum")?,
                 sum_squares: f64s("normalizer.observation.sum_squares")?,
@@ -576,5 +595,38 @@ impl TrainState {
             },
         };
         Ok((state, integrity))
+    }
+}
+
+/// Rewrites the metadata of a checkpoint from before the agent seam (DDPG only: its Adam step
+/// counts at the top level, fixed tensor names, three loss accumulators in the progress) into
+/// the current layout, so such runs still resume. Current metadata is left as it is.
+fn upgrade_pre_agent_meta(meta: &mut serde_json::Value) {
+    let Some(object) = meta.as_object_mut() else {
+        return;
+    };
+    if !object.contains_key("agent_tensors") {
+        let mut agent = serde_json::Map::new();
+        for key in ["actor_adam_step", "critic_adam_step"] {
+            if let Some(value) = object.remove(key) {
+                agent.insert(key.to_string(), value);
+            }
+        }
+        object.insert("agent".into(), agent.into());
+        object.insert("agent_tensors".into(), serde_json::json!(DDPG_TENSORS));
+    }
+    if let Some(progress) = object
+        .get_mut("progress")
+        .and_then(serde_json::Value::as_object_mut)
+        && !progress.contains_key("statistics")
+    {
+        let statistics: Vec<serde_json::Value> = ["critic_loss", "actor_loss", "mean_q"]
+            .into_iter()
+            .filter_map(|name| {
+                let mean = progress.remove(name)?;
+                Some(serde_json::json!([name, mean]))
+            })
+            .collect();
+        progress.insert("statistics".into(), statistics.into());
     }
 }

@@ -2,20 +2,26 @@
 //! with one worker), `deny_unknown_fields` everywhere, validated once into a [`ResolvedConfig`]
 //! that is saved in every run directory.
 
+use crate::agent::Algorithm;
 use crate::curriculum::SnapshotConfig;
 use crate::curriculum::mega::MegaConfig;
 use crate::ddf::{DdfConfig, DistanceBins};
 use crate::ddpg::DdpgConfig;
 use crate::nn::{Kernel, KernelChoice};
 use crate::replay::Relabel;
+use crate::sac::{SacConfig, TqcConfig};
 use dynagoal_core::{EnvKwargs, EnvSpec};
 use serde::{Deserialize, Serialize};
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {
-    /// Networks and optimisers.
+    /// DDPG's networks and optimisers (`agent.algo = "ddpg"`).
     pub ddpg: DdpgConfig,
+    /// SAC's networks, optimisers and temperature; TQC's too (`agent.algo = "sac"` or `"tqc"`).
+    pub sac: SacConfig,
+    /// TQC's quantile critics (`agent.algo = "tqc"`).
+    pub tqc: TqcConfig,
     pub agent: AgentConfig,
     pub replay: ReplayConfig,
     pub schedule: ScheduleConfig,
@@ -53,22 +59,27 @@ pub enum Discount {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AgentConfig {
+    /// The backbone (`--algo`): `ddpg` (the default, the paper's), `sac` or `tqc`.
+    pub algo: Algorithm,
     /// Transitions per gradient step.
     pub batch_size: usize,
     /// Gradient steps per cycle (baselines' `n_batches`).
     pub updates_per_cycle: usize,
     pub discount: Discount,
-    /// Clip TD targets to the returns the env's reward range allows (baselines' `clip_return`).
+    /// Clip TD targets to the returns the env's reward range allows (baselines' `clip_return`;
+    /// stable-baselines3 has no such clip, and the `rl_zoo_*` presets turn it off).
     pub clip_target: bool,
-    /// Std of the Gaussian exploration noise, in units of the action bound (`noise_eps`).
+    /// Std of the Gaussian exploration noise, in units of the action bound (`noise_eps`; DDPG
+    /// only, SAC and TQC sample their policy).
     pub gaussian_noise: f32,
-    /// Probability of replacing an action by a uniform random one (`random_eps`).
+    /// Probability of replacing an action by a uniform random one (`random_eps`; DDPG only).
     pub random_action_probability: f64,
 }
 
 impl Default for AgentConfig {
     fn default() -> Self {
         Self {
+            algo: Algorithm::Ddpg,
             batch_size: 256,
             updates_per_cycle: 40,
             discount: Discount::FromHorizon,
@@ -167,6 +178,8 @@ pub enum ConfigError {
     #[error("ddpg: {0}")]
     Ddpg(String),
     #[error(transparent)]
+    Sac(#[from] crate::sac::SacError),
+    #[error(transparent)]
     Ddf(#[from] crate::ddf::DdfConfigError),
     #[error(transparent)]
     Mega(#[from] crate::curriculum::mega::MegaConfigError),
@@ -211,11 +224,12 @@ impl ResolvedConfig {
     /// them changes a run's results (`schedule.epochs` only bounds the training loop; thread
     /// counts are tested to give identical metrics), so a resumed run with other values
     /// continues exactly as an uninterrupted run with them would have.
-    pub const RESUME_SETTINGS: [&'static str; 4] = [
+    pub const RESUME_SETTINGS: [&'static str; 5] = [
         "schedule.epochs",
         "schedule.rollout_threads",
         "schedule.checkpoint_every",
         "ddpg.parallel_update",
+        "sac.parallel_update",
     ];
 
     /// Whether `other` is the same run up to the [`Self::RESUME_SETTINGS`].
@@ -225,6 +239,7 @@ impl ResolvedConfig {
         other.config.schedule.rollout_threads = self.config.schedule.rollout_threads;
         other.config.schedule.checkpoint_every = self.config.schedule.checkpoint_every;
         other.config.ddpg.parallel_update = self.config.ddpg.parallel_update;
+        other.config.sac.parallel_update = self.config.sac.parallel_update;
         *self == other
     }
 }
@@ -261,9 +276,17 @@ impl TrainConfig {
         goals: GoalSource,
         seed: u64,
     ) -> Result<ResolvedConfig, ConfigError> {
-        self.ddpg
-            .validate()
-            .map_err(|e| ConfigError::Ddpg(e.to_string()))?;
+        match self.agent.algo {
+            Algorithm::Ddpg => self
+                .ddpg
+                .validate()
+                .map_err(|e| ConfigError::Ddpg(e.to_string()))?,
+            Algorithm::Sac => self.sac.validate()?,
+            Algorithm::Tqc => {
+                self.sac.validate()?;
+                self.tqc.validate()?;
+            }
+        }
         let agent = &self.agent;
         check(
             agent.batch_size > 0,

@@ -18,9 +18,15 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+pub use crate::agent::TransitionBatch;
+use crate::agent::{
+    ActorView, Agent, AgentError, AgentState, Algorithm, GoalValues, Statistics, write_critic_input,
+};
 use crate::nn::{
     self, Adam, AdamState, InputGradient, Kernel, Mlp, MlpWorkspace, NnError, OutputActivation,
 };
+use crate::policy::{ActorHead, Exploration, Policy};
+use rand_chacha::ChaCha8Rng;
 
 /// Hyperparameters of the networks and optimisers. Defaults are baselines' HER values
 /// (`her/experiment/config.py`).
@@ -215,23 +221,6 @@ pub enum DdpgError {
         /// Upper bound.
         high: f32,
     },
-}
-
-/// One training batch: row `i` of every field is one transition. All inputs are already
-/// normalised `[observation, goal]` rows (see [`crate::normalizer`]).
-#[derive(Debug, Clone, Copy)]
-pub struct TransitionBatch<'a> {
-    /// `batch x input_dim`: normalised `[observation, goal]` before the step.
-    pub inputs: &'a [f32],
-    /// `batch x action_dim`: the actions taken, in `[-max_action, max_action]`.
-    pub actions: &'a [f32],
-    /// `batch`: rewards.
-    pub rewards: &'a [f32],
-    /// `batch x input_dim`: normalised `[next observation, goal]`.
-    pub next_inputs: &'a [f32],
-    /// `batch`: 1.0 to bootstrap from the next state, 0.0 only for true terminal transitions
-    /// (never for time-outs).
-    pub bootstrap_mask: &'a [f32],
 }
 
 /// Losses of one update, measured before its Adam steps.
@@ -853,104 +842,150 @@ fn expect_length(what: &'static str, expected: usize, actual: usize) -> Result<(
     }
 }
 
-/// Writes critic input rows `[inputs_i, actions_i / action_scale]` into `destination`
-/// (`batch x (input_dim + action_dim)`, batch from `inputs`).
-fn write_critic_input(
-    destination: &mut [f32],
-    inputs: &[f32],
-    actions: &[f32],
-    (input_dim, action_dim): (usize, usize),
-    action_scale: f32,
-) {
-    debug_assert_eq!(
-        destination.len() / (input_dim + action_dim),
-        inputs.len() / input_dim
-    );
-    for ((row, input), action) in destination
-        .chunks_exact_mut(input_dim + action_dim)
-        .zip(inputs.chunks_exact(input_dim))
-        .zip(actions.chunks_exact(action_dim))
-    {
-        let (input_part, action_part) = row.split_at_mut(input_dim);
-        input_part.copy_from_slice(input);
-        for (out, &a) in action_part.iter_mut().zip(action) {
-            *out = a / action_scale;
-        }
-    }
-}
-
-/// The agent's value of pursuing a goal, `Q(s, g, pi(s, g))` with the online actor and critic,
-/// for curricula (MEGA's reachability cutoff). Read-only: it borrows the agent and the policy's
-/// normalisers, and every buffer it needs is the caller's [`GoalValueScratch`].
-#[derive(Clone, Copy)]
-pub struct GoalValues<'a> {
-    actor: &'a Mlp,
-    critic: &'a Mlp,
-    policy: &'a crate::policy::Policy,
-}
-
-/// Buffers for [`GoalValues::evaluate`], grown to the largest batch seen.
-#[derive(Debug, Clone, Default)]
-pub struct GoalValueScratch {
-    inputs: Vec<f32>,
-    actor: Option<MlpWorkspace>,
-    critic: Option<MlpWorkspace>,
-}
-
 impl Ddpg {
-    /// `Q(s, g, pi(s, g))` of this agent, on raw observations and goals normalised by `policy`.
-    pub fn goal_values<'a>(&'a self, policy: &'a crate::policy::Policy) -> GoalValues<'a> {
-        GoalValues {
-            actor: &self.actor,
-            critic: &self.critic,
-            policy,
+    /// The online actor as the policy deploys it.
+    pub fn actor_view(&self) -> ActorView<'_> {
+        ActorView {
+            network: &self.actor,
+            head: ActorHead::Deterministic,
+            max_action: self.config.max_action,
         }
+    }
+
+    /// `Q(s, g, pi(s, g))` of the online actor and critic, on raw observations and goals
+    /// normalised by `policy`.
+    pub fn goal_values<'a>(&'a self, policy: &'a Policy) -> GoalValues<'a> {
+        GoalValues::new(
+            &self.actor,
+            ActorHead::Deterministic,
+            std::slice::from_ref(&self.critic),
+            policy,
+        )
     }
 }
 
-impl GoalValues<'_> {
-    /// `q_out[i] = Q(s_i, g_i, pi(s_i, g_i))` for the rows of raw `observations`
-    /// (`batch x observation_dim`) and `goals` (`batch x goal_dim`).
-    ///
-    /// # Panics
-    /// If the widths do not match the policy's or the row counts differ.
-    pub fn evaluate(
-        &self,
-        observations: &[f32],
-        goals: &[f32],
-        scratch: &mut GoalValueScratch,
-        q_out: &mut Vec<f32>,
-    ) {
-        let policy = self.policy;
-        let (observation_dim, goal_dim) = (policy.observation_dim(), policy.goal_dim());
-        let batch = observations.len() / observation_dim;
-        assert_eq!(goals.len(), batch * goal_dim, "one goal per observation");
-        let width = observation_dim + goal_dim;
-        scratch.inputs.resize(batch * width, 0.0);
-        policy
-            .observation_normalizer
-            .normalize_into_columns(observations, &mut scratch.inputs, width, 0)
-            .expect("observation width matches the policy");
-        policy
-            .goal_normalizer
-            .normalize_into_columns(goals, &mut scratch.inputs, width, observation_dim)
-            .expect("goal width matches the policy");
-        let actor_workspace = scratch.actor.get_or_insert_with(|| self.actor.workspace());
-        let critic_workspace = scratch
-            .critic
-            .get_or_insert_with(|| self.critic.workspace());
-        // As in the update: the actor's tanh output is already pi / max_u, the critic's input.
-        let policy_action = self.actor.forward(&scratch.inputs, actor_workspace);
-        let action_dim = self.actor.output_dim();
-        write_critic_input(
-            critic_workspace.input_mut(batch),
-            &scratch.inputs,
-            policy_action,
-            (width, action_dim),
-            1.0,
-        );
-        q_out.clear();
-        q_out.extend_from_slice(self.critic.forward_prepared(critic_workspace));
+/// The checkpoint tensor names of [`DdpgSnapshot`]'s arrays, as checkpoints have always
+/// named them (so runs from before the agent seam resume).
+pub const DDPG_TENSORS: [&str; 8] = [
+    "ddpg.actor",
+    "ddpg.critic",
+    "ddpg.target_actor",
+    "ddpg.target_critic",
+    "ddpg.actor_adam.first_moment",
+    "ddpg.actor_adam.second_moment",
+    "ddpg.critic_adam.first_moment",
+    "ddpg.critic_adam.second_moment",
+];
+
+impl DdpgSnapshot {
+    /// As named tensors (in [`DDPG_TENSORS`] order) and the two Adam step counts.
+    pub fn to_state(&self) -> AgentState {
+        let arrays = [
+            &self.actor,
+            &self.critic,
+            &self.target_actor,
+            &self.target_critic,
+            &self.actor_optimizer.first_moment,
+            &self.actor_optimizer.second_moment,
+            &self.critic_optimizer.first_moment,
+            &self.critic_optimizer.second_moment,
+        ];
+        AgentState {
+            meta: serde_json::json!({
+                "actor_adam_step": self.actor_optimizer.step,
+                "critic_adam_step": self.critic_optimizer.step,
+            }),
+            tensors: DDPG_TENSORS
+                .iter()
+                .zip(arrays)
+                .map(|(name, values)| (name.to_string(), values.clone()))
+                .collect(),
+        }
+    }
+
+    /// The inverse of [`DdpgSnapshot::to_state`].
+    pub fn from_state(state: &AgentState) -> Result<Self, AgentError> {
+        let tensor = |index: usize| state.tensor(DDPG_TENSORS[index]).map(<[f32]>::to_vec);
+        Ok(Self {
+            actor: tensor(0)?,
+            critic: tensor(1)?,
+            target_actor: tensor(2)?,
+            target_critic: tensor(3)?,
+            actor_optimizer: AdamState {
+                step: state.count("actor_adam_step")?,
+                first_moment: tensor(4)?,
+                second_moment: tensor(5)?,
+            },
+            critic_optimizer: AdamState {
+                step: state.count("critic_adam_step")?,
+                first_moment: tensor(6)?,
+                second_moment: tensor(7)?,
+            },
+        })
+    }
+}
+
+/// DDPG + HER as the loop runs it: the update with the run's discount and TD clip, polyak
+/// targets once per cycle, baselines' exploration.
+#[derive(Debug, Clone)]
+pub struct DdpgAgent {
+    pub ddpg: Ddpg,
+    pub discount: f32,
+    /// `(low, high)` of the TD target.
+    pub target_clip: (f32, f32),
+    pub exploration: Exploration,
+}
+
+/// [`UpdateStats`]' fields, in order: the columns DDPG runs have always had.
+const DDPG_STATISTICS: [&str; 3] = ["critic_loss", "actor_loss", "mean_q"];
+
+impl Agent for DdpgAgent {
+    fn algorithm(&self) -> Algorithm {
+        Algorithm::Ddpg
+    }
+
+    fn actor(&self) -> ActorView<'_> {
+        self.ddpg.actor_view()
+    }
+
+    fn exploration(&self) -> Exploration {
+        self.exploration
+    }
+
+    fn update(
+        &mut self,
+        batch: &TransitionBatch<'_>,
+        _rng: &mut ChaCha8Rng,
+    ) -> Result<Statistics, AgentError> {
+        let stats = self.ddpg.update(batch, self.discount, self.target_clip)?;
+        Ok(DDPG_STATISTICS
+            .into_iter()
+            .zip([stats.critic_loss, stats.actor_loss, stats.mean_q])
+            .collect())
+    }
+
+    fn statistic_names(&self) -> &'static [&'static str] {
+        &DDPG_STATISTICS
+    }
+
+    fn end_cycle(&mut self) {
+        self.ddpg.update_target();
+    }
+
+    fn goal_values<'a>(&'a self, policy: &'a Policy) -> GoalValues<'a> {
+        self.ddpg.goal_values(policy)
+    }
+
+    fn set_kernel(&mut self, kernel: Kernel) -> Result<(), AgentError> {
+        Ok(self.ddpg.set_kernel(kernel)?)
+    }
+
+    fn save_state(&self) -> AgentState {
+        self.ddpg.snapshot().to_state()
+    }
+
+    fn load_state(&mut self, state: &AgentState) -> Result<(), AgentError> {
+        Ok(self.ddpg.restore(&DdpgSnapshot::from_state(state)?)?)
     }
 }
 

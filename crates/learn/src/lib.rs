@@ -1,4 +1,5 @@
-//! Learning: the neural-network core, DDPG, observation normalisers, the HER replay buffer, the
+//! Learning: the neural-network core, the agent seam and its backbones (DDPG, SAC, TQC),
+//! observation normalisers, the HER replay buffer, the
 //! goal-proposer seam and the training loop ([`train::train`]).
 //!
 //! Boundary: this crate sees environments only through `dynagoal_core` (specs, the pure goal
@@ -7,6 +8,7 @@
 
 #![deny(unsafe_code)]
 
+pub mod agent;
 pub mod checkpoint;
 pub mod config;
 pub mod curriculum;
@@ -18,6 +20,8 @@ pub mod nn;
 pub mod normalizer;
 pub mod policy;
 pub mod replay;
+pub mod sac;
 pub mod tensor_file;
 pub mod tensorboard;
+pub mod tqc;
 pub mod train;

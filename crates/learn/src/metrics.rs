@@ -1,5 +1,10 @@
 //! Per-epoch metrics and where they go. [`MetricSink`] is the seam (CSV here; the binary adds a
 //! progress bar); the training loop fills one [`EpochMetrics`] per epoch.
+//!
+//! Columns: the loop's own ([`EpochMetrics::LEADING_COLUMNS`]), the agent's named statistics
+//! (DDPG: `critic_loss`, `actor_loss`, `mean_q`), the loop's rates and counts
+//! ([`EpochMetrics::TRAILING_COLUMNS`]), then the goal diagnostics and the proposer's columns.
+//! Readers find columns by name, so no sink or reader knows an algorithm.
 
 use std::io::Write;
 use std::path::Path;
@@ -14,9 +19,8 @@ pub struct EpochMetrics {
     pub train_success: f64,
     /// Success of the deterministic policy on the env's own goals.
     pub test_success: f64,
-    pub critic_loss: f64,
-    pub actor_loss: f64,
-    pub mean_q: f64,
+    /// The agent's statistics, averaged over the epoch's updates, in the agent's order.
+    pub statistics: Vec<(String, f64)>,
     pub env_steps_per_s: f64,
     /// MuJoCo warnings (instability, full arena) seen this epoch.
     pub sim_warnings: u64,
@@ -25,18 +29,31 @@ pub struct EpochMetrics {
 }
 
 impl EpochMetrics {
-    pub const COLUMNS: [&'static str; 10] = [
+    pub const LEADING_COLUMNS: [&'static str; 5] = [
         "epoch",
         "env_steps",
         "wall_time_s",
         "train_success",
         "test_success",
-        "critic_loss",
-        "actor_loss",
-        "mean_q",
-        "env_steps_per_s",
-        "sim_warnings",
     ];
+    pub const TRAILING_COLUMNS: [&'static str; 2] = ["env_steps_per_s", "sim_warnings"];
+
+    /// The header of this row's table.
+    pub fn column_names(&self) -> Vec<&str> {
+        let mut names: Vec<&str> = Self::LEADING_COLUMNS.to_vec();
+        names.extend(self.statistics.iter().map(|(name, _)| name.as_str()));
+        names.extend(Self::TRAILING_COLUMNS);
+        names.extend(self.extra.iter().map(|(name, _)| name.as_str()));
+        names
+    }
+
+    /// The statistic called `name`, if the agent reports one.
+    pub fn statistic(&self, name: &str) -> Option<f64> {
+        self.statistics
+            .iter()
+            .find(|(candidate, _)| candidate == name)
+            .map(|(_, value)| *value)
+    }
 
     fn values(&self) -> Vec<String> {
         let mut values = vec![
@@ -45,12 +62,10 @@ impl EpochMetrics {
             format!("{:.3}", self.wall_time_s),
             self.train_success.to_string(),
             self.test_success.to_string(),
-            self.critic_loss.to_string(),
-            self.actor_loss.to_string(),
-            self.mean_q.to_string(),
-            format!("{:.1}", self.env_steps_per_s),
-            self.sim_warnings.to_string(),
         ];
+        values.extend(self.statistics.iter().map(|(_, value)| value.to_string()));
+        values.push(format!("{:.1}", self.env_steps_per_s));
+        values.push(self.sim_warnings.to_string());
         values.extend(self.extra.iter().map(|(_, value)| value.to_string()));
         values
     }
@@ -110,9 +125,7 @@ pub fn keep_rows_before_epoch(text: &str, next_epoch: usize) -> String {
 impl MetricSink for CsvSink {
     fn epoch(&mut self, metrics: &EpochMetrics) -> std::io::Result<()> {
         if !self.header_written {
-            let mut header: Vec<&str> = EpochMetrics::COLUMNS.to_vec();
-            header.extend(metrics.extra.iter().map(|(name, _)| name.as_str()));
-            writeln!(self.file, "{}", header.join(","))?;
+            writeln!(self.file, "{}", metrics.column_names().join(","))?;
             self.header_written = true;
         }
         writeln!(self.file, "{}", metrics.values().join(","))?;

@@ -2,17 +2,26 @@
 //! together map a goal observation to an action. Training owns one and keeps it in sync with the
 //! DDPG actor; rollout threads share it read-only, each with its own [`PolicyScratch`].
 //!
+//! The actor's head ([`ActorHead`]) says how its outputs become an action: DDPG's deterministic
+//! `max_action * tanh(output)`, or SAC's squashed Gaussian (outputs `[mean, log_std]`, action
+//! `max_action * tanh(mean)` when deterministic, `max_action * tanh(mean + std * noise)` when
+//! exploring). Exploration ([`Exploration`]) is the agent's rule, applied here so that every
+//! rollout thread explores with its own scratch and random stream.
+//!
 //! Saved as safetensors (`policy.safetensors`): tensors `actor` (the flat parameters, layout in
 //! [`crate::nn`]) and the normalisers' running sums; metadata holds the format version, the env
-//! id and the network shape. Writes go to a temp file, are fsynced, then renamed, so a crash
+//! id, the network shape and the head (`actor_head`; files without it are DDPG's). Writes go to a temp file, are fsynced, then renamed, so a crash
 //! mid-write leaves the previous file intact. Every tensor and the metadata carry a CRC-32
 //! checked on load (format version 2); version-1 files, from before checksums, load unverified.
 
-use crate::ddpg::{Ddpg, Network};
+use crate::agent::ActorView;
 use crate::nn::{Mlp, MlpWorkspace, OutputActivation};
 use crate::normalizer::{Normalizer, NormalizerState};
 use crate::tensor_file::{Integrity, TensorReader, TensorWriter};
 use dynagoal_core::GoalObservation;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
 use std::io::Write;
 use std::path::Path;
 
@@ -43,9 +52,110 @@ pub enum PolicyError {
     },
 }
 
+/// Bounds of a squashed-Gaussian actor's log standard deviation (stable-baselines3's
+/// `LOG_STD_MIN`, `LOG_STD_MAX` in `sac/policies.py`), applied as a clamp.
+pub const LOG_STD_MIN: f32 = -20.0;
+pub const LOG_STD_MAX: f32 = 2.0;
+
+/// How an actor's outputs become an action.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ActorHead {
+    /// DDPG: the network ends in tanh; the action is `max_action * output`.
+    Deterministic,
+    /// SAC / TQC: the network outputs `[mean, log_std]` (`2 x action_dim`, no activation); the
+    /// action is `max_action * tanh(mean + std * noise)`, with noise 0 when deterministic.
+    SquashedGaussian,
+}
+
+impl ActorHead {
+    /// The name in policy files.
+    pub fn name(self) -> &'static str {
+        match self {
+            ActorHead::Deterministic => "deterministic",
+            ActorHead::SquashedGaussian => "squashed_gaussian",
+        }
+    }
+
+    fn from_name(name: &str) -> Option<Self> {
+        [ActorHead::Deterministic, ActorHead::SquashedGaussian]
+            .into_iter()
+            .find(|head| head.name() == name)
+    }
+
+    /// The activation the network ends in.
+    pub fn output_activation(self) -> OutputActivation {
+        match self {
+            ActorHead::Deterministic => OutputActivation::Tanh,
+            ActorHead::SquashedGaussian => OutputActivation::Identity,
+        }
+    }
+
+    /// The action width of a network with `output_dim` outputs.
+    pub fn action_dim(self, output_dim: usize) -> usize {
+        match self {
+            ActorHead::Deterministic => output_dim,
+            ActorHead::SquashedGaussian => output_dim / 2,
+        }
+    }
+
+    /// The deterministic actions divided by `max_action` (in [-1, 1]), for the rows of
+    /// `output` (`batch x output_dim`), into `actions` (resized to `batch x action_dim`).
+    pub fn unit_actions_into(self, output: &[f32], action_dim: usize, actions: &mut Vec<f32>) {
+        actions.clear();
+        match self {
+            ActorHead::Deterministic => actions.extend_from_slice(output),
+            ActorHead::SquashedGaussian => {
+                for row in output.chunks_exact(2 * action_dim) {
+                    actions.extend(row[..action_dim].iter().map(|mean| mean.tanh()));
+                }
+            }
+        }
+    }
+}
+
+/// How training episodes explore.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Exploration {
+    /// baselines' `_random_action` mix around a deterministic actor: Gaussian noise, clip,
+    /// then with probability `random_action_probability` a uniform random action instead.
+    NoisyDeterministic {
+        /// Noise std in units of `action_bound` (`noise_eps`).
+        gaussian_noise: f32,
+        /// `random_eps`.
+        random_action_probability: f64,
+        action_bound: f32,
+    },
+    /// Sample the squashed Gaussian (SAC, TQC).
+    SamplePolicy,
+}
+
+impl Exploration {
+    fn perturb(&self, action: &mut [f32], rng: &mut ChaCha8Rng) {
+        let Exploration::NoisyDeterministic {
+            gaussian_noise,
+            random_action_probability,
+            action_bound: bound,
+        } = *self
+        else {
+            return;
+        };
+        for a in action.iter_mut() {
+            let noise: f32 = StandardNormal.sample(rng);
+            *a = (*a + gaussian_noise * bound * noise).clamp(-bound, bound);
+        }
+        // Faithful: baselines draws the coin once per action vector, then replaces all of it.
+        if rng.random::<f64>() < random_action_probability {
+            for a in action.iter_mut() {
+                *a = rng.random_range(-bound..bound);
+            }
+        }
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct Policy {
     actor: Mlp,
+    head: ActorHead,
     pub observation_normalizer: Normalizer,
     pub goal_normalizer: Normalizer,
     max_action: f32,
@@ -59,32 +169,32 @@ pub struct PolicyScratch {
 }
 
 impl Policy {
-    /// The policy of `ddpg`'s current actor with fresh normalisers.
-    pub fn from_ddpg(
-        ddpg: &Ddpg,
-        observation_dim: usize,
-        goal_dim: usize,
-        actor_layers: &[usize],
-    ) -> Self {
-        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0); // overwritten below
-        let mut actor = Mlp::new(actor_layers, OutputActivation::Tanh, &mut rng)
-            .expect("DDPG validated the layer sizes");
-        actor
-            .set_parameters(ddpg.parameters(Network::Actor))
-            .expect("same actor shape");
+    /// The policy of an agent's current actor with fresh normalisers.
+    pub fn new(actor: ActorView<'_>, observation_dim: usize, goal_dim: usize) -> Self {
+        let mut actor_network = actor.network.clone();
+        // The policy acts on one row at a time, where the f32 kernel is the faster one; the
+        // values it computes are the same up to the bf16 rounding of the products.
+        actor_network
+            .set_kernel(crate::nn::Kernel::F32)
+            .expect("the f32 kernel is always available");
         Self {
-            actor,
+            actor: actor_network,
+            head: actor.head,
             observation_normalizer: Normalizer::new(observation_dim),
             goal_normalizer: Normalizer::new(goal_dim),
-            max_action: ddpg.config().max_action,
+            max_action: actor.max_action,
         }
     }
 
     /// Copies the online actor's parameters after an update phase.
-    pub fn sync_actor(&mut self, ddpg: &Ddpg) {
+    pub fn sync_actor(&mut self, actor: ActorView<'_>) {
         self.actor
-            .set_parameters(ddpg.parameters(Network::Actor))
+            .set_parameters(actor.network.parameters())
             .expect("same actor shape");
+    }
+
+    pub fn head(&self) -> ActorHead {
+        self.head
     }
 
     pub fn observation_dim(&self) -> usize {
@@ -94,7 +204,7 @@ impl Policy {
         self.goal_normalizer.dim()
     }
     pub fn action_dim(&self) -> usize {
-        self.actor.output_dim()
+        self.head.action_dim(self.actor.output_dim())
     }
     pub fn actor_parameters(&self) -> &[f32] {
         self.actor.parameters()
@@ -128,7 +238,8 @@ impl Policy {
             .expect("goal width matches the spec");
     }
 
-    /// The deterministic action `max_action * tanh(actor(normalised o, g))`.
+    /// The deterministic action: `max_action * tanh(.)` of the actor's output (DDPG) or of its
+    /// mean (SAC, TQC), on the normalised observation and goal.
     pub fn act(
         &self,
         observation: &GoalObservation,
@@ -137,8 +248,45 @@ impl Policy {
     ) {
         self.write_input(observation, &mut scratch.raw, &mut scratch.input);
         let output = self.actor.forward(&scratch.input, &mut scratch.workspace);
-        for (a, &y) in action.iter_mut().zip(output) {
-            *a = self.max_action * y;
+        match self.head {
+            ActorHead::Deterministic => {
+                for (a, &y) in action.iter_mut().zip(output) {
+                    *a = self.max_action * y;
+                }
+            }
+            ActorHead::SquashedGaussian => {
+                for (a, &mean) in action.iter_mut().zip(output) {
+                    *a = self.max_action * mean.tanh();
+                }
+            }
+        }
+    }
+
+    /// A training action under `exploration`, drawing from `rng`.
+    pub fn explore(
+        &self,
+        observation: &GoalObservation,
+        exploration: &Exploration,
+        scratch: &mut PolicyScratch,
+        rng: &mut ChaCha8Rng,
+        action: &mut [f32],
+    ) {
+        match (exploration, self.head) {
+            (Exploration::SamplePolicy, ActorHead::SquashedGaussian) => {
+                self.write_input(observation, &mut scratch.raw, &mut scratch.input);
+                let output = self.actor.forward(&scratch.input, &mut scratch.workspace);
+                let (means, log_stds) = output.split_at(action.len());
+                for ((a, &mean), &log_std) in action.iter_mut().zip(means).zip(log_stds) {
+                    let noise: f32 = StandardNormal.sample(rng);
+                    let std = log_std.clamp(LOG_STD_MIN, LOG_STD_MAX).exp();
+                    *a = self.max_action * (mean + std * noise).tanh();
+                }
+            }
+            // A deterministic actor has nothing to sample: it explores by noise alone.
+            _ => {
+                self.act(observation, scratch, action);
+                exploration.perturb(action, rng);
+            }
         }
     }
 
@@ -160,6 +308,7 @@ impl Policy {
             serde_json::to_string(self.actor.layer_sizes()).expect("plain list"),
         );
         file.meta("max_action", self.max_action.to_string());
+        file.meta("actor_head", self.head.name());
         file.meta("observation_count", observation.count.to_string());
         file.meta("goal_count", goal.count.to_string());
         file.write(path).map_err(|source| PolicyError::Write {
@@ -221,9 +370,15 @@ impl Policy {
                 .map_err(|_| corrupt(format!("{key} is not a number")))
         };
         let max_action = number("max_action")? as f32;
+        // Files from before SAC hold DDPG's actor and no head.
+        let head = match file.meta("actor_head") {
+            Ok(name) => ActorHead::from_name(name)
+                .ok_or_else(|| corrupt(format!("unknown actor_head {name:?}")))?,
+            Err(_) => ActorHead::Deterministic,
+        };
         // The initial weights are overwritten by the saved ones just below.
         let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
-        let mut actor = Mlp::new(&layers, OutputActivation::Tanh, &mut rng)
+        let mut actor = Mlp::new(&layers, head.output_activation(), &mut rng)
             .map_err(|e| corrupt(e.to_string()))?;
         actor
             .set_parameters(&file.f32s("actor").map_err(corrupt)?)
@@ -249,8 +404,14 @@ impl Policy {
                 "actor input width does not match the normalisers".into(),
             ));
         }
+        if head == ActorHead::SquashedGaussian && !layers[layers.len() - 1].is_multiple_of(2) {
+            return Err(corrupt(
+                "a squashed-Gaussian actor needs an even output width (mean, log_std)".into(),
+            ));
+        }
         let policy = Self {
             actor,
+            head,
             observation_normalizer,
             goal_normalizer,
             max_action,

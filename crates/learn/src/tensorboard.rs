@@ -74,14 +74,19 @@ pub fn scalars(metrics: &EpochMetrics) -> Vec<(String, f64)> {
     let mut scalars = vec![
         ("test/success_rate".to_string(), metrics.test_success),
         ("train/success_rate".to_string(), metrics.train_success),
-        ("train/critic_loss".to_string(), metrics.critic_loss),
-        ("train/actor_loss".to_string(), metrics.actor_loss),
-        ("train/mean_q".to_string(), metrics.mean_q),
+    ];
+    scalars.extend(
+        metrics
+            .statistics
+            .iter()
+            .map(|(name, value)| (format!("train/{name}"), *value)),
+    );
+    scalars.extend([
         ("time/epoch".to_string(), metrics.epoch as f64),
         ("time/wall_time_s".to_string(), metrics.wall_time_s),
         ("time/env_steps_per_s".to_string(), metrics.env_steps_per_s),
         ("env/sim_warnings".to_string(), metrics.sim_warnings as f64),
-    ];
+    ]);
     scalars.extend(metrics.extra.iter().map(|(name, value)| {
         let tag = match name.split_once('_') {
             Some((section, rest)) => format!("{section}/{rest}"),
@@ -253,9 +258,11 @@ mod tests {
             wall_time_s: 1.0,
             train_success: 0.5,
             test_success: 0.5,
-            critic_loss: 0.0,
-            actor_loss: 0.0,
-            mean_q: 0.0,
+            statistics: vec![
+                ("critic_loss".into(), 0.0),
+                ("actor_loss".into(), 0.0),
+                ("mean_q".into(), 0.0),
+            ],
             env_steps_per_s: 1.0,
             sim_warnings: 0,
             extra: Vec::new(),
@@ -290,9 +297,11 @@ mod tests {
             wall_time_s: 0.5,
             train_success: 0.25,
             test_success: 0.75,
-            critic_loss: 0.1,
-            actor_loss: -0.2,
-            mean_q: -1.0,
+            statistics: vec![
+                ("critic_loss".into(), 0.1),
+                ("actor_loss".into(), -0.2),
+                ("mean_q".into(), -1.0),
+            ],
             env_steps_per_s: 20.0,
             sim_warnings: 0,
             extra: vec![("ddf_validation_accuracy".into(), 0.5)],

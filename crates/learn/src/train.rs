@@ -1,10 +1,12 @@
-//! The training loop: DDPG + HER as in OpenAI baselines (`her/experiment/train.py`), one
-//! function that reads top to bottom — collect, store, update, evaluate, log.
+//! The training loop: HER as in OpenAI baselines (`her/experiment/train.py`) on any off-policy
+//! [`Agent`] (DDPG, SAC, TQC), one function that reads top to bottom — collect, store, update,
+//! evaluate, log.
 //!
 //! Per epoch: `cycles_per_epoch` x [collect `episodes_per_cycle` episodes with the exploring
 //! policy (goals from the proposer, else the env), store them and update the normalisers from
-//! HER samples of just those episodes, run `updates_per_cycle` DDPG updates, update the target
-//! networks, let the proposer refit], then evaluate the deterministic policy on the env's own
+//! HER samples of just those episodes, run `updates_per_cycle` agent updates, the agent's
+//! end-of-cycle step (DDPG's target networks), let the proposer refit], then evaluate the
+//! deterministic policy on the env's own
 //! goals, snapshot the goals, save the policy and log a row (with the `goals_*` diagnostics the
 //! loop measures for every goal source).
 //!
@@ -16,22 +18,22 @@
 //! and the episode's index, and workers' results are gathered in episode order, so the metrics
 //! do not depend on `rollout_threads` or on thread timing.
 
-use crate::checkpoint::{CHECKPOINT_FILE, CheckpointError, Mean, Progress, TrainState};
+use crate::agent::{Agent, AgentError, TransitionBatch, build_agent};
+use crate::checkpoint::{
+    CHECKPOINT_FILE, CheckpointError, Mean, Progress, StatisticMeans, TrainState,
+};
 use crate::config::ResolvedConfig;
 use crate::curriculum::{
     CurriculumContext, EpisodeReport, GOALS_FILE, GoalProposer, GoalSnapshots,
 };
-use crate::ddpg::{Ddpg, DdpgError, TransitionBatch, UpdateStats};
 use crate::evaluation::{EpisodeResult, evaluate_episodes, reset_seeds};
 use crate::metrics::{EpochMetrics, MetricSink};
-use crate::policy::{Policy, PolicyError, PolicyScratch};
+use crate::policy::{Exploration, Policy, PolicyError, PolicyScratch};
 use crate::replay::{Episode, EpisodeSource, ReplayBuffer, ReplayError, TransitionSample};
 use dynagoal_core::{
     EnvError, EnvSpec, GoalEnv, GoalObservation, GoalReward, ResetOptions, SeedTree, SimWarning,
 };
-use rand::Rng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -49,10 +51,10 @@ pub enum TrainError {
     Diverged {
         epoch: usize,
         last_saved: String,
-        source: DdpgError,
+        source: AgentError,
     },
     #[error("could not set up the agent: {0}")]
-    Setup(DdpgError),
+    Setup(AgentError),
     #[error(transparent)]
     Policy(#[from] PolicyError),
     #[error("cannot write metrics: {0}")]
@@ -106,37 +108,12 @@ struct EpisodeOutcome {
     unstable: bool,
 }
 
-/// Exploration as baselines' `_random_action` mix: Gaussian noise, clip, then with probability
-/// `random_action_probability` a uniform random action instead.
-#[derive(Clone, Copy, Debug)]
-struct Exploration {
-    gaussian_noise: f32,
-    random_action_probability: f64,
-    action_bound: f32,
-}
-
-impl Exploration {
-    fn perturb(&self, action: &mut [f32], rng: &mut ChaCha8Rng) {
-        let bound = self.action_bound;
-        for a in action.iter_mut() {
-            let noise: f32 = StandardNormal.sample(rng);
-            *a = (*a + self.gaussian_noise * bound * noise).clamp(-bound, bound);
-        }
-        // Faithful: baselines draws the coin once per action vector, then replaces all of it.
-        if rng.random::<f64>() < self.random_action_probability {
-            for a in action.iter_mut() {
-                *a = rng.random_range(-bound..bound);
-            }
-        }
-    }
-}
-
 /// Runs `worker`'s current episode (already reset) to its end. With `exploration` the actions are
 /// perturbed and the episode is recorded into `episode`.
 fn run_episode(
     worker: &mut Worker,
     policy: &Policy,
-    mut exploration: Option<(Exploration, &mut ChaCha8Rng)>,
+    mut exploration: Option<(&Exploration, &mut ChaCha8Rng)>,
     mut episode: Option<&mut Episode>,
 ) -> Result<EpisodeOutcome, TrainError> {
     let mut outcome = EpisodeOutcome::default();
@@ -144,9 +121,15 @@ fn run_episode(
         episode.begin_from(&worker.observation)?;
     }
     loop {
-        policy.act(&worker.observation, &mut worker.scratch, &mut worker.action);
-        if let Some((exploration, rng)) = exploration.as_mut() {
-            exploration.perturb(&mut worker.action, rng);
+        match exploration.as_mut() {
+            Some((exploration, rng)) => policy.explore(
+                &worker.observation,
+                exploration,
+                &mut worker.scratch,
+                rng,
+                &mut worker.action,
+            ),
+            None => policy.act(&worker.observation, &mut worker.scratch, &mut worker.action),
         }
         let step = worker.env.step(&worker.action, &mut worker.observation)?;
         outcome.sim_warnings += u64::from(step.warning.is_some());
@@ -314,7 +297,7 @@ pub struct RunControl<'a> {
 
 /// Everything the loop changes as it runs besides the proposer: exactly what a checkpoint holds.
 struct LoopState {
-    ddpg: Ddpg,
+    agent: Box<dyn Agent>,
     policy: Policy,
     buffer: ReplayBuffer,
     replay_rng: ChaCha8Rng,
@@ -325,22 +308,11 @@ struct LoopState {
 impl LoopState {
     /// A fresh run: initial networks, empty buffer, RNGs derived from the seed.
     fn new(config: &ResolvedConfig, spec: &EnvSpec, seeds: &SeedTree) -> Result<Self, TrainError> {
-        let input_dim = spec.observation_dim + spec.goal_dim;
-        let mut ddpg = Ddpg::new(
-            &config.config.ddpg,
-            input_dim,
-            spec.action_dim,
-            &mut seeds.rng("init"),
-        )
-        .map_err(TrainError::Setup)?;
-        ddpg.set_kernel(config.derived.nn_kernel)
-            .map_err(TrainError::Setup)?;
-        let mut actor_layers = vec![input_dim];
-        actor_layers.extend(&config.config.ddpg.hidden);
-        actor_layers.push(spec.action_dim);
-        let policy = Policy::from_ddpg(&ddpg, spec.observation_dim, spec.goal_dim, &actor_layers);
+        let agent = build_agent(config, spec, &mut seeds.rng("init")).map_err(TrainError::Setup)?;
+        let policy = Policy::new(agent.actor(), spec.observation_dim, spec.goal_dim);
+        let statistics = StatisticMeans::new(agent.statistic_names());
         Ok(Self {
-            ddpg,
+            agent,
             policy,
             buffer: ReplayBuffer::for_spec(spec, config.config.replay.capacity_transitions)?,
             replay_rng: seeds.rng("replay"),
@@ -354,9 +326,7 @@ impl LoopState {
                 epoch_wall_time_s: 0.0,
                 epoch_start_steps: 0,
                 train_success: Mean::default(),
-                critic_loss: Mean::default(),
-                actor_loss: Mean::default(),
-                mean_q: Mean::default(),
+                statistics,
                 sim_warnings: 0,
                 test_success: None,
                 last_saved_epoch: None,
@@ -373,8 +343,20 @@ impl LoopState {
     ) -> Result<(), TrainError> {
         let invalid =
             |what: &str, message: String| TrainError::Resume(format!("{what}: {message}"));
-        self.ddpg.restore(&state.ddpg).map_err(TrainError::Setup)?;
-        self.policy.sync_actor(&self.ddpg);
+        self.agent
+            .load_state(&state.agent)
+            .map_err(TrainError::Setup)?;
+        if !state
+            .progress
+            .statistics
+            .has_names(self.agent.statistic_names())
+        {
+            return Err(invalid(
+                "progress",
+                "its statistics are not this agent's".into(),
+            ));
+        }
+        self.policy.sync_actor(self.agent.actor());
         self.policy
             .observation_normalizer
             .restore(state.observation_normalizer)
@@ -405,7 +387,7 @@ impl LoopState {
             env_id: env_id.to_string(),
             config_toml: config_toml.to_string(),
             progress: self.progress.clone(),
-            ddpg: self.ddpg.snapshot(),
+            agent: self.agent.save_state(),
             observation_normalizer: self.policy.observation_normalizer.state().clone(),
             goal_normalizer: self.policy.goal_normalizer.state().clone(),
             replay: self.buffer.state().clone(),
@@ -418,7 +400,7 @@ impl LoopState {
 
 /// What a proposer may read: the buffer, the actor, the critic; never anything to write.
 fn curriculum_context<'a>(
-    ddpg: &'a Ddpg,
+    agent: &'a dyn Agent,
     policy: &'a Policy,
     buffer: &'a ReplayBuffer,
     progress: &Progress,
@@ -426,7 +408,7 @@ fn curriculum_context<'a>(
     CurriculumContext {
         buffer,
         policy,
-        goal_values: ddpg.goal_values(policy),
+        goal_values: agent.goal_values(policy),
         env_steps: progress.env_steps,
         epoch: progress.epoch,
     }
@@ -519,8 +501,7 @@ pub fn train(
     if envs.iter().any(|env| env.spec() != &spec) {
         return Err(TrainError::Envs("rollout envs have different specs".into()));
     }
-    let (agent, schedule) = (&config.config.agent, &config.config.schedule);
-    let derived = &config.derived;
+    let (agent_config, schedule) = (&config.config.agent, &config.config.schedule);
     let seeds = SeedTree::new(config.seed);
 
     let mut state = LoopState::new(config, &spec, &seeds)?;
@@ -528,18 +509,7 @@ pub fn train(
         state.restore(checkpoint, proposer)?;
     }
     let mut workers = workers_for(envs, &state.policy);
-    let exploration = Exploration {
-        gaussian_noise: agent.gaussian_noise,
-        random_action_probability: agent.random_action_probability,
-        action_bound: config.config.ddpg.max_action,
-    };
-    let discount = derived.discount as f32;
-    let target_clip = (
-        derived
-            .target_clip_low
-            .map_or(f32::NEG_INFINITY, |v| v as f32),
-        derived.target_clip_high.map_or(f32::INFINITY, |v| v as f32),
-    );
+    let exploration = state.agent.exploration();
     let mut episodes: Vec<Episode> = (0..schedule.episodes_per_cycle)
         .map(|_| Episode::for_spec(&spec))
         .collect();
@@ -598,7 +568,7 @@ pub fn train(
                     let reset_seed = seeds.derive_seed(&format!("train/reset/{episode_index}"));
                     worker.reset(reset_seed)?;
                     let context = curriculum_context(
-                        &state.ddpg,
+                        state.agent.as_ref(),
                         &state.policy,
                         &state.buffer,
                         &state.progress,
@@ -627,7 +597,12 @@ pub fn train(
                 }
                 let policy = &state.policy;
                 let outcomes = run_wave(&mut workers, jobs, |worker, (episode, mut rng)| {
-                    run_episode(worker, policy, Some((exploration, &mut rng)), Some(episode))
+                    run_episode(
+                        worker,
+                        policy,
+                        Some((&exploration, &mut rng)),
+                        Some(episode),
+                    )
                 })?;
                 for (outcome, (proposed, goal_distance, replaced_distance)) in
                     outcomes.into_iter().zip(goal_records)
@@ -666,8 +641,9 @@ pub fn train(
                 )?;
             }
             episodes.resize_with(schedule.episodes_per_cycle, || Episode::for_spec(&spec));
-            // 3. Update: DDPG on HER batches from the whole buffer, then the target networks.
-            for _ in 0..agent.updates_per_cycle {
+            // 3. Update: the agent on HER batches from the whole buffer, then its end-of-cycle
+            // step (DDPG's target networks).
+            for _ in 0..agent_config.updates_per_cycle {
                 let training_batch = batch.sample(
                     &state.buffer,
                     config,
@@ -675,24 +651,27 @@ pub fn train(
                     &state.policy,
                     &mut state.replay_rng,
                 )?;
-                let stats: UpdateStats = state
-                    .ddpg
-                    .update(&training_batch, discount, target_clip)
+                // Agents that sample actions in their losses (SAC, TQC) draw from the replay
+                // stream, which checkpoints hold; DDPG draws nothing from it.
+                let statistics = state
+                    .agent
+                    .update(&training_batch, &mut state.replay_rng)
                     .map_err(|source| TrainError::Diverged {
                         epoch,
                         last_saved: last_saved(&state.progress),
                         source,
                     })?;
-                let progress = &mut state.progress;
-                progress.critic_loss.add(f64::from(stats.critic_loss));
-                progress.actor_loss.add(f64::from(stats.actor_loss));
-                progress.mean_q.add(f64::from(stats.mean_q));
+                state.progress.statistics.add(&statistics);
             }
-            state.ddpg.update_target();
-            state.policy.sync_actor(&state.ddpg);
+            state.agent.end_cycle();
+            state.policy.sync_actor(state.agent.actor());
             // 4. The proposer's per-cycle refit (the DDF retrains, MEGA refits its density).
-            let context =
-                curriculum_context(&state.ddpg, &state.policy, &state.buffer, &state.progress);
+            let context = curriculum_context(
+                state.agent.as_ref(),
+                &state.policy,
+                &state.buffer,
+                &state.progress,
+            );
             proposer.after_cycle(&context, &mut state.curriculum_rng);
             state.progress.cycle += 1;
             sink.cycle(epoch, state.progress.cycle - 1);
@@ -721,8 +700,12 @@ pub fn train(
                 env_goals.push(worker.observation.desired_goal.clone());
             }
             worker.reset(snapshot_seed)?;
-            let context =
-                curriculum_context(&state.ddpg, &state.policy, &state.buffer, &state.progress);
+            let context = curriculum_context(
+                state.agent.as_ref(),
+                &state.policy,
+                &state.buffer,
+                &state.progress,
+            );
             let proposed = proposer.snapshot(
                 &worker.observation,
                 &context,
@@ -752,9 +735,7 @@ pub fn train(
             wall_time_s: session_wall_offset + session_start.elapsed().as_secs_f64(),
             train_success: progress.train_success.get(),
             test_success,
-            critic_loss: progress.critic_loss.get(),
-            actor_loss: progress.actor_loss.get(),
-            mean_q: progress.mean_q.get(),
+            statistics: progress.statistics.get(),
             env_steps_per_s: (progress.env_steps - progress.epoch_start_steps) as f64
                 / epoch_start.elapsed().as_secs_f64(),
             sim_warnings: progress.sim_warnings,
@@ -765,9 +746,7 @@ pub fn train(
         progress.cycle = 0;
         progress.epoch_start_steps = progress.env_steps;
         progress.train_success = Mean::default();
-        progress.critic_loss = Mean::default();
-        progress.actor_loss = Mean::default();
-        progress.mean_q = Mean::default();
+        progress.statistics = StatisticMeans::new(state.agent.statistic_names());
         progress.sim_warnings = 0;
         epoch_start = Instant::now();
         let due = schedule

@@ -99,9 +99,7 @@ fn same_seed_gives_identical_metrics_whatever_the_thread_count() {
                     row.env_steps,
                     row.train_success,
                     row.test_success,
-                    row.critic_loss,
-                    row.actor_loss,
-                    row.mean_q,
+                    row.statistics,
                 )
             })
             .collect::<Vec<_>>()

@@ -204,8 +204,9 @@ impl MetricSink for ProgressSink {
             metrics.env_steps,
             metrics.test_success,
             metrics.train_success,
-            metrics.critic_loss,
-            metrics.mean_q,
+            // Every agent reports these two; the others are in metrics.csv.
+            metrics.statistic("critic_loss").unwrap_or(f64::NAN),
+            metrics.statistic("mean_q").unwrap_or(f64::NAN),
             extra("goals_proposed_fraction").unwrap_or(f64::NAN),
             extra("goals_reached_once").unwrap_or(f64::NAN),
         ));

@@ -14,9 +14,9 @@
 //! mrl's (refits per cycle rather than per env step, our DDPG+HER backbone),
 //! docs/implementation-notes.md says so.
 
+use crate::agent::GoalValueScratch;
 use crate::checkpoint::ProposerState;
 use crate::curriculum::{CurriculumContext, EpisodeReport, GoalProposer};
-use crate::ddpg::GoalValueScratch;
 use crate::replay::{EpisodeSource, ReplayBuffer, StateSample};
 use dynagoal_core::GoalObservation;
 use rand::Rng;

@@ -15,10 +15,10 @@ mod snapshots;
 pub use diagnostics::GoalDiagnostics;
 pub use snapshots::{GOALS_FILE, GoalSnapshots, SnapshotConfig};
 
+use crate::agent::GoalValues;
 use crate::checkpoint::ProposerState;
 use crate::config::{GoalSource, ResolvedConfig};
 use crate::ddf::DdfGoals;
-use crate::ddpg::GoalValues;
 use crate::policy::Policy;
 use crate::replay::ReplayBuffer;
 use dynagoal_core::GoalObservation;

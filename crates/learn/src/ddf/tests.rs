@@ -89,12 +89,7 @@ fn small_policy(observation_dim: usize, goal_dim: usize, rng: &mut ChaCha8Rng) -
         ..DdpgConfig::default()
     };
     let ddpg = Ddpg::new(&config, observation_dim + goal_dim, 1, rng).unwrap();
-    let policy = Policy::from_ddpg(
-        &ddpg,
-        observation_dim,
-        goal_dim,
-        &[observation_dim + goal_dim, 4, 1],
-    );
+    let policy = Policy::new(ddpg.actor_view(), observation_dim, goal_dim);
     Agent { ddpg, policy }
 }
 

@@ -5,6 +5,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::*;
+use crate::agent::GoalValueScratch;
 use crate::nn::reference::{ReferenceMlp, central_differences, max_relative_error, to_f64};
 
 /// Analytic (f32) gradients must match f64 central differences to this relative error.
@@ -456,10 +457,7 @@ fn goal_values_are_the_critic_of_the_policy_action_on_normalised_inputs() {
     let mut rng = ChaCha8Rng::seed_from_u64(17);
     let agent = agent_with_distinct_targets(&mut rng);
     let (observation_dim, goal_dim) = (3, INPUT_DIM - 3);
-    let mut layers = vec![INPUT_DIM];
-    layers.extend(&agent.config().hidden);
-    layers.push(ACTION_DIM);
-    let mut policy = crate::policy::Policy::from_ddpg(&agent, observation_dim, goal_dim, &layers);
+    let mut policy = crate::policy::Policy::new(agent.actor_view(), observation_dim, goal_dim);
     // Non-trivial normalisers, so that raw and normalised inputs differ.
     let observations = random_values(&mut rng, BATCH * observation_dim, -3.0, 3.0);
     let goals = random_values(&mut rng, BATCH * goal_dim, 0.5, 2.0);

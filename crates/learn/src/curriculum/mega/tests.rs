@@ -195,7 +195,7 @@ impl Fixture {
             rng,
         )
         .unwrap();
-        let policy = Policy::from_ddpg(&ddpg, 2, 2, &[4, 8, 1]);
+        let policy = Policy::new(ddpg.actor_view(), 2, 2);
         let mut buffer = ReplayBuffer::new(dims, T, 40 * T).unwrap();
         let mut episode = Episode::new(dims);
         for _ in 0..40 {
