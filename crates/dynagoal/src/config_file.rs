@@ -6,6 +6,7 @@
 
 use anyhow::{Context, bail};
 use dynagoal_core::EnvKwargs;
+use dynagoal_learn::agent::Algorithm;
 use dynagoal_learn::config::TrainConfig;
 use dynagoal_learn::nn::KernelChoice;
 use std::path::Path;
@@ -97,7 +98,24 @@ const OVERLAYS: &[(&str, &str)] = &[
         "ddf_competence",
         include_str!("../../../configs/presets/ddf_competence.toml"),
     ),
+    (
+        "rl_zoo_sac",
+        include_str!("../../../configs/presets/rl_zoo_sac.toml"),
+    ),
+    (
+        "rl_zoo_tqc",
+        include_str!("../../../configs/presets/rl_zoo_tqc.toml"),
+    ),
 ];
+
+/// The overlay `--algo NAME` applies first (rl-zoo's recipe for that backbone), or, for DDPG
+/// (the defaults are baselines' recipe), only the `agent.algo` setting.
+pub fn algo_layers(algo: Algorithm) -> (Vec<String>, Vec<String>) {
+    match algo {
+        Algorithm::Ddpg => (Vec::new(), vec!["agent.algo=\"ddpg\"".to_string()]),
+        Algorithm::Sac | Algorithm::Tqc => (vec![format!("rl_zoo_{}", algo.name())], Vec::new()),
+    }
+}
 
 /// `FetchPickAndPlaceDense-v4` -> `fetch_pick_and_place`.
 pub fn preset_name(env_id: &str) -> String {

@@ -22,7 +22,8 @@ pub struct RunInfo {
     pub dir: PathBuf,
     pub env_id: String,
     /// The method: the run's `label` where it has one (a DDF variant, say), else its goal
-    /// source (`env`, `ddf`, ...) as written in `config.toml`. Kept as text: plots and reports
+    /// source (`env`, `ddf`, ...) as written in `config.toml`, with `+sac` / `+tqc` for those
+    /// backbones. Kept as text: plots and reports
     /// only label and group by it, and must read runs of methods this build lacks.
     pub goals: String,
     pub seed: u64,
@@ -50,6 +51,13 @@ pub struct RunTrainConfig {
     /// The env kwargs (for drawing a custom maze's walls).
     #[serde(default)]
     pub env: dynagoal_core::EnvKwargs,
+    /// The backbone (runs from before SAC have none: DDPG).
+    pub agent: Option<RunAgent>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct RunAgent {
+    pub algo: Option<String>,
 }
 
 #[derive(Clone, Debug, Deserialize)]
@@ -70,10 +78,22 @@ impl RunInfo {
     pub fn read(dir: &Path) -> anyhow::Result<Self> {
         let config = RunConfig::read(dir)?;
         let metrics = Metrics::read(&dir.join(METRICS_FILE))?;
+        // As ResolvedConfig::method names it, from the text alone.
+        let algo = config
+            .config
+            .as_ref()
+            .and_then(|config| config.agent.as_ref())
+            .and_then(|agent| agent.algo.clone())
+            .filter(|algo| algo != "ddpg");
+        let goals = match (config.label, algo) {
+            (Some(label), _) => label,
+            (None, None) => config.goals,
+            (None, Some(algo)) => format!("{}+{algo}", config.goals),
+        };
         Ok(Self {
             dir: dir.to_path_buf(),
             env_id: config.env_id,
-            goals: config.label.unwrap_or(config.goals),
+            goals,
             seed: config.seed,
             eval_episodes: config
                 .config

@@ -220,6 +220,17 @@ pub struct ResolvedConfig {
 }
 
 impl ResolvedConfig {
+    /// What reports, plots and default run directories call this run's method: its label, else
+    /// its goal source, followed by `+sac` / `+tqc` on those backbones (`env+tqc`), so runs of
+    /// two backbones never pool.
+    pub fn method(&self) -> String {
+        match (&self.label, self.config.agent.algo) {
+            (Some(label), _) => label.clone(),
+            (None, Algorithm::Ddpg) => self.goals.name().to_string(),
+            (None, algo) => format!("{}+{}", self.goals.name(), algo.name()),
+        }
+    }
+
     /// Settings a resumed run may change: how long it runs and how it uses the machine. None of
     /// them changes a run's results (`schedule.epochs` only bounds the training loop; thread
     /// counts are tested to give identical metrics), so a resumed run with other values

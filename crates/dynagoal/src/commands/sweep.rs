@@ -11,9 +11,10 @@
 //! one Slurm job array instead ([`super::slurm`]); `sweep status DIR` reports on either kind.
 
 use super::slurm::{Launcher, SlurmArgs};
-use super::train::{CONFIG_FILE, GoalsArg, SUMMARY_FILE};
+use super::train::{AlgoArg, CONFIG_FILE, GoalsArg, SUMMARY_FILE};
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
+use dynagoal_learn::agent::Algorithm;
 use dynagoal_learn::checkpoint::has_checkpoint;
 use dynagoal_learn::config::GoalSource;
 use std::ffi::OsString;
@@ -33,6 +34,9 @@ pub struct SweepArgs {
     /// Goal sources, comma-separated (env, ddf, mega, omega).
     #[arg(long, value_enum, value_delimiter = ',', default_value = "env")]
     goals: Vec<GoalsArg>,
+    /// Every cell's `train --algo` (ddpg, sac, tqc); default: the config's agent.algo.
+    #[arg(long, value_enum)]
+    algo: Option<AlgoArg>,
     /// Seeds: a range `0-3`, a list `0,2,5`, or both `0-2,7`.
     #[arg(long, default_value = "0", allow_hyphen_values = true)]
     seeds: String,
@@ -161,7 +165,7 @@ fn check_same_settings(out: &Path, manifest: &serde_json::Value) -> anyhow::Resu
     };
     let previous: serde_json::Value = serde_json::from_str(&text)
         .with_context(|| format!("{} is not valid JSON", out.join(MANIFEST_FILE).display()))?;
-    for key in ["config", "presets", "set", "env_kwargs"] {
+    for key in ["config", "algo", "presets", "set", "env_kwargs"] {
         if previous[key] != manifest[key] {
             bail!(
                 "{} was made by a sweep with other settings ({key}: {} then, {} now); its unfinished cells would resume with the old ones: use a new --out, or the same settings",
@@ -202,6 +206,9 @@ fn train_arguments(cell: &Cell, start: Start, args: &SweepArgs, run_dir: &Path) 
     }
     if let Some(config) = &args.config {
         arguments.extend(["--config".into(), config.into()]);
+    }
+    if let Some(algo) = args.algo {
+        arguments.extend(["--algo".into(), Algorithm::from(algo).name().into()]);
     }
     for preset in &args.presets {
         arguments.extend(["--preset".into(), preset.into()]);
@@ -289,7 +296,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         "envs": args.envs,
         "goals": args.goals.iter().map(|&goals| GoalSource::from(goals).name()).collect::<Vec<_>>(),
         "seeds": seeds, "epochs": args.epochs,
-        "config": args.config, "presets": args.presets, "set": args.overrides,
+        "config": args.config, "algo": args.algo.map(|algo| Algorithm::from(algo).name()), "presets": args.presets, "set": args.overrides,
         "env_kwargs": args.env_kwargs,
         "label": args.label,
         "cells": cells.iter().map(Cell::name).collect::<Vec<_>>(),

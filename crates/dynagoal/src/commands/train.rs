@@ -4,6 +4,7 @@ use crate::config_file;
 use anyhow::{Context, bail};
 use clap::Args;
 use dynagoal_envs::AssetDir;
+use dynagoal_learn::agent::Algorithm;
 use dynagoal_learn::checkpoint::TrainState;
 use dynagoal_learn::config::{GoalSource, ResolvedConfig, TrainConfig};
 use dynagoal_learn::curriculum::build_proposer;
@@ -69,6 +70,11 @@ pub struct TrainArgs {
     /// Where training goals come from.
     #[arg(long, value_enum, default_value = "env")]
     goals: GoalsArg,
+    /// The backbone: ddpg (baselines' DDPG + HER, the default), sac or tqc (each with rl-zoo's
+    /// Fetch recipe, configs/presets/rl_zoo_<algo>.toml, applied before --preset and --set).
+    /// Default: the config's agent.algo.
+    #[arg(long, value_enum, conflicts_with = "resume")]
+    algo: Option<AlgoArg>,
     #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     seed: u64,
     /// TOML config; default: the task's preset from configs/.
@@ -101,6 +107,26 @@ pub struct TrainArgs {
     /// Do not write the TensorBoard event file (metrics.csv has the same numbers).
     #[arg(long)]
     no_tensorboard: bool,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum AlgoArg {
+    /// DDPG + HER as in OpenAI baselines (the paper's backbone).
+    Ddpg,
+    /// Soft actor-critic with twin critics and a tuned temperature.
+    Sac,
+    /// Truncated quantile critics on SAC's actor (rl-zoo's Fetch backbone).
+    Tqc,
+}
+
+impl From<AlgoArg> for Algorithm {
+    fn from(algo: AlgoArg) -> Self {
+        match algo {
+            AlgoArg::Ddpg => Algorithm::Ddpg,
+            AlgoArg::Sac => Algorithm::Sac,
+            AlgoArg::Tqc => Algorithm::Tqc,
+        }
+    }
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -336,7 +362,12 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
                 .clone()
                 .context("--env is required (or --resume RUN_DIR)")?;
             let goals = GoalSource::from(args.goals);
-            let mut overrides = args.overrides.clone();
+            let (mut presets, mut overrides) = args
+                .algo
+                .map(|algo| config_file::algo_layers(algo.into()))
+                .unwrap_or_default();
+            presets.extend(args.presets.iter().cloned());
+            overrides.extend(args.overrides.iter().cloned());
             if let Some(epochs) = args.epochs {
                 overrides.push(format!("schedule.epochs={epochs}"));
             }
@@ -348,7 +379,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
             let config = config_file::load_with_presets(
                 &env_id,
                 args.config.as_deref(),
-                &args.presets,
+                &presets,
                 &overrides,
                 env_kwargs.as_ref(),
             )?;
@@ -363,7 +394,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
             let run_dir = args.run_dir.clone().unwrap_or_else(|| {
                 PathBuf::from("runs").join(format!(
                     "{env_id}__{}__seed{}__{}",
-                    resolved.label.as_deref().unwrap_or(goals.name()),
+                    resolved.method(),
                     args.seed,
                     utc_timestamp()
                 ))
