@@ -682,6 +682,88 @@ fn killed_mega_and_omega_runs_resume_exactly() {
     }
 }
 
+/// SAC and TQC (each on a curriculum: SAC with the DDF, TQC with MEGA) train, write their
+/// statistics and their policy, evaluate, and a run extended from its checkpoint equals a longer
+/// one (the agent's networks, optimisers, targets and temperature resume exactly).
+#[test]
+fn sac_and_tqc_runs_on_curricula_resume_exactly_and_evaluate() {
+    for (algo, goals) in [("sac", "ddf"), ("tqc", "mega")] {
+        let longer = temp_dir(&format!("{algo}-longer"));
+        let extended = temp_dir(&format!("{algo}-extended"));
+        let train = |run_dir: &std::path::Path, epochs: &'static str| {
+            let mut args = RESUME_ARGS;
+            (args[4], args[8]) = (goals, epochs);
+            let mut command = Command::new(env!("CARGO_BIN_EXE_dynagoal"));
+            command.args(args).arg("--run-dir").arg(run_dir);
+            for setting in RESUME_SETTINGS {
+                command.args(["--set", setting]);
+            }
+            command.args([
+                "--algo",
+                algo,
+                "--set",
+                "mega.density_samples=1000",
+                "--set",
+                "sac.hidden=[32, 32]",
+                "--set",
+                "agent.batch_size=64",
+            ]);
+            command.output().unwrap()
+        };
+        let output = train(&longer, "3");
+        assert!(output.status.success(), "{algo}: {}", stderr(&output));
+        let output = train(&extended, "2");
+        assert!(output.status.success(), "{algo}: {}", stderr(&output));
+        let output = dynagoal(
+            &[
+                "train",
+                "--resume",
+                extended.to_str().unwrap(),
+                "--epochs",
+                "3",
+                "--quiet",
+            ],
+            None,
+        );
+        assert!(output.status.success(), "{algo}: {}", stderr(&output));
+        let expected = metrics_without_wall_clock(&longer);
+        assert_eq!(expected.len(), 3);
+        assert_eq!(
+            metrics_without_wall_clock(&extended),
+            expected,
+            "{algo}: the extended run differs from the longer one"
+        );
+        let header = std::fs::read_to_string(longer.join("metrics.csv")).unwrap();
+        let header = header.lines().next().unwrap().to_string();
+        for column in ["critic_loss", "actor_loss", "temperature", "entropy"] {
+            assert!(header.contains(column), "{algo}: no {column} in {header}");
+        }
+        let config = std::fs::read_to_string(longer.join("config.toml")).unwrap();
+        assert!(config.contains(&format!("algo = \"{algo}\"")), "{config}");
+        assert!(
+            config.contains("batch_size = 64"),
+            "--set wins over --algo's recipe"
+        );
+
+        let output = dynagoal(
+            &[
+                "eval",
+                longer.to_str().unwrap(),
+                "--episodes",
+                "4",
+                "--json",
+            ],
+            None,
+        );
+        assert!(output.status.success(), "{algo}: {}", stderr(&output));
+        let stdout = String::from_utf8(output.stdout).unwrap();
+        assert!(stdout.contains("\"episodes\":4"), "{algo}: {stdout}");
+        for dir in [longer, extended] {
+            std::fs::remove_dir_all(dir).unwrap();
+        }
+    }
+}
+
 #[test]
 fn a_finished_run_extended_with_more_epochs_equals_a_longer_run() {
     let longer = temp_dir("extend-reference");
