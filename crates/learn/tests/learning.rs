@@ -1,9 +1,10 @@
-//! HER + DDPG must solve the bundled PointReach-v0 goal env, and must do markedly worse without
-//! hindsight relabelling: the end-to-end check that every piece of the learner works together;
+//! HER + DDPG (and SAC, TQC) must solve the bundled PointReach-v0 goal env, and DDPG must do
+//! markedly worse without hindsight relabelling: the end-to-end check that every piece of the learner works together;
 //! and a saved policy evaluates the same however its episodes are spread over envs.
 
 use dynagoal_core::GoalEnv;
 use dynagoal_core::point::PointReach;
+use dynagoal_learn::agent::Algorithm;
 use dynagoal_learn::config::{GoalSource, TrainConfig};
 use dynagoal_learn::curriculum::EnvGoals;
 use dynagoal_learn::evaluation::{evaluate_episodes, reset_seeds};
@@ -168,4 +169,28 @@ fn a_saved_policy_evaluates_the_same_on_one_env_or_several_and_with_the_observer
     assert_eq!(observed_steps, steps);
     let successes = direct.iter().filter(|result| result.success).count();
     assert_eq!(one.success, successes as f64 / episodes as f64);
+}
+
+/// SAC and TQC + HER solve PointReach too, on the DDPG preset's schedule, batch and network
+/// widths (not rl-zoo's Fetch recipe, which is sized for Fetch): the backbones run end to end
+/// through the loop, the policy's squashed-Gaussian exploration and deterministic head included.
+#[test]
+fn sac_and_tqc_with_her_solve_point_reach() {
+    for algo in [Algorithm::Sac, Algorithm::Tqc] {
+        let mut config = preset();
+        config.agent.algo = algo;
+        config.sac.hidden = config.ddpg.hidden.clone();
+        config.agent.clip_target = false;
+        config.schedule.epochs = 6;
+        config.schedule.eval_episodes = 100;
+        let rows = run(config, 2, 0, algo.name());
+        let success: Vec<f64> = rows.iter().map(|row| row.test_success).collect();
+        println!("{} test success by epoch {success:?}", algo.name());
+        assert!(
+            *success.last().unwrap() >= 0.9,
+            "{} reached only {success:?}",
+            algo.name()
+        );
+        assert!(rows[0].statistic("temperature").is_some());
+    }
 }
