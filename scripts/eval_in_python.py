@@ -42,7 +42,9 @@ def read_safetensors(path):
 
 
 class Policy:
-    """max_action * tanh(MLP([normalised observation, normalised goal]))."""
+    """max_action * tanh(MLP([normalised observation, normalised goal])) for DDPG's
+    `deterministic` head; for SAC's and TQC's `squashed_gaussian` head the MLP outputs
+    [mean, log_std] and the deterministic action is max_action * tanh(mean)."""
 
     def __init__(self, path):
         tensors, meta = read_safetensors(path)
@@ -50,6 +52,10 @@ class Policy:
             raise SystemExit(f"{path}: not a version-1 or -2 dynagoal policy")
         self.env_id = meta["env_id"]
         self.max_action = np.float32(float(meta["max_action"]))
+        # Policies from before SAC carry no head: DDPG's.
+        self.head = meta.get("actor_head", "deterministic")
+        if self.head not in ("deterministic", "squashed_gaussian"):
+            raise SystemExit(f"{path}: unknown actor_head {self.head!r}")
         layers = json.loads(meta["actor_layers"])
         flat = tensors["actor"].ravel()
         # Per layer: the weight matrix (inputs x units, row-major), then the bias.
@@ -85,8 +91,11 @@ class Policy:
         )
         for index, (weight, bias) in enumerate(self.layers):
             x = x @ weight + bias
-            x = np.tanh(x) if index == len(self.layers) - 1 else np.maximum(x, 0.0)
-        return self.max_action * x
+            if index < len(self.layers) - 1:
+                x = np.maximum(x, 0.0)
+        if self.head == "squashed_gaussian":
+            x = x[: x.size // 2]
+        return self.max_action * np.tanh(x)
 
 
 def main():
