@@ -580,7 +580,7 @@ impl SoftActorCritic {
                 // f32::min would hide a NaN; this keeps it.
                 Critics::Minimum => {
                     for (minimum, &value) in scratch.pooled.iter_mut().zip(values) {
-                        if !(value >= *minimum) {
+                        if value < *minimum || value.is_nan() {
                             *minimum = value;
                         }
                     }
