@@ -19,6 +19,7 @@
 use crate::config::ResolvedConfig;
 use crate::ddpg::{Ddpg, DdpgAgent, DdpgError};
 use crate::nn::{Kernel, Mlp, MlpWorkspace};
+pub use crate::policy::ActorView;
 use crate::policy::{ActorHead, Exploration, Policy};
 use crate::sac::{SacError, SoftActorCritic};
 use dynagoal_core::EnvSpec;
@@ -117,14 +118,6 @@ impl AgentState {
             .map(|value| value as f32)
             .ok_or_else(|| AgentError::State(format!("no number {key}")))
     }
-}
-
-/// The actor as the policy deploys it.
-#[derive(Clone, Copy)]
-pub struct ActorView<'a> {
-    pub network: &'a Mlp,
-    pub head: ActorHead,
-    pub max_action: f32,
 }
 
 /// An off-policy goal-conditioned learner; see the module docs.

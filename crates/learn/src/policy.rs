@@ -14,7 +14,6 @@
 //! mid-write leaves the previous file intact. Every tensor and the metadata carry a CRC-32
 //! checked on load (format version 2); version-1 files, from before checksums, load unverified.
 
-use crate::agent::ActorView;
 use crate::nn::{Mlp, MlpWorkspace, OutputActivation};
 use crate::normalizer::{Normalizer, NormalizerState};
 use crate::tensor_file::{Integrity, TensorReader, TensorWriter};
@@ -56,6 +55,15 @@ pub enum PolicyError {
 /// `LOG_STD_MIN`, `LOG_STD_MAX` in `sac/policies.py`), applied as a clamp.
 pub const LOG_STD_MIN: f32 = -20.0;
 pub const LOG_STD_MAX: f32 = 2.0;
+
+/// An agent's actor as the policy deploys it (what [`Policy::new`] and [`Policy::sync_actor`]
+/// copy).
+#[derive(Clone, Copy)]
+pub struct ActorView<'a> {
+    pub network: &'a Mlp,
+    pub head: ActorHead,
+    pub max_action: f32,
+}
 
 /// How an actor's outputs become an action.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
