@@ -36,8 +36,8 @@ const EXAMPLES: &[Examples] = &[
                 "dynagoal train --env FetchPush-v4 --goals ddf --preset her_8_workers --epochs 20",
             ),
             (
-                "Continue a stopped run, extending it to 60 epochs",
-                "dynagoal train --resume runs/my_run --epochs 60",
+                "TQC + HER (rl-zoo's Fetch recipe) with MEGA's curriculum",
+                "dynagoal train --env FetchReach-v4 --algo tqc --goals mega --epochs 3",
             ),
         ],
     ),
