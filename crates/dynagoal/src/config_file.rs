@@ -333,6 +333,47 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> anyhow::Resu
 mod tests {
     use super::*;
 
+    /// `--algo tqc` / `--algo sac` give rl-zoo's Fetch recipe on any task config, with one
+    /// update per env step (100 per cycle of 2 episodes of 50 steps); --set still wins.
+    #[test]
+    fn algo_recipes_set_rl_zoo_values_and_one_update_per_env_step() {
+        use dynagoal_learn::config::Discount;
+        for algo in [Algorithm::Sac, Algorithm::Tqc] {
+            for env_id in ["FetchReach-v4", "FetchPush-v4"] {
+                let (presets, overrides) = algo_layers(algo);
+                let config = load_with_presets(env_id, None, &presets, &overrides, None).unwrap();
+                let agent = &config.agent;
+                assert_eq!(agent.algo, algo);
+                assert_eq!(
+                    (agent.batch_size, agent.discount, agent.clip_target),
+                    (2048, Discount::Fixed(0.95), false)
+                );
+                let steps_per_cycle = config.schedule.episodes_per_cycle * 50;
+                assert_eq!(agent.updates_per_cycle, steps_per_cycle, "{env_id}");
+                assert_eq!(config.sac.hidden, [512, 512, 512]);
+                assert_eq!((config.sac.tau, config.sac.critics), (0.05, 2));
+            }
+        }
+        let (presets, overrides) = algo_layers(Algorithm::Ddpg);
+        let ddpg = load_with_presets("FetchPush-v4", None, &presets, &overrides, None).unwrap();
+        assert_eq!(
+            ddpg,
+            load_with_presets("FetchPush-v4", None, &[], &[], None).unwrap(),
+            "--algo ddpg is the default config"
+        );
+        let mut presets = algo_layers(Algorithm::Tqc).0;
+        presets.push("her_1_worker".into());
+        let overridden = load_with_presets(
+            "FetchReach-v4",
+            None,
+            &presets,
+            &["agent.batch_size=64".into()],
+            None,
+        )
+        .unwrap();
+        assert_eq!(overridden.agent.batch_size, 64);
+    }
+
     #[test]
     fn presets_overlay_the_task_config_and_set_wins() {
         let config = load_with_presets(
