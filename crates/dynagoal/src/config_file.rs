@@ -231,22 +231,6 @@ enum Layer {
     Assignment(String),
 }
 
-/// Reads the config for `env_id`, applies overrides and deserialises it (not yet validated).
-pub fn load(
-    env_id: &str,
-    file: Option<&Path>,
-    overrides: &[String],
-) -> anyhow::Result<TrainConfig> {
-    load_layers(
-        env_id,
-        file,
-        overrides
-            .iter()
-            .map(|assignment| Layer::Assignment(assignment.clone()))
-            .collect(),
-    )
-}
-
 fn load_layers(
     env_id: &str,
     file: Option<&Path>,
@@ -333,6 +317,14 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> anyhow::Resu
 mod tests {
     use super::*;
 
+    fn load(
+        env_id: &str,
+        file: Option<&Path>,
+        overrides: &[String],
+    ) -> anyhow::Result<TrainConfig> {
+        load_with_presets(env_id, file, &[], overrides, None)
+    }
+
     /// `--algo tqc` / `--algo sac` give rl-zoo's Fetch recipe on any task config, with one
     /// update per env step (100 per cycle of 2 episodes of 50 steps); --set still wins.
     #[test]
@@ -361,12 +353,10 @@ mod tests {
             load_with_presets("FetchPush-v4", None, &[], &[], None).unwrap(),
             "--algo ddpg is the default config"
         );
-        let mut presets = algo_layers(Algorithm::Tqc).0;
-        presets.push("her_1_worker".into());
         let overridden = load_with_presets(
             "FetchReach-v4",
             None,
-            &presets,
+            &algo_layers(Algorithm::Tqc).0,
             &["agent.batch_size=64".into()],
             None,
         )
@@ -386,10 +376,34 @@ mod tests {
         .unwrap();
         assert_eq!(config.schedule.episodes_per_cycle, 38);
         assert_eq!(
-            config.schedule.epochs, 50,
+            config.schedule.epochs, 20,
             "the task config is kept under the overlay"
         );
         assert_eq!(config.agent.batch_size, 1000);
+
+        // The object tasks default to the 8-worker recipe; her_1_worker gives back the
+        // baselines 1-worker recipe and changes nothing else.
+        let default = load_with_presets("FetchPush-v4", None, &[], &[], None).unwrap();
+        assert_eq!(
+            (
+                default.schedule.episodes_per_cycle,
+                default.agent.batch_size
+            ),
+            (16, 2048)
+        );
+        let one_worker =
+            load_with_presets("FetchPush-v4", None, &["her_1_worker".into()], &[], None).unwrap();
+        assert_eq!(
+            (
+                one_worker.schedule.episodes_per_cycle,
+                one_worker.agent.batch_size
+            ),
+            (2, 256)
+        );
+        let mut expected = default.clone();
+        expected.schedule.episodes_per_cycle = 2;
+        expected.agent.batch_size = 256;
+        assert_eq!(one_worker, expected);
         for (name, _) in OVERLAYS {
             load_with_presets("FetchReach-v4", None, &[name.to_string()], &[], None).unwrap();
         }
