@@ -536,3 +536,62 @@ fn sac_and_tqc_learn_the_best_action_of_a_bandit() {
         );
     }
 }
+
+/// What curricula see: the mean over critics (and TQC's quantiles) of `Q(s, g, tanh(mean))`
+/// on inputs normalised by the policy, against the f64 reference.
+#[test]
+fn goal_values_are_the_mean_critic_of_the_deterministic_action() {
+    for algorithm in [Algorithm::Sac, Algorithm::Tqc] {
+        let (agent, _) = prepared(algorithm, 13);
+        let (observation_dim, goal_dim) = (3, INPUT_DIM - 3);
+        let mut policy = Policy::new(Agent::actor(&agent), observation_dim, goal_dim);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let observations = random_values(&mut rng, BATCH * observation_dim, -3.0, 3.0);
+        let goals = random_values(&mut rng, BATCH * goal_dim, 0.5, 2.0);
+        for (normalizer, values) in [
+            (&mut policy.observation_normalizer, &observations),
+            (&mut policy.goal_normalizer, &goals),
+        ] {
+            normalizer.update(values).unwrap();
+            normalizer.recompute_stats();
+        }
+        let mut inputs = vec![0.0; BATCH * INPUT_DIM];
+        policy
+            .observation_normalizer
+            .normalize_into_columns(&observations, &mut inputs, INPUT_DIM, 0)
+            .unwrap();
+        policy
+            .goal_normalizer
+            .normalize_into_columns(&goals, &mut inputs, INPUT_DIM, observation_dim)
+            .unwrap();
+        let inputs = to_f64(&inputs);
+        let output = ReferenceMlp::from_mlp(&agent.actor).forward(&inputs);
+        let actions: Vec<f64> = output
+            .chunks_exact(2 * ACTION_DIM)
+            .flat_map(|row| {
+                row[..ACTION_DIM]
+                    .iter()
+                    .map(|mean| mean.tanh())
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        let rows = critic_rows(&inputs, &actions, 1.0);
+        let outputs = agent.kind.outputs();
+        let mut expected = vec![0.0; BATCH];
+        for critic in &agent.critics {
+            let values = ReferenceMlp::from_mlp(critic).forward(&rows);
+            for (q, row) in expected.iter_mut().zip(values.chunks_exact(outputs)) {
+                *q += row.iter().sum::<f64>() / (agent.critics.len() * outputs) as f64;
+            }
+        }
+        let mut scratch = crate::agent::GoalValueScratch::default();
+        let mut q = Vec::new();
+        agent
+            .goal_values(&policy)
+            .evaluate(&observations, &goals, &mut scratch, &mut q);
+        assert!(
+            max_relative_error(&q, &expected, 1e-3) < 1e-5,
+            "{algorithm:?}: {q:?} vs {expected:?}"
+        );
+    }
+}
