@@ -77,8 +77,9 @@ pub struct SacConfig {
     pub target_entropy: TargetEntropy,
     /// Largest action magnitude: actions are `max_action * tanh(.)`.
     pub max_action: f32,
-    /// Run the critics' losses, gradients and Adam steps on one thread each; the results are
-    /// bit-identical to the sequential order.
+    /// Run each critic's passes (targets, loss and gradient, Adam step, the actor loss's
+    /// forward and backward) on a thread of its own; the results are bit-identical to the
+    /// sequential order.
     pub parallel_update: bool,
 }
 
@@ -243,7 +244,8 @@ struct CriticScratch {
 struct Scratch {
     actor: MlpWorkspace,
     next_actor: MlpWorkspace,
-    target_critic: MlpWorkspace,
+    /// One per target critic.
+    target_critics: Vec<MlpWorkspace>,
     critics: Vec<CriticScratch>,
     /// `batch x action_dim` standard normal draws for `pi(s)` and `pi(s')`.
     noise: Vec<f32>,
@@ -384,7 +386,7 @@ impl SoftActorCritic {
         let scratch = Scratch {
             actor: actor.workspace(),
             next_actor: actor.workspace(),
-            target_critic: critics[0].workspace(),
+            target_critics: critics.iter().map(Mlp::workspace).collect(),
             critics: critics
                 .iter()
                 .map(|critic| CriticScratch {
@@ -531,6 +533,7 @@ impl SoftActorCritic {
     fn sample_policy_and_targets(&mut self, batch: &TransitionBatch<'_>, temperature: f32) -> f32 {
         let Self {
             kind,
+            config,
             action_dim,
             input_dim,
             discount,
@@ -541,6 +544,7 @@ impl SoftActorCritic {
             ..
         } = self;
         let (action_dim, input_dim, discount) = (*action_dim, *input_dim, *discount);
+        let parallel = config.parallel_update;
         let output = actor.forward(batch.inputs, &mut scratch.actor);
         sample_squashed(
             output,
@@ -566,15 +570,24 @@ impl SoftActorCritic {
                 scratch.pooled.resize(size * critic_count * outputs, 0.0)
             }
         }
-        for (index, target) in target_critics.iter().enumerate() {
-            write_critic_input(
-                scratch.target_critic.input_mut(size),
-                batch.next_inputs,
-                &scratch.next_actions,
-                (input_dim, action_dim),
-                1.0,
-            );
-            let values = target.forward_prepared(&mut scratch.target_critic);
+        let next_actions = &scratch.next_actions;
+        for_each_critic(
+            parallel,
+            target_critics.iter().zip(scratch.target_critics.iter_mut()),
+            |(target, workspace)| {
+                write_critic_input(
+                    workspace.input_mut(size),
+                    batch.next_inputs,
+                    next_actions,
+                    (input_dim, action_dim),
+                    1.0,
+                );
+                target.forward_prepared(workspace);
+            },
+        );
+        // Combined in critic order, so the threads change nothing.
+        for (index, workspace) in scratch.target_critics.iter().enumerate() {
+            let values = workspace.output();
             match *kind {
                 Critics::Minimum if index == 0 => scratch.pooled.extend_from_slice(values),
                 // f32::min would hide a NaN; this keeps it.
@@ -752,6 +765,7 @@ impl SoftActorCritic {
     ) -> Result<(f32, f32), SacError> {
         let Self {
             kind,
+            config,
             input_dim,
             action_dim,
             actor,
@@ -760,19 +774,25 @@ impl SoftActorCritic {
             ..
         } = self;
         let (kind, input_dim, action_dim) = (*kind, *input_dim, *action_dim);
+        let parallel = config.parallel_update;
         let critic_count = critics.len();
         let outputs = kind.outputs();
-        for (critic, critic_scratch) in critics.iter().zip(scratch.critics.iter_mut()) {
-            write_critic_input(
-                critic_scratch.workspace.input_mut(size),
-                batch.inputs,
-                &scratch.policy_actions,
-                (input_dim, action_dim),
-                1.0,
-            );
-            critic.forward_prepared(&mut critic_scratch.workspace);
-            critic_scratch.output_gradient.resize(size * outputs, 0.0);
-        }
+        let policy_actions = &scratch.policy_actions;
+        for_each_critic(
+            parallel,
+            critics.iter().zip(scratch.critics.iter_mut()),
+            |(critic, critic_scratch)| {
+                write_critic_input(
+                    critic_scratch.workspace.input_mut(size),
+                    batch.inputs,
+                    policy_actions,
+                    (input_dim, action_dim),
+                    1.0,
+                );
+                critic.forward_prepared(&mut critic_scratch.workspace);
+                critic_scratch.output_gradient.resize(size * outputs, 0.0);
+            },
+        );
         let batch_scale = 1.0 / size as f32;
         let mut q_sum = 0.0_f64;
         match kind {
@@ -814,19 +834,26 @@ impl SoftActorCritic {
         let actor_loss = temperature * mean_log_prob - mean_q;
 
         // dL/dy through the critics, summed over them.
+        for_each_critic(
+            parallel,
+            critics.iter().zip(scratch.critics.iter_mut()),
+            |(critic, critic_scratch)| {
+                critic_scratch.input_gradient.resize(size * action_dim, 0.0);
+                critic.backward(
+                    &mut critic_scratch.workspace,
+                    &critic_scratch.output_gradient,
+                    None,
+                    Some(InputGradient {
+                        columns: input_dim..input_dim + action_dim,
+                        values: &mut critic_scratch.input_gradient,
+                    }),
+                );
+            },
+        );
+        // Summed in critic order, so the threads change nothing.
         scratch.action_gradient.clear();
         scratch.action_gradient.resize(size * action_dim, 0.0);
-        for (critic, critic_scratch) in critics.iter().zip(scratch.critics.iter_mut()) {
-            critic_scratch.input_gradient.resize(size * action_dim, 0.0);
-            critic.backward(
-                &mut critic_scratch.workspace,
-                &critic_scratch.output_gradient,
-                None,
-                Some(InputGradient {
-                    columns: input_dim..input_dim + action_dim,
-                    values: &mut critic_scratch.input_gradient,
-                }),
-            );
+        for critic_scratch in &scratch.critics {
             for (total, &part) in scratch
                 .action_gradient
                 .iter_mut()
