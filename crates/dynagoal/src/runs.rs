@@ -370,4 +370,25 @@ mod tests {
         assert_eq!(methods, ["ddf_balanced"]);
         std::fs::remove_dir_all(root).unwrap();
     }
+
+    #[test]
+    fn sac_and_tqc_runs_are_methods_of_their_own() {
+        let root = fixture::temp_dir("unit-runs-algo");
+        for (name, algo) in [("ddpg", None), ("tqc", Some("tqc")), ("sac", Some("sac"))] {
+            let run = root.join(format!("FetchReach-v4__ddf__{name}"));
+            fixture::write_run(&run, &fixture::RUNS[2]);
+            if let Some(algo) = algo {
+                let config = std::fs::read_to_string(run.join(CONFIG_FILE)).unwrap();
+                std::fs::write(
+                    run.join(CONFIG_FILE),
+                    format!("{config}\n[config.agent]\nalgo = \"{algo}\"\n"),
+                )
+                .unwrap();
+            }
+        }
+        let groups = read_groups(std::slice::from_ref(&root)).unwrap();
+        let methods: Vec<&String> = groups["FetchReach-v4"].keys().collect();
+        assert_eq!(methods, ["ddf", "ddf+sac", "ddf+tqc"]);
+        std::fs::remove_dir_all(root).unwrap();
+    }
 }
