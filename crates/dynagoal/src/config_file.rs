@@ -6,6 +6,7 @@
 
 use anyhow::{Context, bail};
 use dynagoal_core::EnvKwargs;
+use dynagoal_learn::agent::Algorithm;
 use dynagoal_learn::config::TrainConfig;
 use dynagoal_learn::nn::KernelChoice;
 use std::path::Path;
@@ -97,7 +98,24 @@ const OVERLAYS: &[(&str, &str)] = &[
         "ddf_competence",
         include_str!("../../../configs/presets/ddf_competence.toml"),
     ),
+    (
+        "rl_zoo_sac",
+        include_str!("../../../configs/presets/rl_zoo_sac.toml"),
+    ),
+    (
+        "rl_zoo_tqc",
+        include_str!("../../../configs/presets/rl_zoo_tqc.toml"),
+    ),
 ];
+
+/// The overlay `--algo NAME` applies first (rl-zoo's recipe for that backbone), or, for DDPG
+/// (the defaults are baselines' recipe), only the `agent.algo` setting.
+pub fn algo_layers(algo: Algorithm) -> (Vec<String>, Vec<String>) {
+    match algo {
+        Algorithm::Ddpg => (Vec::new(), vec!["agent.algo=\"ddpg\"".to_string()]),
+        Algorithm::Sac | Algorithm::Tqc => (vec![format!("rl_zoo_{}", algo.name())], Vec::new()),
+    }
+}
 
 /// `FetchPickAndPlaceDense-v4` -> `fetch_pick_and_place`.
 pub fn preset_name(env_id: &str) -> String {
@@ -305,6 +323,45 @@ mod tests {
         overrides: &[String],
     ) -> anyhow::Result<TrainConfig> {
         load_with_presets(env_id, file, &[], overrides, None)
+    }
+
+    /// `--algo tqc` / `--algo sac` give rl-zoo's Fetch recipe on any task config, with one
+    /// update per env step (100 per cycle of 2 episodes of 50 steps); --set still wins.
+    #[test]
+    fn algo_recipes_set_rl_zoo_values_and_one_update_per_env_step() {
+        use dynagoal_learn::config::Discount;
+        for algo in [Algorithm::Sac, Algorithm::Tqc] {
+            for env_id in ["FetchReach-v4", "FetchPush-v4"] {
+                let (presets, overrides) = algo_layers(algo);
+                let config = load_with_presets(env_id, None, &presets, &overrides, None).unwrap();
+                let agent = &config.agent;
+                assert_eq!(agent.algo, algo);
+                assert_eq!(
+                    (agent.batch_size, agent.discount, agent.clip_target),
+                    (2048, Discount::Fixed(0.95), false)
+                );
+                let steps_per_cycle = config.schedule.episodes_per_cycle * 50;
+                assert_eq!(agent.updates_per_cycle, steps_per_cycle, "{env_id}");
+                assert_eq!(config.sac.hidden, [512, 512, 512]);
+                assert_eq!((config.sac.tau, config.sac.critics), (0.05, 2));
+            }
+        }
+        let (presets, overrides) = algo_layers(Algorithm::Ddpg);
+        let ddpg = load_with_presets("FetchPush-v4", None, &presets, &overrides, None).unwrap();
+        assert_eq!(
+            ddpg,
+            load_with_presets("FetchPush-v4", None, &[], &[], None).unwrap(),
+            "--algo ddpg is the default config"
+        );
+        let overridden = load_with_presets(
+            "FetchReach-v4",
+            None,
+            &algo_layers(Algorithm::Tqc).0,
+            &["agent.batch_size=64".into()],
+            None,
+        )
+        .unwrap();
+        assert_eq!(overridden.agent.batch_size, 64);
     }
 
     #[test]
