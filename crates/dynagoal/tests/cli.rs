@@ -24,6 +24,14 @@ fn stderr(output: &Output) -> String {
     String::from_utf8_lossy(&output.stderr).into_owned()
 }
 
+/// `env rollout`'s stdout: one JSON object per line.
+fn json_lines(output: &Output) -> Vec<serde_json::Value> {
+    String::from_utf8_lossy(&output.stdout)
+        .lines()
+        .map(|line| serde_json::from_str(line).unwrap())
+        .collect()
+}
+
 fn temp_dir(label: &str) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("dynagoal-cli-{label}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -50,11 +58,7 @@ fn rollout_prints_one_json_line_per_state_in_the_documented_format() {
         Some("0.5 0 0 0\n# a comment\n\n1,0,-1,0.3\n"),
     );
     assert!(output.status.success(), "{}", stderr(&output));
-    let lines: Vec<serde_json::Value> = String::from_utf8(output.stdout)
-        .unwrap()
-        .lines()
-        .map(|line| serde_json::from_str(line).unwrap())
-        .collect();
+    let lines = json_lines(&output);
     assert_eq!(lines.len(), 3);
     assert!(lines[0]["reward"].is_null() && lines[0]["is_success"].is_null());
     assert_eq!(lines[0]["observation"].as_array().unwrap().len(), 25);
@@ -1027,11 +1031,7 @@ fn maze_rollout_takes_a_start_and_a_two_value_goal() {
         Some("0.5 0.5 0.5 0.5 0.5 0.5 0.5 0.5\n"),
     );
     assert!(output.status.success(), "{}", stderr(&output));
-    let lines: Vec<serde_json::Value> = String::from_utf8(output.stdout)
-        .unwrap()
-        .lines()
-        .map(|line| serde_json::from_str(line).unwrap())
-        .collect();
+    let lines = json_lines(&output);
     assert_eq!(lines.len(), 2);
     assert_eq!(lines[0]["achieved_goal"], serde_json::json!([0.0, 0.0]));
     assert_eq!(lines[0]["desired_goal"], serde_json::json!([4.0, 4.0]));
@@ -1377,11 +1377,7 @@ fn env_kwargs_build_the_env_and_are_saved_for_resume_and_eval() {
         Some("1 0\n1 0\n"),
     );
     assert!(output.status.success(), "{}", stderr(&output));
-    let lines: Vec<serde_json::Value> = String::from_utf8(output.stdout)
-        .unwrap()
-        .lines()
-        .map(|line| serde_json::from_str(line).unwrap())
-        .collect();
+    let lines = json_lines(&output);
     assert_eq!(lines[1]["truncated"], serde_json::json!(false));
     assert_eq!(lines[2]["truncated"], serde_json::json!(true));
     assert!(lines[2]["reward"].as_f64().unwrap() > 0.0, "dense reward");

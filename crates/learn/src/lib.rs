@@ -23,5 +23,7 @@ pub mod replay;
 pub mod sac;
 pub mod tensor_file;
 pub mod tensorboard;
+#[cfg(test)]
+mod test_batch;
 pub mod tqc;
 pub mod train;

@@ -7,6 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use super::*;
 use crate::agent::GoalValueScratch;
 use crate::nn::reference::{ReferenceMlp, central_differences, max_relative_error, to_f64};
+use crate::test_batch::{BatchShape, OwnedBatch, random_values};
 
 /// Analytic (f32) gradients must match f64 central differences to this relative error.
 const GRADIENT_TOLERANCE: f64 = 1e-3;
@@ -30,41 +31,14 @@ fn small_config() -> DdpgConfig {
     }
 }
 
-fn random_values(rng: &mut impl Rng, count: usize, low: f32, high: f32) -> Vec<f32> {
-    (0..count).map(|_| rng.random_range(low..high)).collect()
-}
-
-struct OwnedBatch {
-    inputs: Vec<f32>,
-    actions: Vec<f32>,
-    rewards: Vec<f32>,
-    next_inputs: Vec<f32>,
-    bootstrap_mask: Vec<f32>,
-}
-
-impl OwnedBatch {
-    fn random(rng: &mut impl Rng, batch: usize, max_action: f32) -> Self {
-        Self {
-            inputs: random_values(rng, batch * INPUT_DIM, -2.0, 2.0),
-            actions: random_values(rng, batch * ACTION_DIM, -max_action, max_action),
-            // Positive rewards too, so that some TD targets hit the upper clip at 0.
-            rewards: random_values(rng, batch, -1.0, 0.5),
-            next_inputs: random_values(rng, batch * INPUT_DIM, -2.0, 2.0),
-            // One terminal transition in four.
-            bootstrap_mask: (0..batch)
-                .map(|i| if i % 4 == 1 { 0.0 } else { 1.0 })
-                .collect(),
-        }
-    }
-
-    fn view(&self) -> TransitionBatch<'_> {
-        TransitionBatch {
-            inputs: &self.inputs,
-            actions: &self.actions,
-            rewards: &self.rewards,
-            next_inputs: &self.next_inputs,
-            bootstrap_mask: &self.bootstrap_mask,
-        }
+/// Actions within the actor's bound; positive rewards too, so that some TD targets hit the
+/// upper clip at 0.
+fn shape(max_action: f32) -> BatchShape {
+    BatchShape {
+        input_dim: INPUT_DIM,
+        action_dim: ACTION_DIM,
+        actions: -max_action..max_action,
+        rewards: -1.0..0.5,
     }
 }
 
@@ -191,7 +165,7 @@ fn critic_rows(inputs: &[f64], actions: &[f64], max_action: f64) -> Vec<f64> {
 fn losses_and_gradients_match_f64_reference() {
     let mut rng = ChaCha8Rng::seed_from_u64(10);
     let mut agent = agent_with_distinct_targets(&mut rng);
-    let batch = OwnedBatch::random(&mut rng, BATCH, agent.config().max_action);
+    let batch = OwnedBatch::random(&mut rng, BATCH, &shape(agent.config().max_action));
     let reference = ReferenceDdpg::new(&agent, &batch);
     assert!(
         reference.clipped_targets > 0 && reference.clipped_targets < BATCH,
@@ -248,7 +222,7 @@ fn losses_and_gradients_match_f64_reference() {
 fn update_steps_both_networks_from_pre_update_gradients() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let mut agent = agent_with_distinct_targets(&mut rng);
-    let batch = OwnedBatch::random(&mut rng, BATCH, agent.config().max_action);
+    let batch = OwnedBatch::random(&mut rng, BATCH, &shape(agent.config().max_action));
 
     let mut expected = agent.clone();
     expected
@@ -303,7 +277,7 @@ fn targets_start_as_copies_and_follow_by_polyak() {
         agent.parameters(Network::Critic)
     );
 
-    let batch = OwnedBatch::random(&mut rng, BATCH, agent.config().max_action);
+    let batch = OwnedBatch::random(&mut rng, BATCH, &shape(agent.config().max_action));
     agent.update(&batch.view(), DISCOUNT, CLIP).expect("finite");
     let before = agent.snapshot();
     agent.update_target();
@@ -333,7 +307,7 @@ fn targets_start_as_copies_and_follow_by_polyak() {
 fn divergence_names_the_network_and_leaves_parameters_untouched() {
     let mut rng = ChaCha8Rng::seed_from_u64(13);
     let mut agent = Ddpg::new(&small_config(), INPUT_DIM, ACTION_DIM, &mut rng).expect("valid");
-    let mut batch = OwnedBatch::random(&mut rng, BATCH, agent.config().max_action);
+    let mut batch = OwnedBatch::random(&mut rng, BATCH, &shape(agent.config().max_action));
     let before = agent.snapshot();
 
     batch.rewards[3] = f32::NAN;
@@ -378,7 +352,7 @@ fn divergence_names_the_network_and_leaves_parameters_untouched() {
 fn bad_batches_and_arguments_are_typed_errors() {
     let mut rng = ChaCha8Rng::seed_from_u64(14);
     let mut agent = Ddpg::new(&small_config(), INPUT_DIM, ACTION_DIM, &mut rng).expect("valid");
-    let batch = OwnedBatch::random(&mut rng, BATCH, agent.config().max_action);
+    let batch = OwnedBatch::random(&mut rng, BATCH, &shape(agent.config().max_action));
     let mut short = batch.view();
     short.rewards = &batch.rewards[1..];
     assert!(matches!(
@@ -426,7 +400,7 @@ fn bad_batches_and_arguments_are_typed_errors() {
 fn act_and_q_values_are_the_online_networks() {
     let mut rng = ChaCha8Rng::seed_from_u64(15);
     let mut agent = agent_with_distinct_targets(&mut rng);
-    let batch = OwnedBatch::random(&mut rng, BATCH, agent.config().max_action);
+    let batch = OwnedBatch::random(&mut rng, BATCH, &shape(agent.config().max_action));
     let max_action = f64::from(agent.config().max_action);
     let mut actions = vec![0.0; BATCH * ACTION_DIM];
     agent
@@ -459,8 +433,8 @@ fn goal_values_are_the_critic_of_the_policy_action_on_normalised_inputs() {
     let (observation_dim, goal_dim) = (3, INPUT_DIM - 3);
     let mut policy = crate::policy::Policy::new(agent.actor_view(), observation_dim, goal_dim);
     // Non-trivial normalisers, so that raw and normalised inputs differ.
-    let observations = random_values(&mut rng, BATCH * observation_dim, -3.0, 3.0);
-    let goals = random_values(&mut rng, BATCH * goal_dim, 0.5, 2.0);
+    let observations = random_values(&mut rng, BATCH * observation_dim, -3.0..3.0);
+    let goals = random_values(&mut rng, BATCH * goal_dim, 0.5..2.0);
     policy.observation_normalizer.update(&observations).unwrap();
     policy.goal_normalizer.update(&goals).unwrap();
     policy.observation_normalizer.recompute_stats();
@@ -505,7 +479,7 @@ fn goal_values_are_the_critic_of_the_policy_action_on_normalised_inputs() {
 fn snapshot_round_trips_and_rejects_wrong_lengths() {
     let mut rng = ChaCha8Rng::seed_from_u64(16);
     let mut agent = Ddpg::new(&small_config(), INPUT_DIM, ACTION_DIM, &mut rng).expect("valid");
-    let batch = OwnedBatch::random(&mut rng, BATCH, agent.config().max_action);
+    let batch = OwnedBatch::random(&mut rng, BATCH, &shape(agent.config().max_action));
     agent.update(&batch.view(), DISCOUNT, CLIP).expect("finite");
     agent.update_target();
     let snapshot = agent.snapshot();
@@ -638,7 +612,7 @@ fn learns_the_best_action_of_a_bandit() {
     let inputs = vec![0.0; batch_size];
     let mask = vec![0.0; batch_size];
     for _ in 0..1500 {
-        let actions = random_values(&mut rng, batch_size, -1.0, 1.0);
+        let actions = random_values(&mut rng, batch_size, -1.0..1.0);
         let rewards: Vec<f32> = actions.iter().map(|a| -(a - 0.5).powi(2)).collect();
         let batch = TransitionBatch {
             inputs: &inputs,
@@ -669,7 +643,7 @@ fn parallel_and_sequential_updates_are_bit_identical() {
         let mut agent = Ddpg::new(&config, INPUT_DIM, ACTION_DIM, &mut rng).expect("valid config");
         let mut stats = Vec::new();
         for _ in 0..5 {
-            let batch = OwnedBatch::random(&mut rng, 32, config.max_action);
+            let batch = OwnedBatch::random(&mut rng, 32, &shape(config.max_action));
             let update = agent
                 .update(&batch.view(), 0.9, (-10.0, 0.0))
                 .expect("finite");
@@ -695,7 +669,7 @@ fn amx_update_matches_the_reference_within_bf16_precision_and_threads_do_not_mat
     let mut rng = ChaCha8Rng::seed_from_u64(10);
     let mut agent = agent_with_distinct_targets(&mut rng);
     agent.set_kernel(Kernel::AmxBf16).expect("AMX available");
-    let batch = OwnedBatch::random(&mut rng, BATCH, agent.config().max_action);
+    let batch = OwnedBatch::random(&mut rng, BATCH, &shape(agent.config().max_action));
     let reference = ReferenceDdpg::new(&agent, &batch);
     let stats = agent
         .compute_gradients(&batch.view(), DISCOUNT, CLIP)
@@ -745,7 +719,7 @@ fn amx_update_matches_the_reference_within_bf16_precision_and_threads_do_not_mat
         agent.set_kernel(Kernel::AmxBf16).expect("AMX available");
         let mut stats = Vec::new();
         for _ in 0..5 {
-            let batch = OwnedBatch::random(&mut rng, 32, config.max_action);
+            let batch = OwnedBatch::random(&mut rng, 32, &shape(config.max_action));
             let update = agent
                 .update(&batch.view(), 0.9, (-10.0, 0.0))
                 .expect("finite");

@@ -7,6 +7,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::*;
 use crate::nn::reference::{ReferenceMlp, central_differences, max_relative_error, to_f64};
+use crate::test_batch::{BatchShape, OwnedBatch, random_values};
 
 /// Analytic (f32) gradients must match f64 central differences to this relative error.
 const GRADIENT_TOLERANCE: f64 = 2e-3;
@@ -52,41 +53,12 @@ fn agent(algorithm: Algorithm, rng: &mut ChaCha8Rng) -> SoftActorCritic {
     .expect("valid config")
 }
 
-fn random_values(rng: &mut impl Rng, count: usize, low: f32, high: f32) -> Vec<f32> {
-    (0..count).map(|_| rng.random_range(low..high)).collect()
-}
-
-struct OwnedBatch {
-    inputs: Vec<f32>,
-    actions: Vec<f32>,
-    rewards: Vec<f32>,
-    next_inputs: Vec<f32>,
-    bootstrap_mask: Vec<f32>,
-}
-
-impl OwnedBatch {
-    fn random(rng: &mut impl Rng, batch: usize) -> Self {
-        Self {
-            inputs: random_values(rng, batch * INPUT_DIM, -2.0, 2.0),
-            actions: random_values(rng, batch * ACTION_DIM, -2.0, 2.0),
-            rewards: random_values(rng, batch, -1.0, 0.0),
-            next_inputs: random_values(rng, batch * INPUT_DIM, -2.0, 2.0),
-            bootstrap_mask: (0..batch)
-                .map(|i| if i % 4 == 1 { 0.0 } else { 1.0 })
-                .collect(),
-        }
-    }
-
-    fn view(&self) -> TransitionBatch<'_> {
-        TransitionBatch {
-            inputs: &self.inputs,
-            actions: &self.actions,
-            rewards: &self.rewards,
-            next_inputs: &self.next_inputs,
-            bootstrap_mask: &self.bootstrap_mask,
-        }
-    }
-}
+const SHAPE: BatchShape = BatchShape {
+    input_dim: INPUT_DIM,
+    action_dim: ACTION_DIM,
+    actions: -2.0..2.0,
+    rewards: -1.0..0.0,
+};
 
 /// An agent whose target critics differ from the online ones, and fixed noise in its scratch.
 fn prepared(algorithm: Algorithm, seed: u64) -> (SoftActorCritic, OwnedBatch) {
@@ -97,7 +69,7 @@ fn prepared(algorithm: Algorithm, seed: u64) -> (SoftActorCritic, OwnedBatch) {
             *p += rng.random_range(-0.2..0.2);
         }
     }
-    let batch = OwnedBatch::random(&mut rng, BATCH);
+    let batch = OwnedBatch::random(&mut rng, BATCH, &SHAPE);
     let normal = |rng: &mut ChaCha8Rng| -> Vec<f32> {
         (0..BATCH * ACTION_DIM)
             .map(|_| StandardNormal.sample(rng))
@@ -412,7 +384,7 @@ fn run_updates(
     .expect("valid");
     let stats = (0..updates)
         .map(|_| {
-            let batch = OwnedBatch::random(&mut rng, 32);
+            let batch = OwnedBatch::random(&mut rng, 32, &SHAPE);
             agent
                 .update_with_rng(&batch.view(), &mut rng)
                 .expect("finite")
@@ -437,7 +409,7 @@ fn a_restored_state_continues_exactly_and_wrong_states_change_nothing() {
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let mut trained = agent(algorithm, &mut rng);
         for _ in 0..3 {
-            let batch = OwnedBatch::random(&mut rng, 16);
+            let batch = OwnedBatch::random(&mut rng, 16, &SHAPE);
             trained
                 .update_with_rng(&batch.view(), &mut rng)
                 .expect("finite");
@@ -446,7 +418,7 @@ fn a_restored_state_continues_exactly_and_wrong_states_change_nothing() {
         let mut restored = agent(algorithm, &mut ChaCha8Rng::seed_from_u64(99));
         restored.load_state(&state).expect("same shapes");
         assert_eq!(restored.save_state(), state);
-        let batch = OwnedBatch::random(&mut rng, 16);
+        let batch = OwnedBatch::random(&mut rng, 16, &SHAPE);
         let mut stream = rng.clone();
         let expected = trained
             .update_with_rng(&batch.view(), &mut rng)
@@ -516,7 +488,7 @@ fn sac_and_tqc_learn_the_best_action_of_a_bandit() {
         let inputs = vec![0.0; batch_size];
         let mask = vec![0.0; batch_size];
         for _ in 0..1500 {
-            let actions = random_values(&mut rng, batch_size, -1.0, 1.0);
+            let actions = random_values(&mut rng, batch_size, -1.0..1.0);
             let rewards: Vec<f32> = actions.iter().map(|a| -(a - 0.5).powi(2)).collect();
             let batch = TransitionBatch {
                 inputs: &inputs,
@@ -546,8 +518,8 @@ fn goal_values_are_the_mean_critic_of_the_deterministic_action() {
         let (observation_dim, goal_dim) = (3, INPUT_DIM - 3);
         let mut policy = Policy::new(Agent::actor(&agent), observation_dim, goal_dim);
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let observations = random_values(&mut rng, BATCH * observation_dim, -3.0, 3.0);
-        let goals = random_values(&mut rng, BATCH * goal_dim, 0.5, 2.0);
+        let observations = random_values(&mut rng, BATCH * observation_dim, -3.0..3.0);
+        let goals = random_values(&mut rng, BATCH * goal_dim, 0.5..2.0);
         for (normalizer, values) in [
             (&mut policy.observation_normalizer, &observations),
             (&mut policy.goal_normalizer, &goals),

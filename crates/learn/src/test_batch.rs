@@ -1,0 +1,55 @@
+//! One random transition batch for the agents' unit tests (DDPG, SAC, TQC), so each test module
+//! states only the ranges its losses need.
+
+use crate::agent::TransitionBatch;
+use rand::Rng;
+use std::ops::Range;
+
+pub fn random_values(rng: &mut impl Rng, count: usize, range: Range<f32>) -> Vec<f32> {
+    (0..count)
+        .map(|_| rng.random_range(range.clone()))
+        .collect()
+}
+
+/// A batch that owns its columns; `view` lends it to an agent's update.
+pub struct OwnedBatch {
+    pub inputs: Vec<f32>,
+    pub actions: Vec<f32>,
+    pub rewards: Vec<f32>,
+    pub next_inputs: Vec<f32>,
+    pub bootstrap_mask: Vec<f32>,
+}
+
+/// The shape and value ranges of a random batch; inputs are drawn from [-2, 2).
+pub struct BatchShape {
+    pub input_dim: usize,
+    pub action_dim: usize,
+    pub actions: Range<f32>,
+    pub rewards: Range<f32>,
+}
+
+impl OwnedBatch {
+    /// Draws inputs, actions, rewards, next inputs in that order; one transition in four is
+    /// terminal (bootstrap mask 0).
+    pub fn random(rng: &mut impl Rng, batch: usize, shape: &BatchShape) -> Self {
+        Self {
+            inputs: random_values(rng, batch * shape.input_dim, -2.0..2.0),
+            actions: random_values(rng, batch * shape.action_dim, shape.actions.clone()),
+            rewards: random_values(rng, batch, shape.rewards.clone()),
+            next_inputs: random_values(rng, batch * shape.input_dim, -2.0..2.0),
+            bootstrap_mask: (0..batch)
+                .map(|i| if i % 4 == 1 { 0.0 } else { 1.0 })
+                .collect(),
+        }
+    }
+
+    pub fn view(&self) -> TransitionBatch<'_> {
+        TransitionBatch {
+            inputs: &self.inputs,
+            actions: &self.actions,
+            rewards: &self.rewards,
+            next_inputs: &self.next_inputs,
+            bootstrap_mask: &self.bootstrap_mask,
+        }
+    }
+}
