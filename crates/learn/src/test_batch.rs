@@ -53,3 +53,23 @@ impl OwnedBatch {
         }
     }
 }
+
+/// 1,500 updates on a one-step bandit (no state, terminal transitions) whose reward
+/// -(a - 0.5)^2 peaks at the action 0.5: an agent that learns ends acting near 0.5.
+pub fn train_on_bandit<R: Rng>(rng: &mut R, mut update: impl FnMut(&TransitionBatch<'_>, &mut R)) {
+    let batch_size = 64;
+    let inputs = vec![0.0; batch_size];
+    let mask = vec![0.0; batch_size];
+    for _ in 0..1500 {
+        let actions = random_values(rng, batch_size, -1.0..1.0);
+        let rewards: Vec<f32> = actions.iter().map(|a| -(a - 0.5).powi(2)).collect();
+        let batch = TransitionBatch {
+            inputs: &inputs,
+            actions: &actions,
+            rewards: &rewards,
+            next_inputs: &inputs,
+            bootstrap_mask: &mask,
+        };
+        update(&batch, rng);
+    }
+}

@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use super::*;
 use crate::agent::GoalValueScratch;
 use crate::nn::reference::{ReferenceMlp, central_differences, max_relative_error, to_f64};
-use crate::test_batch::{BatchShape, OwnedBatch, random_values};
+use crate::test_batch::{BatchShape, OwnedBatch, random_values, train_on_bandit};
 
 /// Analytic (f32) gradients must match f64 central differences to this relative error.
 const GRADIENT_TOLERANCE: f64 = 1e-3;
@@ -608,21 +608,9 @@ fn learns_the_best_action_of_a_bandit() {
         ..DdpgConfig::default()
     };
     let mut agent = Ddpg::new(&config, 1, 1, &mut rng).expect("valid");
-    let batch_size = 64;
-    let inputs = vec![0.0; batch_size];
-    let mask = vec![0.0; batch_size];
-    for _ in 0..1500 {
-        let actions = random_values(&mut rng, batch_size, -1.0..1.0);
-        let rewards: Vec<f32> = actions.iter().map(|a| -(a - 0.5).powi(2)).collect();
-        let batch = TransitionBatch {
-            inputs: &inputs,
-            actions: &actions,
-            rewards: &rewards,
-            next_inputs: &inputs,
-            bootstrap_mask: &mask,
-        };
-        agent.update(&batch, 0.0, (-10.0, 10.0)).expect("finite");
-    }
+    train_on_bandit(&mut rng, |batch, _| {
+        agent.update(batch, 0.0, (-10.0, 10.0)).expect("finite");
+    });
     let mut action = [0.0];
     agent.act(&[0.0], &mut action).expect("shapes match");
     assert!(
