@@ -118,6 +118,9 @@ pub struct ScheduleConfig {
     pub eval_episodes: usize,
     /// Threads that step environments; results do not depend on it.
     pub rollout_threads: usize,
+    /// Whether a cycle's episodes are collected before its updates or during the previous
+    /// cycle's updates.
+    pub rollouts: RolloutSchedule,
     /// Write a checkpoint every this many epochs (and at the end); none when absent.
     pub checkpoint_every: Option<std::num::NonZeroUsize>,
 }
@@ -130,7 +133,32 @@ impl Default for ScheduleConfig {
             episodes_per_cycle: 2,
             eval_episodes: 10,
             rollout_threads: 2,
+            rollouts: RolloutSchedule::Sequential,
             checkpoint_every: std::num::NonZeroUsize::new(1),
+        }
+    }
+}
+
+/// When training episodes are collected relative to the updates (`schedule.rollouts`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RolloutSchedule {
+    /// OpenAI baselines' order: each cycle collects its episodes with the current policy, then
+    /// updates; each phase has the machine to itself.
+    #[default]
+    Sequential,
+    /// Cycle c's updates run while cycle c + 1's episodes are collected, on another thread,
+    /// with the policy from before cycle c's updates (one cycle staler than `sequential`). An
+    /// epoch's first cycle collects before it updates, so no episode is in flight at an epoch
+    /// boundary and every epoch collects and updates as much as in `sequential`.
+    Overlapped,
+}
+
+impl RolloutSchedule {
+    pub fn name(self) -> &'static str {
+        match self {
+            RolloutSchedule::Sequential => "sequential",
+            RolloutSchedule::Overlapped => "overlapped",
         }
     }
 }

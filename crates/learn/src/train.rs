@@ -22,7 +22,7 @@ use crate::agent::{Agent, AgentError, TransitionBatch, build_agent};
 use crate::checkpoint::{
     CHECKPOINT_FILE, CheckpointError, Mean, Progress, StatisticMeans, TrainState,
 };
-use crate::config::ResolvedConfig;
+use crate::config::{ResolvedConfig, RolloutSchedule};
 use crate::curriculum::{
     CurriculumContext, EpisodeReport, GOALS_FILE, GoalProposer, GoalSnapshots,
 };
@@ -285,6 +285,192 @@ fn update_normalizers(
     Ok(())
 }
 
+/// One training episode, planned in episode order before it runs: where it starts, the goal the
+/// proposer gave it, its exploration stream, and the goal distances the diagnostics record.
+struct EpisodePlan {
+    reset_seed: u64,
+    goal: Option<Vec<f64>>,
+    exploration: ChaCha8Rng,
+    record: GoalRecord,
+}
+
+/// What the goal diagnostics record of an episode's goal.
+#[derive(Clone, Copy, Debug)]
+struct GoalRecord {
+    proposed: bool,
+    /// From the initial achieved goal.
+    distance: f64,
+    /// The distance of the env goal a proposal replaced.
+    replaced_distance: Option<f64>,
+}
+
+/// Plans the next `count` episodes in episode order: resets `worker` to each one's start and asks
+/// the proposer for its goal. Proposals read the state as it is now, so they are the same
+/// whichever thread later runs the episodes; the episodes reset again from the same seed.
+fn plan_episodes(
+    count: usize,
+    worker: &mut Worker,
+    seeds: &SeedTree,
+    state: &mut LoopState,
+    proposer: &mut dyn GoalProposer,
+) -> Result<Vec<EpisodePlan>, TrainError> {
+    let mut plans = Vec::with_capacity(count);
+    for _ in 0..count {
+        let episode_index = state.progress.episode_index;
+        let reset_seed = seeds.derive_seed(&format!("train/reset/{episode_index}"));
+        worker.reset(reset_seed)?;
+        let context = curriculum_context(
+            state.agent.as_ref(),
+            &state.policy,
+            &state.buffer,
+            &state.progress,
+        );
+        let goal = proposer.propose(&worker.observation, &context, &mut state.curriculum_rng);
+        let initial = &worker.observation.achieved_goal;
+        let env_goal_distance = GoalReward::distance(&worker.observation.desired_goal, initial);
+        let record = match &goal {
+            Some(goal) => GoalRecord {
+                proposed: true,
+                distance: GoalReward::distance(goal, initial),
+                replaced_distance: Some(env_goal_distance),
+            },
+            None => GoalRecord {
+                proposed: false,
+                distance: env_goal_distance,
+                replaced_distance: None,
+            },
+        };
+        plans.push(EpisodePlan {
+            reset_seed,
+            goal,
+            exploration: seeds.rng(&format!("train/exploration/{episode_index}")),
+            record,
+        });
+        state.progress.episode_index += 1;
+    }
+    Ok(plans)
+}
+
+/// Runs the planned episodes with the exploring `policy`, in waves of one episode per worker,
+/// recording episode `i` into `episodes[i]`. Returns each outcome with its plan's record, in
+/// episode order.
+fn collect(
+    workers: &mut [Worker],
+    policy: &Policy,
+    exploration: &Exploration,
+    plans: Vec<EpisodePlan>,
+    episodes: &mut [Episode],
+) -> Result<Vec<(EpisodeOutcome, GoalRecord)>, TrainError> {
+    let mut outcomes = Vec::with_capacity(plans.len());
+    let mut plans = plans.into_iter();
+    for wave in episodes.chunks_mut(workers.len()) {
+        let jobs: Vec<_> = wave.iter_mut().zip(plans.by_ref()).collect();
+        let records: Vec<_> = jobs.iter().map(|(_, plan)| plan.record).collect();
+        let wave_outcomes = run_wave(workers, jobs, |worker, (episode, mut plan)| {
+            worker.reset(plan.reset_seed)?;
+            if let Some(goal) = &plan.goal {
+                worker.env.set_goal(goal, &mut worker.observation)?;
+            }
+            run_episode(
+                worker,
+                policy,
+                Some((exploration, &mut plan.exploration)),
+                Some(episode),
+            )
+        })?;
+        outcomes.extend(wave_outcomes.into_iter().zip(records));
+    }
+    Ok(outcomes)
+}
+
+/// Adds collected episodes' outcomes to the epoch's statistics and tells the proposer, in
+/// episode order.
+fn record_outcomes(
+    progress: &mut Progress,
+    proposer: &mut dyn GoalProposer,
+    outcomes: Vec<(EpisodeOutcome, GoalRecord)>,
+) {
+    for (outcome, record) in outcomes {
+        progress
+            .train_success
+            .add(f64::from(u8::from(outcome.final_success)));
+        progress.sim_warnings += outcome.sim_warnings;
+        let report = EpisodeReport {
+            proposed: record.proposed,
+            reached_once: outcome.reached_once,
+            final_success: outcome.final_success,
+        };
+        progress
+            .goals
+            .record(record.distance, record.replaced_distance, &report);
+        proposer.record_outcome(&report);
+    }
+}
+
+/// Stores the collected episodes and updates the normalisers from HER samples of them.
+/// Episodes dropped for instability are empty and skipped; `episodes` is then refilled with
+/// empty ones.
+fn store(
+    state: &mut LoopState,
+    episodes: &mut Vec<Episode>,
+    config: &ResolvedConfig,
+    spec: &EnvSpec,
+    normalizer_sample: &mut TransitionSample,
+) -> Result<(), TrainError> {
+    let count = episodes.len();
+    episodes.retain(|episode| !episode.is_empty());
+    for episode in episodes.iter() {
+        state.buffer.store(episode)?;
+        state.progress.env_steps += episode.len() as u64;
+    }
+    if !episodes.is_empty() {
+        update_normalizers(
+            &mut state.policy,
+            episodes,
+            config,
+            spec,
+            normalizer_sample,
+            &mut state.replay_rng,
+        )?;
+    }
+    episodes.resize_with(count, || Episode::for_spec(spec));
+    Ok(())
+}
+
+/// One cycle's agent updates on HER batches from the whole buffer.
+fn update(
+    state: &mut LoopState,
+    batch: &mut TrainingBatch,
+    config: &ResolvedConfig,
+    spec: &EnvSpec,
+    epoch: usize,
+) -> Result<(), TrainError> {
+    for _ in 0..config.config.agent.updates_per_cycle {
+        let training_batch = batch.sample(
+            &state.buffer,
+            config,
+            spec,
+            &state.policy,
+            &mut state.replay_rng,
+        )?;
+        // Agents that sample actions in their losses (SAC, TQC) draw from the replay stream,
+        // which checkpoints hold; DDPG draws nothing from it.
+        let statistics = state
+            .agent
+            .update(&training_batch, &mut state.replay_rng)
+            .map_err(|source| TrainError::Diverged {
+                epoch,
+                last_saved: state
+                    .progress
+                    .last_saved_epoch
+                    .map_or("none yet".to_string(), |e| e.to_string()),
+                source,
+            })?;
+        state.progress.statistics.add(&statistics);
+    }
+    Ok(())
+}
+
 /// How a run starts and when it stops early.
 pub struct RunControl<'a> {
     /// Continue from this checkpoint instead of starting fresh.
@@ -501,7 +687,7 @@ pub fn train(
     if envs.iter().any(|env| env.spec() != &spec) {
         return Err(TrainError::Envs("rollout envs have different specs".into()));
     }
-    let (agent_config, schedule) = (&config.config.agent, &config.config.schedule);
+    let schedule = &config.config.schedule;
     let seeds = SeedTree::new(config.seed);
 
     let mut state = LoopState::new(config, &spec, &seeds)?;
@@ -524,11 +710,7 @@ pub fn train(
         GoalSnapshots::new(run_dir.join(GOALS_FILE))
     };
     let snapshot_seed = seeds.derive_seed("snapshot/reset");
-    let last_saved = |progress: &Progress| {
-        progress
-            .last_saved_epoch
-            .map_or("none yet".to_string(), |e| e.to_string())
-    };
+    let overlapped = schedule.rollouts == RolloutSchedule::Overlapped;
 
     // Wall time is the only state that is not restored exactly: it restarts from here.
     let session_start = Instant::now();
@@ -557,112 +739,59 @@ pub fn train(
                     cycle: state.progress.cycle,
                 });
             }
-            // 1. Collect: waves of one episode per worker. Resets and goal proposals happen here,
-            // in episode order, so they are deterministic; the episodes then run in parallel.
-            for wave in episodes.chunks_mut(workers.len()) {
-                let mut jobs = Vec::with_capacity(wave.len());
-                // Per episode: whether its goal was proposed, and the goal distances.
-                let mut goal_records = Vec::with_capacity(wave.len());
-                for (worker, episode) in workers.iter_mut().zip(wave.iter_mut()) {
-                    let episode_index = state.progress.episode_index;
-                    let reset_seed = seeds.derive_seed(&format!("train/reset/{episode_index}"));
-                    worker.reset(reset_seed)?;
-                    let context = curriculum_context(
-                        state.agent.as_ref(),
-                        &state.policy,
-                        &state.buffer,
-                        &state.progress,
-                    );
-                    let proposal =
-                        proposer.propose(&worker.observation, &context, &mut state.curriculum_rng);
-                    let initial = &worker.observation.achieved_goal;
-                    let env_goal_distance =
-                        GoalReward::distance(&worker.observation.desired_goal, initial);
-                    goal_records.push(match &proposal {
-                        Some(goal) => (
-                            true,
-                            GoalReward::distance(goal, initial),
-                            Some(env_goal_distance),
-                        ),
-                        None => (false, env_goal_distance, None),
-                    });
-                    if let Some(goal) = &proposal {
-                        worker.env.set_goal(goal, &mut worker.observation)?;
-                    }
-                    jobs.push((
-                        episode,
-                        seeds.rng(&format!("train/exploration/{episode_index}")),
-                    ));
-                    state.progress.episode_index += 1;
-                }
-                let policy = &state.policy;
-                let outcomes = run_wave(&mut workers, jobs, |worker, (episode, mut rng)| {
-                    run_episode(
-                        worker,
-                        policy,
-                        Some((&exploration, &mut rng)),
-                        Some(episode),
-                    )
-                })?;
-                for (outcome, (proposed, goal_distance, replaced_distance)) in
-                    outcomes.into_iter().zip(goal_records)
-                {
-                    let progress = &mut state.progress;
-                    progress
-                        .train_success
-                        .add(f64::from(u8::from(outcome.final_success)));
-                    progress.sim_warnings += outcome.sim_warnings;
-                    let report = EpisodeReport {
-                        proposed,
-                        reached_once: outcome.reached_once,
-                        final_success: outcome.final_success,
-                    };
-                    progress
-                        .goals
-                        .record(goal_distance, replaced_distance, &report);
-                    proposer.record_outcome(&report);
-                }
-            }
-            // 2. Store, and update the normalisers from HER samples of the new episodes.
-            // Episodes dropped for instability are empty and skipped.
-            episodes.retain(|episode| !episode.is_empty());
-            for episode in &episodes {
-                state.buffer.store(episode)?;
-                state.progress.env_steps += episode.len() as u64;
-            }
-            if !episodes.is_empty() {
-                update_normalizers(
-                    &mut state.policy,
-                    &episodes,
+            // 1. Collect and 2. store, unless the previous cycle collected these episodes
+            // while it updated (the overlapped schedule).
+            if !overlapped || state.progress.cycle == 0 {
+                let plans = plan_episodes(
+                    episodes.len(),
+                    &mut workers[0],
+                    &seeds,
+                    &mut state,
+                    proposer,
+                )?;
+                let outcomes = collect(
+                    &mut workers,
+                    &state.policy,
+                    &exploration,
+                    plans,
+                    &mut episodes,
+                )?;
+                record_outcomes(&mut state.progress, proposer, outcomes);
+                store(
+                    &mut state,
+                    &mut episodes,
                     config,
                     &spec,
                     &mut normalizer_sample,
-                    &mut state.replay_rng,
                 )?;
             }
-            episodes.resize_with(schedule.episodes_per_cycle, || Episode::for_spec(&spec));
-            // 3. Update: the agent on HER batches from the whole buffer, then its end-of-cycle
-            // step (DDPG's target networks).
-            for _ in 0..agent_config.updates_per_cycle {
-                let training_batch = batch.sample(
-                    &state.buffer,
-                    config,
-                    &spec,
-                    &state.policy,
-                    &mut state.replay_rng,
+            // 3. Update: the agent on HER batches from the whole buffer. Overlapped: meanwhile
+            // another thread collects the next cycle's episodes with the policy as it is now.
+            let collect_next = overlapped && state.progress.cycle + 1 < schedule.cycles_per_epoch;
+            if collect_next {
+                let plans = plan_episodes(
+                    episodes.len(),
+                    &mut workers[0],
+                    &seeds,
+                    &mut state,
+                    proposer,
                 )?;
-                // Agents that sample actions in their losses (SAC, TQC) draw from the replay
-                // stream, which checkpoints hold; DDPG draws nothing from it.
-                let statistics = state
-                    .agent
-                    .update(&training_batch, &mut state.replay_rng)
-                    .map_err(|source| TrainError::Diverged {
-                        epoch,
-                        last_saved: last_saved(&state.progress),
-                        source,
-                    })?;
-                state.progress.statistics.add(&statistics);
+                let rollout_policy = state.policy.clone();
+                let (outcomes, updated) = std::thread::scope(|scope| {
+                    let (workers, episodes) = (&mut workers, &mut episodes);
+                    let (rollout_policy, exploration) = (&rollout_policy, &exploration);
+                    let collector = scope.spawn(move || {
+                        collect(workers, rollout_policy, exploration, plans, episodes)
+                    });
+                    let updated = update(&mut state, &mut batch, config, &spec, epoch);
+                    (collector.join().expect("rollout thread panicked"), updated)
+                });
+                updated?;
+                record_outcomes(&mut state.progress, proposer, outcomes?);
+            } else {
+                update(&mut state, &mut batch, config, &spec, epoch)?;
             }
+            // The agent's end-of-cycle step (DDPG's target networks).
             state.agent.end_cycle();
             state.policy.sync_actor(state.agent.actor());
             // 4. The proposer's per-cycle refit (the DDF retrains, MEGA refits its density).
@@ -673,6 +802,15 @@ pub fn train(
                 &state.progress,
             );
             proposer.after_cycle(&context, &mut state.curriculum_rng);
+            if collect_next {
+                store(
+                    &mut state,
+                    &mut episodes,
+                    config,
+                    &spec,
+                    &mut normalizer_sample,
+                )?;
+            }
             state.progress.cycle += 1;
             sink.cycle(epoch, state.progress.cycle - 1);
         }

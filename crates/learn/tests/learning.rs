@@ -5,14 +5,15 @@
 use dynagoal_core::GoalEnv;
 use dynagoal_core::point::PointReach;
 use dynagoal_learn::agent::Algorithm;
-use dynagoal_learn::config::{GoalSource, TrainConfig};
+use dynagoal_learn::checkpoint::{CHECKPOINT_FILE, TrainState};
+use dynagoal_learn::config::{GoalSource, RolloutSchedule, TrainConfig};
 use dynagoal_learn::curriculum::EnvGoals;
 use dynagoal_learn::evaluation::{evaluate_episodes, reset_seeds};
 use dynagoal_learn::metrics::{EpochMetrics, MetricSink};
 use dynagoal_learn::policy::Policy;
 use dynagoal_learn::replay::Relabel;
-use dynagoal_learn::train::{POLICY_FILE, RunControl, evaluate, train};
-use std::sync::atomic::AtomicBool;
+use dynagoal_learn::train::{POLICY_FILE, RunControl, TrainError, evaluate, train};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Keeps every row in memory.
 #[derive(Default)]
@@ -93,17 +94,7 @@ fn same_seed_gives_identical_metrics_whatever_the_thread_count() {
         let mut config = preset();
         config.schedule.epochs = 2;
         config.schedule.rollout_threads = threads;
-        run(config, threads, 9, "determinism")
-            .into_iter()
-            .map(|row| {
-                (
-                    row.env_steps,
-                    row.train_success,
-                    row.test_success,
-                    row.statistics,
-                )
-            })
-            .collect::<Vec<_>>()
+        timeless(&run(config, threads, 9, "determinism"))
     };
     let one = metrics(1);
     assert_eq!(one, metrics(1), "same seed, same thread count");
@@ -193,4 +184,166 @@ fn sac_and_tqc_with_her_solve_point_reach() {
         );
         assert!(rows[0].statistic("temperature").is_some());
     }
+}
+
+/// Keeps every row and raises `stop` once cycle `cycle` of epoch `epoch` has finished, as a
+/// signal handler would.
+struct StopAfter<'a> {
+    rows: Vec<EpochMetrics>,
+    at: (usize, usize),
+    stop: &'a AtomicBool,
+}
+
+impl MetricSink for StopAfter<'_> {
+    fn epoch(&mut self, metrics: &EpochMetrics) -> std::io::Result<()> {
+        self.rows.push(metrics.clone());
+        Ok(())
+    }
+    fn cycle(&mut self, epoch: usize, cycle: usize) {
+        if (epoch, cycle) == self.at {
+            self.stop.store(true, Ordering::Relaxed);
+        }
+    }
+}
+
+/// What must not depend on timing: every row with its wall-clock columns zeroed, as text (so
+/// that a NaN column, e.g. the distance of replaced goals when none was replaced, equals itself;
+/// `{:?}` prints every f64 exactly).
+fn timeless(rows: &[EpochMetrics]) -> Vec<String> {
+    rows.iter()
+        .map(|row| {
+            format!(
+                "{:?}",
+                EpochMetrics {
+                    wall_time_s: 0.0,
+                    env_steps_per_s: 0.0,
+                    ..row.clone()
+                }
+            )
+        })
+        .collect()
+}
+
+fn overlapped_preset() -> TrainConfig {
+    let mut config = preset();
+    config.schedule.rollouts = RolloutSchedule::Overlapped;
+    config
+}
+
+/// The overlapped schedule runs episodes on another thread while the agent updates: its metrics
+/// must still be a function of the seed alone (not of thread timing or the number of rollout
+/// threads), and it must differ from the sequential schedule (the episodes it collects come from
+/// a policy one cycle older), or the switch did nothing.
+#[test]
+fn overlapped_rollouts_are_deterministic_and_not_the_sequential_schedule() {
+    let metrics = |mut config: TrainConfig, threads: usize| {
+        config.schedule.epochs = 2;
+        config.schedule.rollout_threads = threads;
+        run(config, threads, 9, "overlapped")
+    };
+    let overlapped = metrics(overlapped_preset(), 1);
+    let one = timeless(&overlapped);
+    assert_eq!(
+        one,
+        timeless(&metrics(overlapped_preset(), 1)),
+        "same seed, same threads"
+    );
+    assert_eq!(
+        one,
+        timeless(&metrics(overlapped_preset(), 2)),
+        "one vs two rollout threads"
+    );
+    let sequential = metrics(preset(), 1);
+    let env_steps =
+        |rows: &[EpochMetrics]| rows.iter().map(|row| row.env_steps).collect::<Vec<_>>();
+    assert_eq!(
+        env_steps(&overlapped),
+        env_steps(&sequential),
+        "both schedules collect the same env steps an epoch"
+    );
+    let sequential = timeless(&sequential);
+    assert_ne!(one, sequential, "the overlapped schedule changed nothing");
+}
+
+/// A run stopped in the middle of an epoch under the overlapped schedule (the next cycle's
+/// episodes already collected and stored) resumes from its checkpoint to exactly the metrics of
+/// an uninterrupted run.
+#[test]
+fn an_overlapped_run_stopped_mid_epoch_resumes_exactly() {
+    let mut config = overlapped_preset();
+    config.schedule.epochs = 2;
+    let resolved = config
+        .clone()
+        .resolve(PointReach::new().spec(), GoalSource::Env, 5)
+        .unwrap();
+    let envs = || -> Vec<Box<dyn GoalEnv>> { vec![Box::new(PointReach::new())] };
+    let uninterrupted = timeless(&run(config, 1, 5, "overlapped-reference"));
+
+    let run_dir =
+        std::env::temp_dir().join(format!("dynagoal-overlapped-resume-{}", std::process::id()));
+    std::fs::create_dir_all(&run_dir).unwrap();
+    let stop = AtomicBool::new(false);
+    let cycles = resolved.config.schedule.cycles_per_epoch;
+    assert!(
+        cycles >= 3,
+        "the test needs a cycle in the middle of an epoch"
+    );
+    let mut sink = StopAfter {
+        rows: Vec::new(),
+        at: (1, cycles / 2),
+        stop: &stop,
+    };
+    let control = RunControl {
+        resume: None,
+        config_toml: "overlapped",
+        stop: &stop,
+    };
+    let stopped = train(
+        &resolved,
+        envs(),
+        &mut EnvGoals,
+        &mut sink,
+        &run_dir,
+        control,
+    );
+    assert!(
+        matches!(stopped, Err(TrainError::Interrupted { epoch: 1, cycle }) if cycle == cycles / 2 + 1),
+        "{stopped:?}"
+    );
+    let (state, _) = TrainState::load(
+        &run_dir.join(CHECKPOINT_FILE),
+        dynagoal_core::point::POINT_REACH_ID,
+        &|toml| toml == "overlapped",
+    )
+    .unwrap();
+    let resumed_stop = AtomicBool::new(false);
+    let control = RunControl {
+        resume: Some(state),
+        config_toml: "overlapped",
+        stop: &resumed_stop,
+    };
+    let mut rows = Rows(sink.rows);
+    train(
+        &resolved,
+        envs(),
+        &mut EnvGoals,
+        &mut rows,
+        &run_dir,
+        control,
+    )
+    .unwrap();
+    std::fs::remove_dir_all(&run_dir).unwrap();
+    assert_eq!(timeless(&rows.0), uninterrupted);
+}
+
+/// The overlapped schedule learns: PointReach solved like the sequential schedule solves it.
+#[test]
+fn her_solves_point_reach_with_overlapped_rollouts() {
+    let mut config = overlapped_preset();
+    config.schedule.eval_episodes = 100;
+    let success = run(config, 2, 0, "overlapped-learning")
+        .last()
+        .unwrap()
+        .test_success;
+    assert!(success >= 0.9, "overlapped HER reached only {success}");
 }

@@ -32,6 +32,26 @@ pub struct TrainBenchArgs {
     /// Config overrides, as for `dynagoal train`.
     #[arg(long = "set", value_name = "KEY=VALUE", allow_hyphen_values = true)]
     overrides: Vec<String>,
+    /// Rollout schedules to time, one after the other in this run (`schedule.rollouts`); the
+    /// first is the baseline of the printed ratios.
+    #[arg(long, value_delimiter = ',', default_value = "sequential,overlapped")]
+    schedules: Vec<ScheduleArg>,
+}
+
+/// `schedule.rollouts`' values, as `bench train --schedules` takes them.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum ScheduleArg {
+    Sequential,
+    Overlapped,
+}
+
+impl ScheduleArg {
+    fn schedule(self) -> dynagoal_learn::config::RolloutSchedule {
+        match self {
+            ScheduleArg::Sequential => dynagoal_learn::config::RolloutSchedule::Sequential,
+            ScheduleArg::Overlapped => dynagoal_learn::config::RolloutSchedule::Overlapped,
+        }
+    }
 }
 
 #[derive(Args)]
@@ -192,11 +212,32 @@ impl dynagoal_learn::metrics::MetricSink for Rates {
 }
 
 fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
+    let mut baseline = None;
+    for schedule in &args.schedules {
+        let value = bench_train_schedule(&args, schedule.schedule())?;
+        let baseline = *baseline.get_or_insert(value);
+        println!(
+            "  {}: {:.2}x the {} schedule",
+            schedule.schedule().name(),
+            value / baseline,
+            args.schedules[0].schedule().name()
+        );
+    }
+    Ok(())
+}
+
+/// Trains one warm-up and `args.epochs` timed epochs with `schedule`; returns the median env
+/// steps/s of the timed epochs.
+fn bench_train_schedule(
+    args: &TrainBenchArgs,
+    schedule: dynagoal_learn::config::RolloutSchedule,
+) -> anyhow::Result<f64> {
     let assets = AssetDir::locate();
     let mut overrides = args.overrides.clone();
     overrides.push(format!("schedule.epochs={}", args.epochs + 1));
-    let config =
+    let mut config =
         crate::config_file::load_with_presets(&args.env, None, &args.presets, &overrides, None)?;
+    config.schedule.rollouts = schedule;
     let probe = dynagoal_envs::make_with(&args.env, &config.env, &assets)?;
     let resolved = config.resolve(probe.spec(), dynagoal_learn::config::GoalSource::Env, 0)?;
     let schedule = &resolved.config.schedule;
@@ -212,14 +253,16 @@ fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
     let run_dir = std::env::temp_dir().join(format!("dynagoal-bench-train-{}", std::process::id()));
     std::fs::create_dir_all(&run_dir)?;
     println!(
-        "{}: {} cycles x ({} episodes, {} updates of batch {}), {} eval episodes per epoch, {} rollout threads",
+        "{} ({} rollouts): {} cycles x ({} episodes, {} updates of batch {}), {} eval episodes per epoch, {} rollout threads, parallel update {}",
         resolved.env_id,
+        schedule.rollouts.name(),
         schedule.cycles_per_epoch,
         schedule.episodes_per_cycle,
         resolved.config.agent.updates_per_cycle,
         resolved.config.agent.batch_size,
         schedule.eval_episodes,
-        threads
+        threads,
+        resolved.config.ddpg.parallel_update,
     );
     let mut rates = Rates(Vec::new());
     let stop = std::sync::atomic::AtomicBool::new(false);
@@ -248,5 +291,5 @@ fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
         timed[timed.len() - 1],
         rates.0[0]
     );
-    Ok(())
+    Ok(value)
 }
