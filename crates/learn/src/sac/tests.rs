@@ -1,5 +1,5 @@
-//! SAC and TQC losses and gradients against an independent f64 reference (finite differences),
-//! the temperature step, target averaging, checkpoints, thread independence, and a bandit each
+//! SAC and TQC losses and gradients against an independent f64 reference (finite differences)
+//! and against one update recorded from PyTorch autograd (sb3's losses), the temperature step, target averaging, checkpoints, thread independence, and a bandit each
 //! must solve.
 
 use rand::{Rng, SeedableRng};
@@ -552,6 +552,230 @@ fn goal_values_are_the_mean_critic_of_the_deterministic_action() {
         assert!(
             max_relative_error(&q, &expected, 1e-3) < 1e-5,
             "{algorithm:?}: {q:?} vs {expected:?}"
+        );
+    }
+}
+
+/// One update recorded from PyTorch autograd (scripts/record_sac_reference.py: sb3's and
+/// sb3-contrib's losses, in float64, with this module's small dimensions and settings).
+#[derive(serde::Deserialize)]
+struct TorchFixture {
+    dimensions: TorchDimensions,
+    settings: TorchSettings,
+    updates: Vec<TorchUpdate>,
+}
+
+#[derive(serde::Deserialize)]
+struct TorchDimensions {
+    input_dim: usize,
+    action_dim: usize,
+    batch: usize,
+    hidden: Vec<usize>,
+    critics: usize,
+    quantiles: usize,
+    top_quantiles_to_drop_per_critic: usize,
+}
+
+#[derive(serde::Deserialize)]
+struct TorchSettings {
+    max_action: f32,
+    discount: f32,
+    tau: f32,
+    learning_rate: f32,
+    initial_temperature: f32,
+}
+
+#[derive(serde::Deserialize)]
+struct TorchParameters {
+    actor: Vec<f64>,
+    critics: Vec<Vec<f64>>,
+    target_critics: Vec<Vec<f64>>,
+    log_temperature: f64,
+}
+
+#[derive(serde::Deserialize)]
+struct TorchBatch {
+    inputs: Vec<f32>,
+    actions: Vec<f32>,
+    rewards: Vec<f32>,
+    next_inputs: Vec<f32>,
+    bootstrap_mask: Vec<f32>,
+    noise: Vec<f32>,
+    next_noise: Vec<f32>,
+}
+
+#[derive(serde::Deserialize)]
+struct TorchGradients {
+    temperature: f64,
+    critics: Vec<Vec<f64>>,
+    actor: Vec<f64>,
+}
+
+#[derive(serde::Deserialize)]
+struct TorchUpdate {
+    algorithm: String,
+    before: TorchParameters,
+    batch: TorchBatch,
+    statistics: std::collections::BTreeMap<String, f64>,
+    gradients: TorchGradients,
+    after: TorchParameters,
+}
+
+fn narrow(values: &[f64]) -> Vec<f32> {
+    values.iter().map(|&v| v as f32).collect()
+}
+
+/// Largest `|ours - reference| / max(|reference|, floor)` over a buffer.
+fn worst_error(ours: &[f32], reference: &[f64], floor: f64) -> f64 {
+    assert_eq!(ours.len(), reference.len(), "buffer lengths differ");
+    ours.iter()
+        .zip(reference)
+        .map(|(&a, &b)| (f64::from(a) - b).abs() / b.abs().max(floor))
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn sac_and_tqc_updates_match_one_recorded_from_pytorch() {
+    let fixture: TorchFixture =
+        serde_json::from_str(include_str!("torch_reference.json")).expect("fixture parses");
+    let (dimensions, settings) = (&fixture.dimensions, &fixture.settings);
+    // The fixture was recorded for this module's small agents.
+    let config = small_config();
+    assert_eq!(
+        (
+            dimensions.input_dim,
+            dimensions.action_dim,
+            dimensions.batch
+        ),
+        (INPUT_DIM, ACTION_DIM, BATCH)
+    );
+    assert_eq!(dimensions.hidden, config.hidden);
+    assert_eq!(dimensions.critics, config.critics);
+    assert_eq!(
+        (
+            dimensions.quantiles,
+            dimensions.top_quantiles_to_drop_per_critic
+        ),
+        (
+            SMALL_TQC.quantiles,
+            SMALL_TQC.top_quantiles_to_drop_per_critic
+        )
+    );
+    assert_eq!(
+        (settings.max_action, settings.discount, settings.tau),
+        (config.max_action, DISCOUNT, config.tau)
+    );
+    assert_eq!(
+        (settings.learning_rate, settings.initial_temperature),
+        (config.learning_rate, config.initial_temperature)
+    );
+    assert_eq!(fixture.updates.len(), 2);
+    for update in &fixture.updates {
+        let algorithm = match update.algorithm.as_str() {
+            "sac" => Algorithm::Sac,
+            "tqc" => Algorithm::Tqc,
+            other => panic!("unknown algorithm {other}"),
+        };
+        let mut agent = agent(algorithm, &mut ChaCha8Rng::seed_from_u64(0));
+        let before = &update.before;
+        agent.actor.set_parameters(&narrow(&before.actor)).unwrap();
+        for (critic, values) in agent.critics.iter_mut().zip(&before.critics) {
+            critic.set_parameters(&narrow(values)).unwrap();
+        }
+        for (target, values) in agent.target_critics.iter_mut().zip(&before.target_critics) {
+            target.set_parameters(&narrow(values)).unwrap();
+        }
+        agent.log_temperature = [before.log_temperature as f32];
+        let batch = &update.batch;
+        agent.scratch.noise = batch.noise.clone();
+        agent.scratch.next_noise = batch.next_noise.clone();
+        let stats = agent
+            .update_with_noise(&TransitionBatch {
+                inputs: &batch.inputs,
+                actions: &batch.actions,
+                rewards: &batch.rewards,
+                next_inputs: &batch.next_inputs,
+                bootstrap_mask: &batch.bootstrap_mask,
+            })
+            .unwrap();
+
+        let name = algorithm.name();
+        let check = |what: &str, error: f64, tolerance: f64| {
+            assert!(
+                error <= tolerance,
+                "{name} {what}: error {error:e} vs PyTorch (tolerance {tolerance:e})"
+            );
+        };
+        let statistic = |key: &str| update.statistics[key];
+        for (key, ours) in [
+            ("critic_loss", stats.critic_loss),
+            ("actor_loss", stats.actor_loss),
+            ("mean_q", stats.mean_q),
+            ("temperature", stats.temperature),
+            ("temperature_loss", stats.temperature_loss),
+            ("entropy", stats.entropy),
+        ] {
+            check(key, worst_error(&[ours], &[statistic(key)], 1e-3), 1e-5);
+        }
+        // f32 arithmetic against float64 autograd: measured errors are 1e-8 to 1e-5.
+        let gradients = &update.gradients;
+        for (index, (critic, reference)) in agent
+            .scratch
+            .critics
+            .iter()
+            .zip(&gradients.critics)
+            .enumerate()
+        {
+            check(
+                &format!("critic {index} gradient"),
+                worst_error(&critic.gradient, reference, 1e-3),
+                1e-4,
+            );
+        }
+        check(
+            "actor gradient",
+            worst_error(&agent.scratch.actor_gradient, &gradients.actor, 1e-3),
+            1e-4,
+        );
+        // The temperature's gradient is what its Adam step used: -(mean log pi + target).
+        let temperature_gradient = -(f64::from(-stats.entropy) + f64::from(agent.target_entropy));
+        check(
+            "temperature gradient",
+            worst_error(
+                &[temperature_gradient as f32],
+                &[gradients.temperature],
+                1e-3,
+            ),
+            1e-4,
+        );
+        // After the Adam steps and the Polyak step (Adam moves each parameter by ~1e-3; the
+        // errors measured are ~5e-8).
+        let after = &update.after;
+        check(
+            "actor after",
+            worst_error(agent.actor.parameters(), &after.actor, 1.0),
+            1e-6,
+        );
+        for (index, critic) in agent.critics.iter().enumerate() {
+            check(
+                &format!("critic {index} after"),
+                worst_error(critic.parameters(), &after.critics[index], 1.0),
+                1e-6,
+            );
+            check(
+                &format!("target critic {index} after"),
+                worst_error(
+                    agent.target_critics[index].parameters(),
+                    &after.target_critics[index],
+                    1.0,
+                ),
+                1e-6,
+            );
+        }
+        check(
+            "log temperature after",
+            worst_error(&agent.log_temperature, &[after.log_temperature], 1.0),
+            1e-6,
         );
     }
 }
