@@ -711,6 +711,13 @@ pub fn train(
     };
     let snapshot_seed = seeds.derive_seed("snapshot/reset");
     let overlapped = schedule.rollouts == RolloutSchedule::Overlapped;
+    let plan = |worker: &mut Worker, state: &mut LoopState, proposer: &mut dyn GoalProposer| {
+        plan_episodes(schedule.episodes_per_cycle, worker, &seeds, state, proposer)
+    };
+    let store_new =
+        |state: &mut LoopState, episodes: &mut Vec<Episode>, sample: &mut TransitionSample| {
+            store(state, episodes, config, &spec, sample)
+        };
 
     // Wall time is the only state that is not restored exactly: it restarts from here.
     let session_start = Instant::now();
@@ -742,13 +749,7 @@ pub fn train(
             // 1. Collect and 2. store, unless the previous cycle collected these episodes
             // while it updated (the overlapped schedule).
             if !overlapped || state.progress.cycle == 0 {
-                let plans = plan_episodes(
-                    episodes.len(),
-                    &mut workers[0],
-                    &seeds,
-                    &mut state,
-                    proposer,
-                )?;
+                let plans = plan(&mut workers[0], &mut state, proposer)?;
                 let outcomes = collect(
                     &mut workers,
                     &state.policy,
@@ -757,25 +758,13 @@ pub fn train(
                     &mut episodes,
                 )?;
                 record_outcomes(&mut state.progress, proposer, outcomes);
-                store(
-                    &mut state,
-                    &mut episodes,
-                    config,
-                    &spec,
-                    &mut normalizer_sample,
-                )?;
+                store_new(&mut state, &mut episodes, &mut normalizer_sample)?;
             }
             // 3. Update: the agent on HER batches from the whole buffer. Overlapped: meanwhile
             // another thread collects the next cycle's episodes with the policy as it is now.
             let collect_next = overlapped && state.progress.cycle + 1 < schedule.cycles_per_epoch;
             if collect_next {
-                let plans = plan_episodes(
-                    episodes.len(),
-                    &mut workers[0],
-                    &seeds,
-                    &mut state,
-                    proposer,
-                )?;
+                let plans = plan(&mut workers[0], &mut state, proposer)?;
                 let rollout_policy = state.policy.clone();
                 let (outcomes, updated) = std::thread::scope(|scope| {
                     let (workers, episodes) = (&mut workers, &mut episodes);
@@ -803,13 +792,7 @@ pub fn train(
             );
             proposer.after_cycle(&context, &mut state.curriculum_rng);
             if collect_next {
-                store(
-                    &mut state,
-                    &mut episodes,
-                    config,
-                    &spec,
-                    &mut normalizer_sample,
-                )?;
+                store_new(&mut state, &mut episodes, &mut normalizer_sample)?;
             }
             state.progress.cycle += 1;
             sink.cycle(epoch, state.progress.cycle - 1);
