@@ -2,6 +2,7 @@
 //! states only the ranges its losses need.
 
 use crate::agent::TransitionBatch;
+use crate::policy::Policy;
 use rand::Rng;
 use std::ops::Range;
 
@@ -72,4 +73,35 @@ pub fn train_on_bandit<R: Rng>(rng: &mut R, mut update: impl FnMut(&TransitionBa
         };
         update(&batch, rng);
     }
+}
+
+/// `batch` random observations and goals, `policy`'s normalisers fitted to them (so that raw and
+/// normalised inputs differ), and their normalised `[observation, goal]` rows: the inputs of a
+/// goal-value check. Returns `(observations, goals, inputs)`.
+pub fn fitted_goal_inputs(
+    policy: &mut Policy,
+    rng: &mut impl Rng,
+    batch: usize,
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let (observation_dim, goal_dim) = (policy.observation_dim(), policy.goal_dim());
+    let observations = random_values(rng, batch * observation_dim, -3.0..3.0);
+    let goals = random_values(rng, batch * goal_dim, 0.5..2.0);
+    for (normalizer, values) in [
+        (&mut policy.observation_normalizer, &observations),
+        (&mut policy.goal_normalizer, &goals),
+    ] {
+        normalizer.update(values).unwrap();
+        normalizer.recompute_stats();
+    }
+    let width = observation_dim + goal_dim;
+    let mut inputs = vec![0.0; batch * width];
+    policy
+        .observation_normalizer
+        .normalize_into_columns(&observations, &mut inputs, width, 0)
+        .unwrap();
+    policy
+        .goal_normalizer
+        .normalize_into_columns(&goals, &mut inputs, width, observation_dim)
+        .unwrap();
+    (observations, goals, inputs)
 }

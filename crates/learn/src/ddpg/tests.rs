@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use super::*;
 use crate::agent::GoalValueScratch;
 use crate::nn::reference::{ReferenceMlp, central_differences, max_relative_error, to_f64};
-use crate::test_batch::{BatchShape, OwnedBatch, random_values, train_on_bandit};
+use crate::test_batch::{BatchShape, OwnedBatch, fitted_goal_inputs, train_on_bandit};
 
 /// Analytic (f32) gradients must match f64 central differences to this relative error.
 const GRADIENT_TOLERANCE: f64 = 1e-3;
@@ -433,22 +433,7 @@ fn goal_values_are_the_critic_of_the_policy_action_on_normalised_inputs() {
     let (observation_dim, goal_dim) = (3, INPUT_DIM - 3);
     let mut policy = crate::policy::Policy::new(agent.actor_view(), observation_dim, goal_dim);
     // Non-trivial normalisers, so that raw and normalised inputs differ.
-    let observations = random_values(&mut rng, BATCH * observation_dim, -3.0..3.0);
-    let goals = random_values(&mut rng, BATCH * goal_dim, 0.5..2.0);
-    policy.observation_normalizer.update(&observations).unwrap();
-    policy.goal_normalizer.update(&goals).unwrap();
-    policy.observation_normalizer.recompute_stats();
-    policy.goal_normalizer.recompute_stats();
-
-    let mut inputs = vec![0.0; BATCH * INPUT_DIM];
-    policy
-        .observation_normalizer
-        .normalize_into_columns(&observations, &mut inputs, INPUT_DIM, 0)
-        .unwrap();
-    policy
-        .goal_normalizer
-        .normalize_into_columns(&goals, &mut inputs, INPUT_DIM, observation_dim)
-        .unwrap();
+    let (observations, goals, inputs) = fitted_goal_inputs(&mut policy, &mut rng, BATCH);
     let mut inference = agent.clone();
     let mut actions = vec![0.0; BATCH * ACTION_DIM];
     inference.act(&inputs, &mut actions).unwrap();

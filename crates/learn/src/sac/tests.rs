@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::*;
 use crate::nn::reference::{ReferenceMlp, central_differences, max_relative_error, to_f64};
-use crate::test_batch::{BatchShape, OwnedBatch, random_values, train_on_bandit};
+use crate::test_batch::{BatchShape, OwnedBatch, fitted_goal_inputs, train_on_bandit};
 
 /// Analytic (f32) gradients must match f64 central differences to this relative error.
 const GRADIENT_TOLERANCE: f64 = 2e-3;
@@ -506,24 +506,7 @@ fn goal_values_are_the_mean_critic_of_the_deterministic_action() {
         let (observation_dim, goal_dim) = (3, INPUT_DIM - 3);
         let mut policy = Policy::new(Agent::actor(&agent), observation_dim, goal_dim);
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let observations = random_values(&mut rng, BATCH * observation_dim, -3.0..3.0);
-        let goals = random_values(&mut rng, BATCH * goal_dim, 0.5..2.0);
-        for (normalizer, values) in [
-            (&mut policy.observation_normalizer, &observations),
-            (&mut policy.goal_normalizer, &goals),
-        ] {
-            normalizer.update(values).unwrap();
-            normalizer.recompute_stats();
-        }
-        let mut inputs = vec![0.0; BATCH * INPUT_DIM];
-        policy
-            .observation_normalizer
-            .normalize_into_columns(&observations, &mut inputs, INPUT_DIM, 0)
-            .unwrap();
-        policy
-            .goal_normalizer
-            .normalize_into_columns(&goals, &mut inputs, INPUT_DIM, observation_dim)
-            .unwrap();
+        let (observations, goals, inputs) = fitted_goal_inputs(&mut policy, &mut rng, BATCH);
         let inputs = to_f64(&inputs);
         let output = ReferenceMlp::from_mlp(&agent.actor).forward(&inputs);
         let actions: Vec<f64> = output
