@@ -133,8 +133,12 @@ impl TrainedChain {
             ..DdfConfig::default()
         };
         let bins = config.validate(T).unwrap();
+        // Tests run in parallel and several train the same chain: each instance gets its own
+        // directory, or one test's drop would delete the files another is about to read.
+        static INSTANCE: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let instance = INSTANCE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let run_dir = std::env::temp_dir().join(format!(
-            "dynagoal-ddf-chain-{}-{seed}-{}-{state:?}",
+            "dynagoal-ddf-chain-{}-{instance}-{seed}-{}-{state:?}",
             std::process::id(),
             layout.observation_dim()
         ));
