@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Creates (once) a throwaway Python venv with PyTorch, used only to record the SAC/TQC update
-# fixture (scripts/record_sac_reference.py -> crates/learn/src/sac/torch_reference.json).
+# Creates (once) a throwaway Python venv with PyTorch and stable-baselines3, used only to record
+# the SAC/TQC update fixture (scripts/record_sac_reference.py ->
+# crates/learn/src/sac/torch_reference.json) and to time stable-baselines3 beside dynagoal
+# (`dynagoal bench train --sb3 "$(scripts/torch_reference_venv.sh)"`, scripts/bench_sb3.py).
 # Nothing here is needed to build or test the Rust crates. PyPI's Linux torch wheel pulls the
 # CUDA runtime packages (~3 GB); the recording itself runs on the CPU.
 #
@@ -9,7 +11,10 @@ set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="$root/.venv-torch"
-pins=(torch==2.15.0 numpy==2.4.6)
+# mujoco, gymnasium and gymnasium-robotics as in scripts/reference_venv.sh (the versions the Rust
+# port targets).
+pins=(torch==2.15.0 numpy==2.4.6 stable-baselines3==2.9.2 sb3-contrib==2.9.2 gymnasium==1.4.0
+  gymnasium-robotics==1.4.2 mujoco==3.17.0)
 stamp="$venv/.dynagoal-pins"
 if [[ ! -f "$stamp" || "$(cat "$stamp")" != "${pins[*]}" ]]; then
   "${PYTHON:-python3}" -m venv "$venv" >&2

@@ -191,10 +191,16 @@ const EXAMPLES: &[Examples] = &[
     ),
     (
         &["bench", "train"],
-        &[(
-            "Training throughput of FetchReach",
-            "dynagoal bench train --env FetchReach-v4",
-        )],
+        &[
+            (
+                "Training throughput of FetchReach",
+                "dynagoal bench train --env FetchReach-v4",
+            ),
+            (
+                "FetchPush's 1-worker recipe beside stable-baselines3's, in one run",
+                "dynagoal bench train --preset her_1_worker --schedules sequential --sb3 \"$(scripts/torch_reference_venv.sh)\"",
+            ),
+        ],
     ),
     (
         &["completions"],

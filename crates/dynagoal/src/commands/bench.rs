@@ -36,6 +36,18 @@ pub struct TrainBenchArgs {
     /// first is the baseline of the printed ratios.
     #[arg(long, value_delimiter = ',', default_value = "sequential,overlapped")]
     schedules: Vec<ScheduleArg>,
+    /// Also time stable-baselines3 on the same recipe in this run, with this Python (the venv of
+    /// scripts/torch_reference_venv.sh, which prints its path), and print dynagoal's ratio to it.
+    #[arg(long, value_name = "PYTHON")]
+    sb3: Option<String>,
+    /// Timed env steps of the stable-baselines3 run (after a warm-up of two cycles). TQC/SAC
+    /// with rl-zoo's recipe run at ~1-2 env steps/s there: give them ~100.
+    #[arg(long, default_value_t = 2000)]
+    sb3_steps: usize,
+    /// torch threads of the stable-baselines3 run. One is sb3's fastest here: with two, torch's
+    /// thread pool on these small matrices was slower, and much slower on a busy machine.
+    #[arg(long, default_value_t = 1)]
+    sb3_threads: usize,
 }
 
 /// `schedule.rollouts`' values, as `bench train --schedules` takes them.
@@ -212,18 +224,159 @@ impl dynagoal_learn::metrics::MetricSink for Rates {
 }
 
 fn bench_train(args: TrainBenchArgs) -> anyhow::Result<()> {
-    let mut baseline = None;
+    // A recipe stable-baselines3 cannot run fails before minutes of training, not after.
+    if args.sb3.is_some() {
+        sb3_recipe(&bench_config(&args, args.schedules[0].schedule())?)?;
+    }
+    let mut rates = Vec::new();
     for schedule in &args.schedules {
         let value = bench_train_schedule(&args, schedule.schedule())?;
-        let baseline = *baseline.get_or_insert(value);
+        let baseline = *rates.first().unwrap_or(&value);
         println!(
             "  {}: {:.2}x the {} schedule",
             schedule.schedule().name(),
             value / baseline,
             args.schedules[0].schedule().name()
         );
+        rates.push(value);
+    }
+    if let Some(python) = args.sb3.as_deref() {
+        let resolved = bench_config(&args, args.schedules[0].schedule())?;
+        let sb3 = sb3_steps_per_second(python, &resolved, &args)?;
+        println!("stable-baselines3, same recipe: {sb3:.1} env steps/s");
+        for (schedule, rate) in args.schedules.iter().zip(&rates) {
+            println!(
+                "  dynagoal {}: {:.2}x stable-baselines3",
+                schedule.schedule().name(),
+                rate / sb3
+            );
+        }
     }
     Ok(())
+}
+
+/// The resolved config `bench train` times: the task's presets, `--preset`s and `--set`s, one
+/// warm-up epoch more than `--epochs`, and `schedule`.
+fn bench_config(
+    args: &TrainBenchArgs,
+    schedule: dynagoal_learn::config::RolloutSchedule,
+) -> anyhow::Result<dynagoal_learn::config::ResolvedConfig> {
+    let mut overrides = args.overrides.clone();
+    overrides.push(format!("schedule.epochs={}", args.epochs + 1));
+    let mut config =
+        crate::config_file::load_with_presets(&args.env, None, &args.presets, &overrides, None)?;
+    config.schedule.rollouts = schedule;
+    let probe = dynagoal_envs::make_with(&args.env, &config.env, &AssetDir::locate())?;
+    Ok(config.resolve(probe.spec(), dynagoal_learn::config::GoalSource::Env, 0)?)
+}
+
+/// The command line of scripts/bench_sb3.py for the recipe `resolved` trains: the same loop,
+/// networks, batch, discount, Polyak rate, learning rate, noise and HER k.
+fn sb3_recipe(resolved: &dynagoal_learn::config::ResolvedConfig) -> anyhow::Result<Vec<String>> {
+    use dynagoal_learn::agent::Algorithm;
+    use dynagoal_learn::replay::Relabel;
+    let config = &resolved.config;
+    let Relabel::Future { k } = config.replay.relabel else {
+        anyhow::bail!(
+            "the stable-baselines3 comparison needs HER \"future\" relabelling (its HerReplayBuffer); \
+             this recipe has replay.relabel = none: drop --sb3 or the override"
+        );
+    };
+    let join = |widths: &[usize]| {
+        widths
+            .iter()
+            .map(usize::to_string)
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let (hidden, learning_rate, tau, critics) = match config.agent.algo {
+        Algorithm::Ddpg => {
+            anyhow::ensure!(
+                config.ddpg.actor_lr == config.ddpg.critic_lr,
+                "stable-baselines3's DDPG has one learning rate; this recipe's actor_lr {} and \
+                 critic_lr {} differ: set them equal to compare",
+                config.ddpg.actor_lr,
+                config.ddpg.critic_lr
+            );
+            (
+                join(&config.ddpg.hidden),
+                config.ddpg.actor_lr,
+                1.0 - config.ddpg.polyak,
+                2,
+            )
+        }
+        Algorithm::Sac | Algorithm::Tqc => (
+            join(&config.sac.hidden),
+            config.sac.learning_rate,
+            config.sac.tau,
+            config.sac.critics,
+        ),
+    };
+    let mut recipe = vec![
+        format!("--algo={}", config.agent.algo.name()),
+        format!("--env={}", resolved.env_id),
+        format!("--env-kwargs={}", serde_json::to_string(&config.env)?),
+        format!("--hidden={hidden}"),
+        format!("--critics={critics}"),
+        format!("--batch-size={}", config.agent.batch_size),
+        format!("--gamma={}", resolved.derived.discount),
+        format!("--tau={tau:.6}"),
+        format!("--learning-rate={learning_rate}"),
+        format!("--noise={}", config.agent.gaussian_noise),
+        format!("--her-k={k}"),
+        format!(
+            "--episodes-per-cycle={}",
+            config.schedule.episodes_per_cycle
+        ),
+        format!("--updates-per-cycle={}", config.agent.updates_per_cycle),
+    ];
+    recipe.push(format!(
+        "--warmup={}",
+        2 * config.schedule.episodes_per_cycle * resolved.derived.max_episode_steps
+    ));
+    Ok(recipe)
+}
+
+fn sb3_steps_per_second(
+    python: &str,
+    resolved: &dynagoal_learn::config::ResolvedConfig,
+    args: &TrainBenchArgs,
+) -> anyhow::Result<f64> {
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scripts/bench_sb3.py");
+    let threads = args.sb3_threads;
+    let mut command = std::process::Command::new(python);
+    command
+        .arg(&script)
+        .args(sb3_recipe(resolved)?)
+        .arg(format!("--steps={}", args.sb3_steps))
+        .arg(format!("--threads={threads}"));
+    println!(
+        "stable-baselines3 ({threads} torch threads, {} timed env steps): {}",
+        args.sb3_steps,
+        sb3_recipe(resolved)?.join(" ")
+    );
+    let output = command.output().with_context(|| {
+        format!(
+            "cannot run {python} {}: pass the venv's python, from scripts/torch_reference_venv.sh",
+            script.display()
+        )
+    })?;
+    anyhow::ensure!(
+        output.status.success(),
+        "the stable-baselines3 bench failed (is {python} the venv of scripts/torch_reference_venv.sh?): {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(
+        output
+            .stdout
+            .split(|&byte| byte == b'\n')
+            .rfind(|line| !line.is_empty())
+            .unwrap_or_default(),
+    )
+    .context("the stable-baselines3 bench printed no JSON")?;
+    report["env_steps_per_s"]
+        .as_f64()
+        .context("the stable-baselines3 bench's JSON has no env_steps_per_s")
 }
 
 /// Trains one warm-up and `args.epochs` timed epochs with `schedule`; returns the median env
@@ -233,17 +386,11 @@ fn bench_train_schedule(
     schedule: dynagoal_learn::config::RolloutSchedule,
 ) -> anyhow::Result<f64> {
     let assets = AssetDir::locate();
-    let mut overrides = args.overrides.clone();
-    overrides.push(format!("schedule.epochs={}", args.epochs + 1));
-    let mut config =
-        crate::config_file::load_with_presets(&args.env, None, &args.presets, &overrides, None)?;
-    config.schedule.rollouts = schedule;
-    let probe = dynagoal_envs::make_with(&args.env, &config.env, &assets)?;
-    let resolved = config.resolve(probe.spec(), dynagoal_learn::config::GoalSource::Env, 0)?;
+    let resolved = bench_config(args, schedule)?;
     let schedule = &resolved.config.schedule;
     let threads = schedule.rollout_threads.min(schedule.episodes_per_cycle);
-    let mut envs = vec![probe];
-    for _ in 1..threads {
+    let mut envs = Vec::new();
+    for _ in 0..threads.max(1) {
         envs.push(dynagoal_envs::make_with(
             &args.env,
             &resolved.config.env,
@@ -292,4 +439,97 @@ fn bench_train_schedule(
         rates.0[0]
     );
     Ok(value)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(presets: &[&str]) -> TrainBenchArgs {
+        TrainBenchArgs {
+            env: "PointReach-v0".to_string(),
+            epochs: 1,
+            presets: presets.iter().map(|name| name.to_string()).collect(),
+            overrides: Vec::new(),
+            schedules: vec![ScheduleArg::Sequential],
+            sb3: None,
+            sb3_steps: 100,
+            sb3_threads: 1,
+        }
+    }
+
+    fn resolved(presets: &[&str]) -> dynagoal_learn::config::ResolvedConfig {
+        bench_config(
+            &args(presets),
+            dynagoal_learn::config::RolloutSchedule::Sequential,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn the_sb3_recipe_is_the_one_dynagoal_trains() {
+        // PointReach's own preset (configs/point_reach.toml: 2 x 64, 20 updates a cycle, a
+        // fixed 0.95), the 1-worker loop over it, baselines' polyak 0.95 as sb3's tau.
+        let recipe = sb3_recipe(&resolved(&["her_1_worker"])).unwrap();
+        for expected in [
+            "--algo=ddpg",
+            "--env=PointReach-v0",
+            "--env-kwargs={}",
+            "--hidden=64,64",
+            "--batch-size=256",
+            "--gamma=0.95",
+            "--tau=0.050000",
+            "--learning-rate=0.001",
+            "--noise=0.2",
+            "--her-k=4",
+            "--episodes-per-cycle=2",
+            "--updates-per-cycle=20",
+            "--warmup=80",
+        ] {
+            assert!(
+                recipe.iter().any(|arg| arg == expected),
+                "{expected} not in {recipe:?}"
+            );
+        }
+        let tqc = sb3_recipe(&resolved(&["rl_zoo_tqc"])).unwrap();
+        for expected in [
+            "--algo=tqc",
+            "--hidden=512,512,512",
+            "--batch-size=2048",
+            "--gamma=0.95",
+        ] {
+            assert!(
+                tqc.iter().any(|arg| arg == expected),
+                "{expected} not in {tqc:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_recipe_sb3_cannot_run_is_a_clear_error() {
+        let mut no_her = resolved(&["her_1_worker"]);
+        no_her.config.replay.relabel = dynagoal_learn::replay::Relabel::None;
+        let error = sb3_recipe(&no_her).unwrap_err().to_string();
+        assert!(error.contains("relabel"), "{error}");
+
+        let mut two_rates = resolved(&["her_1_worker"]);
+        two_rates.config.ddpg.critic_lr = 3e-4;
+        let error = sb3_recipe(&two_rates).unwrap_err().to_string();
+        assert!(error.contains("critic_lr"), "{error}");
+
+        let missing = TrainBenchArgs {
+            sb3: Some("/nonexistent/python".to_string()),
+            ..args(&["her_1_worker"])
+        };
+        let error = format!(
+            "{:#}",
+            sb3_steps_per_second(
+                "/nonexistent/python",
+                &resolved(&["her_1_worker"]),
+                &missing
+            )
+            .unwrap_err()
+        );
+        assert!(error.contains("torch_reference_venv.sh"), "{error}");
+    }
 }
