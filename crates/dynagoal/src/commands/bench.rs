@@ -470,39 +470,42 @@ mod tests {
     fn the_sb3_recipe_is_the_one_dynagoal_trains() {
         // PointReach's own preset (configs/point_reach.toml: 2 x 64, 20 updates a cycle, a
         // fixed 0.95), the 1-worker loop over it, baselines' polyak 0.95 as sb3's tau.
-        let recipe = sb3_recipe(&resolved(&["her_1_worker"])).unwrap();
-        for expected in [
-            "--algo=ddpg",
-            "--env=PointReach-v0",
-            "--env-kwargs={}",
-            "--hidden=64,64",
-            "--batch-size=256",
-            "--gamma=0.95",
-            "--tau=0.050000",
-            "--learning-rate=0.001",
-            "--noise=0.2",
-            "--her-k=4",
-            "--episodes-per-cycle=2",
-            "--updates-per-cycle=20",
-            "--warmup=80",
-        ] {
-            assert!(
-                recipe.iter().any(|arg| arg == expected),
-                "{expected} not in {recipe:?}"
-            );
-        }
-        let tqc = sb3_recipe(&resolved(&["rl_zoo_tqc"])).unwrap();
-        for expected in [
-            "--algo=tqc",
-            "--hidden=512,512,512",
-            "--batch-size=2048",
-            "--gamma=0.95",
-        ] {
-            assert!(
-                tqc.iter().any(|arg| arg == expected),
-                "{expected} not in {tqc:?}"
-            );
-        }
+        let contains_all = |presets: &[&str], expected: &[&str]| {
+            let recipe = sb3_recipe(&resolved(presets)).unwrap();
+            for argument in expected {
+                assert!(
+                    recipe.contains(&argument.to_string()),
+                    "{argument} not in {recipe:?}"
+                );
+            }
+        };
+        contains_all(
+            &["her_1_worker"],
+            &[
+                "--algo=ddpg",
+                "--env=PointReach-v0",
+                "--env-kwargs={}",
+                "--hidden=64,64",
+                "--batch-size=256",
+                "--gamma=0.95",
+                "--tau=0.050000",
+                "--learning-rate=0.001",
+                "--noise=0.2",
+                "--her-k=4",
+                "--episodes-per-cycle=2",
+                "--updates-per-cycle=20",
+                "--warmup=80",
+            ],
+        );
+        contains_all(
+            &["rl_zoo_tqc"],
+            &[
+                "--algo=tqc",
+                "--hidden=512,512,512",
+                "--batch-size=2048",
+                "--gamma=0.95",
+            ],
+        );
     }
 
     #[test]
