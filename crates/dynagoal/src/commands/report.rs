@@ -81,8 +81,120 @@ pub fn render(inputs: &[PathBuf], thresholds: [f64; 2]) -> anyhow::Result<String
             )?;
         }
         writeln!(out, "\n{DEFINITIONS}")?;
+        let evaluated = methods
+            .iter()
+            .map(|(method, seeds)| Ok((method, final_evaluations(seeds)?)))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        if evaluated
+            .iter()
+            .any(|(_, evaluations)| !evaluations.is_empty())
+        {
+            writeln!(
+                out,
+                "\nFinal policies, evaluated apart (`dynagoal eval RUN --episodes N --json > RUN/evalN.json`):\n"
+            )?;
+            writeln!(
+                out,
+                "| method | seeds evaluated | episodes each | success | per seed | mean final goal distance |"
+            )?;
+            writeln!(out, "|---|---|---|---|---|---|")?;
+            for (method, evaluations) in evaluated.iter().filter(|(_, e)| !e.is_empty()) {
+                stream += 1;
+                writeln!(out, "{}", evaluation_row(method, evaluations, stream))?;
+            }
+            writeln!(out, "\n{EVALUATION_DEFINITIONS}")?;
+        }
     }
     Ok(out)
+}
+
+const EVALUATION_DEFINITIONS: &str = "*Success*: mean over seeds of each final policy's success rate \
+    in its evaluation file, with a 95% percentile-bootstrap interval over seeds (for one run, the 95% \
+    Wilson interval over its episodes); *per seed*: seed: success rate; a run with several `eval*.json` \
+    files counts the one with the most episodes. *Mean final goal distance*: mean over seeds of the \
+    files' `mean_final_goal_distance`.";
+
+/// What `report` reads of an `eval*.json` file (`dynagoal eval --json`'s output).
+#[derive(serde::Deserialize)]
+struct FinalEvaluation {
+    episodes: u64,
+    successes: u64,
+    mean_final_goal_distance: f64,
+    #[serde(skip)]
+    seed: u64,
+}
+
+/// Each run's evaluation file with the most episodes (`RUN/eval*.json`), for the runs that have
+/// one.
+fn final_evaluations(seeds: &[RunInfo]) -> anyhow::Result<Vec<FinalEvaluation>> {
+    let mut evaluations = Vec::new();
+    for run in seeds {
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&run.dir)
+            .with_context(|| format!("cannot list {}", run.dir.display()))?
+            .filter_map(|entry| entry.ok().map(|entry| entry.path()))
+            .filter(|path| {
+                path.file_name()
+                    .and_then(|name| name.to_str())
+                    .is_some_and(|name| name.starts_with("eval") && name.ends_with(".json"))
+            })
+            .collect();
+        files.sort();
+        let mut best: Option<FinalEvaluation> = None;
+        for file in files {
+            let text = std::fs::read_to_string(&file)
+                .with_context(|| format!("cannot read {}", file.display()))?;
+            let evaluation: FinalEvaluation = serde_json::from_str(&text).with_context(|| {
+                format!(
+                    "{} is not the output of `dynagoal eval --json` (move it, or rewrite it with \
+                     `dynagoal eval {} --episodes N --json`)",
+                    file.display(),
+                    run.dir.display()
+                )
+            })?;
+            if evaluation.episodes > best.as_ref().map_or(0, |best| best.episodes) {
+                best = Some(FinalEvaluation {
+                    seed: run.seed,
+                    ..evaluation
+                });
+            }
+        }
+        evaluations.extend(best);
+    }
+    Ok(evaluations)
+}
+
+fn evaluation_row(method: &str, evaluations: &[FinalEvaluation], stream: u64) -> String {
+    let rates: Vec<f64> = evaluations
+        .iter()
+        .map(|evaluation| evaluation.successes as f64 / evaluation.episodes as f64)
+        .collect();
+    let mut episodes: Vec<u64> = evaluations.iter().map(|e| e.episodes).collect();
+    episodes.sort_unstable();
+    episodes.dedup();
+    let episodes = episodes
+        .iter()
+        .map(u64::to_string)
+        .collect::<Vec<_>>()
+        .join(", ");
+    let success = match evaluations {
+        [one] => stats::wilson(one.successes, one.episodes, stats::Z_95).format(3),
+        _ => stats::bootstrap_95(&rates, stats::mean, stream).format(3),
+    };
+    let per_seed = evaluations
+        .iter()
+        .zip(&rates)
+        .map(|(evaluation, rate)| format!("{}: {rate:.3}", evaluation.seed))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let distances: Vec<f64> = evaluations
+        .iter()
+        .map(|evaluation| evaluation.mean_final_goal_distance)
+        .collect();
+    format!(
+        "| {method} | {} | {episodes} | {success} | {per_seed} | {:.3} |",
+        evaluations.len(),
+        stats::mean(&distances)
+    )
 }
 
 /// What every number in the table means; printed under each table.
@@ -324,6 +436,70 @@ mod tests {
         assert!(
             report.contains("| env | 1 | 5 | 0.900 [0.596, 0.982] (10 episodes) | — |"),
             "{report}"
+        );
+    }
+
+    #[test]
+    fn evaluation_files_get_their_own_table() {
+        let root = fixture::temp_dir("unit-report-evaluations");
+        fixture::write_runs(&root);
+        let reach = root.join("reach");
+        let evaluation = |successes: u64, episodes: u64, distance: f64| {
+            format!(
+                r#"{{"env_id":"FetchReach-v4","seed":12345,"episodes":{episodes},"successes":{successes},"success_rate":0.0,"mean_return":-3.0,"mean_final_goal_distance":{distance}}}"#
+            )
+        };
+        let write = |run: &str, file: &str, text: String| {
+            std::fs::write(reach.join(run).join(file), text).unwrap();
+        };
+        // env: both seeds, seed 0 also with a smaller file that must be ignored; ddf: one seed.
+        write(
+            "FetchReach-v4__env__seed0",
+            "eval200.json",
+            evaluation(180, 200, 0.02),
+        );
+        write(
+            "FetchReach-v4__env__seed0",
+            "eval10.json",
+            evaluation(0, 10, 1.0),
+        );
+        write(
+            "FetchReach-v4__env__seed1",
+            "eval200.json",
+            evaluation(190, 200, 0.04),
+        );
+        write(
+            "FetchReach-v4__ddf__seed1",
+            "eval100.json",
+            evaluation(99, 100, 0.01),
+        );
+        let report = render(std::slice::from_ref(&reach), [0.5, 0.9]).unwrap();
+        assert!(
+            report.contains("| method | seeds evaluated | episodes each | success | per seed | mean final goal distance |"),
+            "{report}"
+        );
+        // Two seeds at 0.90 and 0.95: every bootstrap resample's mean lies in [0.90, 0.95].
+        assert!(
+            report
+                .contains("| env | 2 | 200 | 0.925 [0.900, 0.950] | 0: 0.900, 1: 0.950 | 0.030 |"),
+            "{report}"
+        );
+        // One run: the Wilson interval of 99 of 100.
+        let wilson = stats::wilson(99, 100, stats::Z_95).format(3);
+        assert!(
+            report.contains(&format!("| ddf | 1 | 100 | {wilson} | 1: 0.990 | 0.010 |")),
+            "{report}"
+        );
+
+        write(
+            "FetchReach-v4__ddf__seed0",
+            "eval_notes.json",
+            "{}".to_string(),
+        );
+        let error = format!("{:#}", render(&[reach], [0.5, 0.9]).unwrap_err());
+        assert!(
+            error.contains("eval_notes.json") && error.contains("dynagoal eval"),
+            "{error}"
         );
     }
 }
