@@ -282,6 +282,7 @@ where
             markers(GoalKind::InitialGripper),
             markers(GoalKind::InitialAchievedGoal),
         );
+        let in_maze = !walls.is_empty();
         // Walls are x-y rectangles: top view only, and the whole maze stays in frame.
         let walls = if view.vertical == TOP_VIEW.vertical {
             walls
@@ -360,15 +361,20 @@ where
                 .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 7, object_style));
         }
         let gripper_style = BLACK.stroke_width(3);
+        // In a maze the "gripper" column holds the robot's own start (ant torso, ball).
+        let (agent, agent_legend) = match in_maze {
+            false => ("gripper", "initial gripper"),
+            true => ("start", "start position"),
+        };
         if !grippers.is_empty() {
             chart
                 .draw_series(grippers.iter().map(|&at| {
                     EmptyElement::at(at)
                         + Cross::new((0, 0), 7, gripper_style)
-                        + Rectangle::new(label_box("gripper", (10, -20)), label_background)
-                        + Text::new("gripper", (10, -20), (FONT, 14))
+                        + Rectangle::new(label_box(agent, (10, -20)), label_background)
+                        + Text::new(agent, (10, -20), (FONT, 14))
                 }))?
-                .label("initial gripper")
+                .label(agent_legend)
                 .legend(move |(x, y)| Cross::new((x + 10, y), 6, gripper_style));
         }
         chart
