@@ -5,6 +5,7 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 use dynagoal_core::{EnvKwargs, GoalObservation, ResetOptions, SeedTree};
 use dynagoal_envs::AssetDir;
+use dynagoal_learn::agent::Algorithm;
 use rand::Rng;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -44,10 +45,12 @@ pub struct TrainBenchArgs {
     /// with rl-zoo's recipe run at ~1-2 env steps/s there: give them ~100.
     #[arg(long, default_value_t = 2000)]
     sb3_steps: usize,
-    /// torch threads of the stable-baselines3 run. One is sb3's fastest here: with two, torch's
-    /// thread pool on these small matrices was slower, and much slower on a busy machine.
-    #[arg(long, default_value_t = 1)]
-    sb3_threads: usize,
+    /// torch threads of the stable-baselines3 run [default: the threads dynagoal's run uses:
+    /// its rollout threads, or 2 with the two-thread update]. On an idle 2-core machine two were
+    /// sb3's faster setting (DDPG 1-worker recipe: 181 vs 144 env steps/s); on a busy one, far
+    /// slower: time on an idle machine.
+    #[arg(long)]
+    sb3_threads: Option<usize>,
 }
 
 /// `schedule.rollouts`' values, as `bench train --schedules` takes them.
@@ -273,7 +276,6 @@ fn bench_config(
 /// The command line of scripts/bench_sb3.py for the recipe `resolved` trains: the same loop,
 /// networks, batch, discount, Polyak rate, learning rate, noise and HER k.
 fn sb3_recipe(resolved: &dynagoal_learn::config::ResolvedConfig) -> anyhow::Result<Vec<String>> {
-    use dynagoal_learn::agent::Algorithm;
     use dynagoal_learn::replay::Relabel;
     let config = &resolved.config;
     let Relabel::Future { k } = config.replay.relabel else {
@@ -343,7 +345,17 @@ fn sb3_steps_per_second(
     args: &TrainBenchArgs,
 ) -> anyhow::Result<f64> {
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scripts/bench_sb3.py");
-    let threads = args.sb3_threads;
+    let schedule = &resolved.config.schedule;
+    let parallel_update = match resolved.config.agent.algo {
+        Algorithm::Ddpg => resolved.config.ddpg.parallel_update,
+        Algorithm::Sac | Algorithm::Tqc => resolved.config.sac.parallel_update,
+    };
+    let update_threads = if parallel_update { 2 } else { 1 };
+    let dynagoal_threads = schedule
+        .rollout_threads
+        .min(schedule.episodes_per_cycle)
+        .max(update_threads);
+    let threads = args.sb3_threads.unwrap_or(dynagoal_threads);
     let mut command = std::process::Command::new(python);
     command
         .arg(&script)
@@ -454,7 +466,7 @@ mod tests {
             schedules: vec![ScheduleArg::Sequential],
             sb3: None,
             sb3_steps: 100,
-            sb3_threads: 1,
+            sb3_threads: None,
         }
     }
 
