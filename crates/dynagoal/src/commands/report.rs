@@ -453,26 +453,14 @@ mod tests {
             std::fs::write(reach.join(run).join(file), text).unwrap();
         };
         // env: both seeds, seed 0 also with a smaller file that must be ignored; ddf: one seed.
-        write(
-            "FetchReach-v4__env__seed0",
-            "eval200.json",
-            evaluation(180, 200, 0.02),
-        );
-        write(
-            "FetchReach-v4__env__seed0",
-            "eval10.json",
-            evaluation(0, 10, 1.0),
-        );
-        write(
-            "FetchReach-v4__env__seed1",
-            "eval200.json",
-            evaluation(190, 200, 0.04),
-        );
-        write(
-            "FetchReach-v4__ddf__seed1",
-            "eval100.json",
-            evaluation(99, 100, 0.01),
-        );
+        for (run, file, successes, episodes, distance) in [
+            ("FetchReach-v4__env__seed0", "eval200.json", 180, 200, 0.02),
+            ("FetchReach-v4__env__seed0", "eval10.json", 0, 10, 1.0),
+            ("FetchReach-v4__env__seed1", "eval200.json", 190, 200, 0.04),
+            ("FetchReach-v4__ddf__seed1", "eval100.json", 99, 100, 0.01),
+        ] {
+            write(run, file, evaluation(successes, episodes, distance));
+        }
         let report = render(std::slice::from_ref(&reach), [0.5, 0.9]).unwrap();
         assert!(
             report.contains("| method | seeds evaluated | episodes each | success | per seed | mean final goal distance |"),
