@@ -300,10 +300,12 @@ impl<'a> GoalValues<'a> {
             .goal_normalizer
             .normalize_into_columns(goals, &mut scratch.inputs, width, observation_dim)
             .expect("goal width matches the policy");
-        let actor_workspace = scratch.actor.get_or_insert_with(|| self.actor.workspace());
+        let actor_workspace = scratch
+            .actor
+            .get_or_insert_with(|| self.actor.inference_workspace());
         let critic_workspace = scratch
             .critic
-            .get_or_insert_with(|| self.critics[0].workspace());
+            .get_or_insert_with(|| self.critics[0].inference_workspace());
         // The critics take a / max_action, which is the head's squashed output.
         let output = self.actor.forward(&scratch.inputs, actor_workspace);
         let action_dim = self.head.action_dim(self.actor.output_dim());

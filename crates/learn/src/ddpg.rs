@@ -332,11 +332,12 @@ impl Ddpg {
         let workspaces = Workspaces {
             actor: actor.workspace(),
             critic_batch_action: critic.workspace(),
-            critic_policy_action: critic.workspace(),
-            target_actor: actor.workspace(),
-            target_critic: critic.workspace(),
-            inference_actor: actor.workspace(),
-            inference_critic: critic.workspace(),
+            // Differentiated in its input only (dQ/da for the actor).
+            critic_policy_action: critic.inference_workspace(),
+            target_actor: actor.inference_workspace(),
+            target_critic: critic.inference_workspace(),
+            inference_actor: actor.inference_workspace(),
+            inference_critic: critic.inference_workspace(),
         };
         let buffers = UpdateBuffers {
             actor_gradient: vec![0.0; actor.parameter_count()],

@@ -222,7 +222,7 @@ impl Policy {
         PolicyScratch {
             input: vec![0.0; self.observation_dim() + self.goal_dim()],
             raw: Vec::with_capacity(self.observation_dim()),
-            workspace: self.actor.workspace(),
+            workspace: self.actor.inference_workspace(),
         }
     }
 

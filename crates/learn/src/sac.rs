@@ -385,8 +385,8 @@ impl SoftActorCritic {
             .collect::<Result<Vec<_>, _>>()?;
         let scratch = Scratch {
             actor: actor.workspace(),
-            next_actor: actor.workspace(),
-            target_critics: critics.iter().map(Mlp::workspace).collect(),
+            next_actor: actor.inference_workspace(),
+            target_critics: critics.iter().map(Mlp::inference_workspace).collect(),
             critics: critics
                 .iter()
                 .map(|critic| CriticScratch {

@@ -156,6 +156,44 @@ pub(crate) fn matmul_bf16_then(
     output: &mut [f32],
     a: &Bf16Rows,
     b: &Bf16Packed,
+    finish_rows: impl FnMut(std::ops::Range<usize>, &mut [f32]),
+) {
+    product(a, b, Destination::Whole(output), finish_rows);
+}
+
+/// The product `a b` handed out only block by block: each block of at most 32 rows is written
+/// into `block` (rows `b.columns()` apart) and given to `finish_rows(rows, values)`, then
+/// overwritten by the next. Where the caller needs only what its pass makes of the product (a
+/// hidden layer's bf16 activations, a masked delta), this keeps the f32 product in L1: at
+/// batch 2048 a whole 2048 x 256 f32 product is 2 MiB, the size of L2.
+///
+/// # Panics
+/// As [`matmul_bf16`], and if `block` holds fewer than `32 * b.columns()` values.
+pub(crate) fn matmul_bf16_blocks(
+    a: &Bf16Rows,
+    b: &Bf16Packed,
+    block: &mut [f32],
+    finish_rows: impl FnMut(std::ops::Range<usize>, &mut [f32]),
+) {
+    assert!(
+        block.len() >= 2 * TILE_ROWS * b.columns(),
+        "AMX block buffer shorter than 32 rows of the product"
+    );
+    product(a, b, Destination::Blocks(block), finish_rows);
+}
+
+/// Where [`product`] stores its C tiles.
+enum Destination<'o> {
+    /// The whole `rows x columns` product.
+    Whole(&'o mut [f32]),
+    /// One block of 32 rows at a time (`32 * columns` values at least).
+    Blocks(&'o mut [f32]),
+}
+
+fn product(
+    a: &Bf16Rows,
+    b: &Bf16Packed,
+    mut destination: Destination<'_>,
     mut finish_rows: impl FnMut(std::ops::Range<usize>, &mut [f32]),
 ) {
     if let Err(reason) = available() {
@@ -163,7 +201,15 @@ pub(crate) fn matmul_bf16_then(
     }
     let (rows, columns) = (a.rows(), b.columns());
     assert_eq!(a.depth(), b.depth(), "AMX matmul inner dimensions differ");
-    assert_eq!(output.len(), rows * columns, "AMX matmul output length");
+    match &destination {
+        Destination::Whole(output) => {
+            assert_eq!(output.len(), rows * columns, "AMX matmul output length")
+        }
+        Destination::Blocks(block) => assert!(
+            block.len() >= 2 * TILE_ROWS * columns,
+            "AMX matmul block length"
+        ),
+    }
     let (padded_rows, stride) = (a.padded_rows(), a.stride());
     let (padded_depth, padded_columns) = (b.padded_depth(), b.padded_columns());
     assert_eq!(stride, padded_depth, "AMX matmul padded depths differ");
@@ -200,9 +246,12 @@ pub(crate) fn matmul_bf16_then(
     // - B strip `s` (< padded_columns / 16) at pair row `k / 2`: the 1 KiB (256 pairs) from
     //   pair `s * strip_length + (k / 2) * 16`, inside one strip of `b.data()` (asserted
     //   `padded_depth / 2 * padded_columns` pairs long, strips `strip_length` apart).
-    // Stores write 16 rows of 16 f32 straight into `output` only for tiles wholly inside its
-    // `rows x columns` (checked per tile); others go to the local `edge` tile and are copied.
-    // `output` is an exclusive borrow, so nothing else reads it meanwhile.
+    // Stores write 16 rows of 16 f32 straight into the destination only for tiles wholly inside
+    // the `rows x columns` product (checked per tile); others go to the local `edge` tile and
+    // are copied. A whole destination was asserted `rows * columns` long; a block destination
+    // holds product rows `row_block..row_block + 32` at `(row - row_block) * columns`, and was
+    // asserted `32 * columns` long. The destination is an exclusive borrow, so nothing else
+    // reads it meanwhile.
     unsafe {
         std::arch::asm!("ldtilecfg [{}]", in(reg) &CONFIG as *const TileConfig, options(nostack, readonly));
         for row_block in (0..padded_rows).step_by(2 * TILE_ROWS) {
@@ -253,9 +302,16 @@ pub(crate) fn matmul_bf16_then(
                     let first_column = column_block + tile_column * TILE_COLUMNS;
                     let inside =
                         first_row + TILE_ROWS <= rows && first_column + TILE_COLUMNS <= columns;
+                    // The destination's row 0 is the product's row `base_row`.
+                    let (output, base_row) = match &mut destination {
+                        Destination::Whole(output) => (&mut **output, 0),
+                        Destination::Blocks(block) => (&mut **block, row_block),
+                    };
                     let (target, target_row_bytes) = if inside {
                         (
-                            output.as_mut_ptr().add(first_row * columns + first_column),
+                            output
+                                .as_mut_ptr()
+                                .add((first_row - base_row) * columns + first_column),
                             output_row_bytes,
                         )
                     } else {
@@ -276,14 +332,24 @@ pub(crate) fn matmul_bf16_then(
                         }
                     }
                     if !inside {
-                        edge.copy_into(output, columns, (first_row, first_column), rows);
+                        edge.copy_into(
+                            output,
+                            columns,
+                            (first_row - base_row, first_column),
+                            rows - base_row,
+                        );
                     }
                 }
             }
             // These rows are final and still in cache: hand them to the caller's pass.
             let finished = row_block..(row_block + 2 * TILE_ROWS).min(rows);
             if !finished.is_empty() {
-                let values = &mut output[finished.start * columns..finished.end * columns];
+                let values = match &mut destination {
+                    Destination::Whole(output) => {
+                        &mut output[finished.start * columns..finished.end * columns]
+                    }
+                    Destination::Blocks(block) => &mut block[..finished.len() * columns],
+                };
                 finish_rows(finished, values);
             }
         }

@@ -265,3 +265,152 @@ fn kernel_choice_resolves_to_what_can_run() {
         }
     }
 }
+
+/// The AMX network's arithmetic in f64: every operand rounded to bf16 where the kernel rounds
+/// it, products and sums exact. Against it only the kernel's f32 accumulation differs, so a
+/// wrong row, column or block in any pass shows as an error far above that.
+struct Bf16Emulation {
+    output: Vec<f64>,
+    parameter_gradient: Vec<f64>,
+    input_gradient: Vec<f64>,
+}
+
+fn emulate_bf16_network(
+    mlp: &Mlp,
+    input: &[f32],
+    output_gradient: &[f32],
+    batch: usize,
+) -> Bf16Emulation {
+    let round = |x: f64| f64::from(through_bf16(x as f32));
+    let parameters = mlp.parameters();
+    let last = mlp.layers.len() - 1;
+    // activations[l] is layer l's input (f32 values, as stored by the kernel's passes).
+    let mut activations: Vec<Vec<f64>> = vec![to_f64(input)];
+    for (index, layer) in mlp.layers.iter().enumerate() {
+        let a = &activations[index];
+        let weights = &parameters[layer.weights()];
+        let bias = &parameters[layer.bias()];
+        let mut out = vec![0.0; batch * layer.outputs];
+        for row in 0..batch {
+            for unit in 0..layer.outputs {
+                let mut z: f64 = (0..layer.inputs)
+                    .map(|k| {
+                        round(a[row * layer.inputs + k])
+                            * f64::from(through_bf16(weights[k * layer.outputs + unit]))
+                    })
+                    .sum();
+                z += f64::from(bias[unit]);
+                out[row * layer.outputs + unit] = if index < last {
+                    z.max(0.0)
+                } else if mlp.output_activation == OutputActivation::Tanh {
+                    z.tanh()
+                } else {
+                    z
+                };
+            }
+        }
+        activations.push(out);
+    }
+    let output = activations[last + 1].clone();
+    let mut delta: Vec<f64> = output
+        .iter()
+        .zip(output_gradient)
+        .map(|(&y, &g)| match mlp.output_activation {
+            OutputActivation::Tanh => f64::from(g) * (1.0 - y * y),
+            OutputActivation::Identity => f64::from(g),
+        })
+        .collect();
+    let mut parameter_gradient = vec![0.0; mlp.parameter_count()];
+    let mut input_gradient = Vec::new();
+    for index in (0..=last).rev() {
+        let layer = mlp.layers[index];
+        let a = &activations[index];
+        let weights = &parameters[layer.weights()];
+        for k in 0..layer.inputs {
+            for unit in 0..layer.outputs {
+                parameter_gradient[layer.weight_offset + k * layer.outputs + unit] = (0..batch)
+                    .map(|row| {
+                        round(a[row * layer.inputs + k]) * round(delta[row * layer.outputs + unit])
+                    })
+                    .sum();
+            }
+        }
+        for unit in 0..layer.outputs {
+            parameter_gradient[layer.bias_offset() + unit] = (0..batch)
+                .map(|row| delta[row * layer.outputs + unit])
+                .sum();
+        }
+        let mut previous = vec![0.0; batch * layer.inputs];
+        for row in 0..batch {
+            for k in 0..layer.inputs {
+                let back: f64 = (0..layer.outputs)
+                    .map(|unit| {
+                        round(delta[row * layer.outputs + unit])
+                            * f64::from(through_bf16(weights[k * layer.outputs + unit]))
+                    })
+                    .sum();
+                let active = index == 0 || a[row * layer.inputs + k] > 0.0;
+                previous[row * layer.inputs + k] = if active { back } else { 0.0 };
+            }
+        }
+        if index == 0 {
+            input_gradient = previous;
+        } else {
+            delta = previous;
+        }
+    }
+    Bf16Emulation {
+        output,
+        parameter_gradient,
+        input_gradient,
+    }
+}
+
+/// Batches of several 32-row blocks (and ragged last blocks) through the block-wise passes
+/// match the network's arithmetic emulated in f64, and an inference workspace, which builds
+/// the weight gradients' transposed operands in the backward pass instead of the forward, gives
+/// the training workspace's results bit for bit.
+#[test]
+fn block_wise_passes_match_the_emulated_bf16_network_and_inference_workspaces() {
+    if !amx_or_skip("block_wise_passes_match_the_emulated_bf16_network_and_inference_workspaces") {
+        return;
+    }
+    let sizes = [28, 70, 33, 4];
+    for batch in [1, 31, 32, 33, 70, 257] {
+        let mlp = amx_network(&sizes, OutputActivation::Tanh, 41);
+        let mut rng = ChaCha8Rng::seed_from_u64(42 + batch as u64);
+        let input = random_values(&mut rng, batch * sizes[0]);
+        let loss_weights = random_values(&mut rng, batch * sizes[3]);
+        let gradients = |mut workspace: MlpWorkspace| {
+            let output = mlp.forward(&input, &mut workspace).to_vec();
+            let mut parameters = vec![f32::NAN; mlp.parameter_count()];
+            let mut inputs = vec![f32::NAN; input.len()];
+            mlp.backward(
+                &mut workspace,
+                &loss_weights,
+                Some(&mut parameters),
+                Some(InputGradient {
+                    columns: 0..sizes[0],
+                    values: &mut inputs,
+                }),
+            );
+            (output, parameters, inputs)
+        };
+        let training = gradients(mlp.workspace());
+        let inference = gradients(mlp.inference_workspace());
+        assert_eq!(training, inference, "batch {batch}");
+        let emulated = emulate_bf16_network(&mlp, &input, &loss_weights, batch);
+        for (what, amx, exact) in [
+            ("output", &training.0, &emulated.output),
+            (
+                "parameter gradient",
+                &training.1,
+                &emulated.parameter_gradient,
+            ),
+            ("input gradient", &training.2, &emulated.input_gradient),
+        ] {
+            let error = norm_relative_error(amx, exact);
+            assert!(error < 1e-6, "batch {batch} {what}: {error:e}");
+        }
+    }
+}

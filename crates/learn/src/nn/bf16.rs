@@ -141,6 +141,60 @@ impl Bf16Rows {
         }
     }
 
+    /// Writes consecutive rows of the transpose: `values` holds source rows
+    /// `first_depth..first_depth + n` of a row-major `depth x rows()` matrix (`n * rows()`
+    /// values, e.g. a block of a layer's activations with the batch as depth), and they become
+    /// columns `first_depth..` of this `rows() x depth()` buffer, rounded to bf16. The shape
+    /// must have been set by [`Bf16Rows::rows_mut`]; every column must be written once before
+    /// the buffer is read.
+    pub(crate) fn write_transposed_rows(&mut self, first_depth: usize, values: &[f32]) {
+        let (rows, stride) = (self.rows, self.stride());
+        assert!(
+            rows > 0
+                && values.len().is_multiple_of(rows)
+                && first_depth + values.len() / rows <= self.depth,
+            "bf16 rows: transposed rows outside the matrix"
+        );
+        const BLOCK: usize = 16;
+        let count = values.len() / rows;
+        let (full_rows, full_count) = (rows - rows % BLOCK, count - count % BLOCK);
+        let data = &mut self.data[first_depth..];
+        for k_start in (0..full_count).step_by(BLOCK) {
+            for row_start in (0..full_rows).step_by(BLOCK) {
+                super::amx::transpose_block_to_bf16(
+                    values,
+                    rows,
+                    (k_start, row_start),
+                    data,
+                    stride,
+                );
+            }
+        }
+        for row in 0..rows {
+            let k_from = if row < full_rows { full_count } else { 0 };
+            for k in k_from..count {
+                data[row * stride + k] = round_to_bf16(values[k * rows + row]);
+            }
+        }
+    }
+
+    /// Sets this buffer to the transpose of `source` (exact: both are bf16).
+    pub(crate) fn fill_transposed_from(&mut self, source: &Bf16Rows) {
+        let (rows, depth, source_stride) = (source.depth, source.rows, source.stride());
+        let stride = self.stride_for(depth);
+        let data = self.reshape(rows, depth);
+        for (k, source_row) in source
+            .data
+            .chunks_exact(source_stride)
+            .take(depth)
+            .enumerate()
+        {
+            for (row, &value) in source_row[..rows].iter().enumerate() {
+                data[row * stride + k] = value;
+            }
+        }
+    }
+
     fn stride_for(&self, depth: usize) -> usize {
         depth.next_multiple_of(TILE_DEPTH)
     }

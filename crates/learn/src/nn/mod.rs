@@ -403,7 +403,19 @@ impl Mlp {
             delta: Vec::new(),
             delta_previous: Vec::new(),
             forward_done: false,
+            records_weight_operands: true,
             bf16: Bf16Buffers::default(),
+        }
+    }
+
+    /// A workspace for forward passes that no weight gradient follows (target networks,
+    /// acting, a critic differentiated only in its input). With AMX its forward passes skip
+    /// the transposed activations only weight gradients read; [`Mlp::backward`] still works on
+    /// it, building them then. With f32 it is [`Mlp::workspace`].
+    pub fn inference_workspace(&self) -> MlpWorkspace {
+        MlpWorkspace {
+            records_weight_operands: false,
+            ..self.workspace()
         }
     }
 
@@ -583,34 +595,54 @@ impl Mlp {
         }
     }
 
-    /// [`Mlp::forward_prepared`] on the AMX kernel.
+    /// [`Mlp::forward_prepared`] on the AMX kernel. Hidden layers' products are handed out 32
+    /// rows at a time and never stored whole in f32: the one pass over each block adds the bias,
+    /// applies ReLU and writes the bf16 forms later products read (the next layer's input and,
+    /// for a training workspace, the transpose the weight gradient reads).
     fn forward_amx<'w>(&self, workspace: &'w mut MlpWorkspace) -> &'w [f32] {
         let batch = workspace.batch;
         let last = self.layers.len() - 1;
+        let records_transposes = workspace.records_weight_operands;
         let MlpWorkspace {
             activations, bf16, ..
         } = workspace;
-        bf16.activations
-            .resize_with(self.layers.len(), Bf16Rows::default);
-        bf16.activations[0].fill_from(
+        let Bf16Buffers {
+            activations: bf16_activations,
+            transposed,
+            block,
+            ..
+        } = bf16;
+        bf16_activations.resize_with(self.layers.len(), Bf16Rows::default);
+        transposed.resize_with(self.layers.len(), Bf16Rows::default);
+        let widest = self.sizes.iter().copied().max().unwrap_or(0);
+        grow(block, 2 * bf16::TILE_ROWS * widest);
+        bf16_activations[0].fill_from(
             &activations[0][..batch * self.input_dim()],
             batch,
             self.input_dim(),
         );
         for (index, (&layer, packed)) in self.layers.iter().zip(&self.packed).enumerate() {
-            let output = &mut activations[index + 1][..batch * layer.outputs];
-            let (before, after) = bf16.activations.split_at_mut(index + 1);
+            let (before, after) = bf16_activations.split_at_mut(index + 1);
             let bias = &self.parameters[layer.bias()];
             if index < last {
-                // Bias, ReLU and the next layer's bf16 operand, on each block of rows the
-                // kernel has just finished.
                 let stride = layer.outputs.next_multiple_of(bf16::TILE_DEPTH);
                 let next_input = after[0].rows_mut(batch, layer.outputs);
-                amx::matmul_bf16_then(output, &before[index], &packed.weights, |rows, values| {
+                let mut next_transposed = if records_transposes {
+                    let buffer = &mut transposed[index + 1];
+                    buffer.rows_mut(layer.outputs, batch);
+                    Some(buffer)
+                } else {
+                    None
+                };
+                amx::matmul_bf16_blocks(&before[index], &packed.weights, block, |rows, values| {
                     let rounded = &mut next_input[rows.start * stride..rows.end * stride];
                     add_bias_relu_with_bf16(values, bias, rounded, stride);
+                    if let Some(buffer) = next_transposed.as_deref_mut() {
+                        buffer.write_transposed_rows(rows.start, values);
+                    }
                 });
             } else {
+                let output = &mut activations[index + 1][..batch * layer.outputs];
                 amx::matmul_bf16(output, &before[index], &packed.weights);
                 match self.output_activation {
                     OutputActivation::Identity => add_bias(output, bias),
@@ -618,11 +650,15 @@ impl Mlp {
                 }
             }
         }
+        bf16.transposes_recorded = records_transposes;
         workspace.forward_done = true;
         workspace.output()
     }
 
-    /// [`Mlp::backward`] on the AMX kernel, after its checks.
+    /// [`Mlp::backward`] on the AMX kernel, after its checks. As in the forward pass, the
+    /// hidden deltas exist in f32 only 32 rows at a time: the pass over each block applies
+    /// ReLU' (from the bf16 activations), writes the two bf16 layouts the next products read
+    /// and adds the block's rows into the bias gradient.
     fn backward_amx(
         &self,
         workspace: &mut MlpWorkspace,
@@ -656,44 +692,77 @@ impl Mlp {
             }
             bf16.delta_rows
                 .fill_from(layer_delta, batch, self.output_dim());
+            if let Some(gradient) = parameter_gradient.as_deref_mut() {
+                let layer = self.layers[last];
+                column_sums(&mut gradient[layer.bias()], layer_delta, layer.outputs);
+            }
         }
         for index in (0..=last).rev() {
             let layer = self.layers[index];
             let packed = &self.packed[index];
-            let input = &activations[index][..batch * layer.inputs];
-            let layer_delta = &delta[..batch * layer.outputs];
             if let Some(gradient) = parameter_gradient.as_deref_mut() {
-                let (weight_gradient, rest) =
-                    gradient[layer.weight_offset..].split_at_mut(layer.inputs * layer.outputs);
-                bf16.input_transposed
-                    .fill_from_transpose(input, layer.inputs, batch);
-                amx::matmul_bf16(weight_gradient, &bf16.input_transposed, &bf16.delta_packed);
-                column_sums(&mut rest[..layer.outputs], layer_delta, layer.outputs);
+                let weight_gradient = &mut gradient[layer.weights()];
+                let Bf16Buffers {
+                    activations: bf16_activations,
+                    transposed,
+                    input_transposed,
+                    delta_packed,
+                    transposes_recorded,
+                    ..
+                } = &mut *bf16;
+                // `a^T`: the network input's from f32; a hidden layer's as the forward pass
+                // wrote it, or (after a forward on an inference workspace) from its bf16 rows.
+                let operand = if index == 0 {
+                    let input = &activations[0][..batch * layer.inputs];
+                    input_transposed.fill_from_transpose(input, layer.inputs, batch);
+                    &*input_transposed
+                } else if *transposes_recorded {
+                    &transposed[index]
+                } else {
+                    input_transposed.fill_transposed_from(&bf16_activations[index]);
+                    &*input_transposed
+                };
+                amx::matmul_bf16(weight_gradient, operand, delta_packed);
             }
             if index > 0 {
                 // delta_{l-1} = (delta_l W_l^T) * relu'(z_{l-1}); on each finished block of rows,
-                // the mask and the two bf16 forms the next layer down reads.
-                let previous = &mut delta_previous[..batch * layer.inputs];
+                // the mask, the two bf16 forms the next layer down reads and its bias gradient.
                 let width = layer.inputs;
                 let stride = width.next_multiple_of(bf16::TILE_DEPTH);
                 if wants_parameters {
                     bf16.next_delta_packed.prepare(batch, width);
                 }
+                let mut bias_gradient = parameter_gradient.as_deref_mut().map(|gradient| {
+                    let sums = &mut gradient[self.layers[index - 1].bias()];
+                    sums.fill(0.0);
+                    sums
+                });
                 let Bf16Buffers {
+                    activations: bf16_activations,
                     delta_rows,
                     next_delta_rows,
                     next_delta_packed,
+                    block,
                     ..
                 } = &mut *bf16;
+                let input = bf16_activations[index].data();
                 let next_rows = next_delta_rows.rows_mut(batch, width);
-                amx::matmul_bf16_then(previous, delta_rows, &packed.transposed, |rows, values| {
-                    mask_by_positive(values, &input[rows.start * width..rows.end * width]);
-                    for (out_row, row) in next_rows[rows.start * stride..rows.end * stride]
-                        .chunks_exact_mut(stride)
-                        .zip(values.chunks_exact(width))
+                amx::matmul_bf16_blocks(delta_rows, &packed.transposed, block, |rows, values| {
+                    let input_rows =
+                        input[rows.start * stride..rows.end * stride].chunks_exact(stride);
+                    let out_rows =
+                        next_rows[rows.start * stride..rows.end * stride].chunks_exact_mut(stride);
+                    for ((row, input_row), out_row) in
+                        values.chunks_exact_mut(width).zip(input_rows).zip(out_rows)
                     {
-                        for (out, &x) in out_row.iter_mut().zip(row) {
+                        mask_by_positive_bf16(row, &input_row[..width]);
+                        for (out, &x) in out_row.iter_mut().zip(&*row) {
                             *out = round_to_bf16(x);
+                        }
+                        if let Some(sums) = bias_gradient.as_deref_mut() {
+                            for (sum, &x) in sums.iter_mut().zip(&*row) {
+                                *sum += x;
+                            }
                         }
                     }
                     if wants_parameters {
@@ -702,7 +771,6 @@ impl Mlp {
                 });
                 std::mem::swap(&mut bf16.delta_rows, &mut bf16.next_delta_rows);
                 std::mem::swap(&mut bf16.delta_packed, &mut bf16.next_delta_packed);
-                std::mem::swap(delta, delta_previous);
             } else if let Some(wanted) = input_gradient.take() {
                 // The whole input gradient costs little more than some of its columns (the
                 // tile is 16 columns wide anyway); then keep the wanted ones.
@@ -744,6 +812,9 @@ pub struct MlpWorkspace {
     delta_previous: Vec<f32>,
     /// Whether `activations` hold a forward pass of the current input.
     forward_done: bool,
+    /// Whether AMX forward passes also write the transposed activations the weight gradients
+    /// read (true unless made by [`Mlp::inference_workspace`]).
+    records_weight_operands: bool,
     /// The AMX kernel's operands (empty with f32).
     bf16: Bf16Buffers,
 }
@@ -753,8 +824,16 @@ pub struct MlpWorkspace {
 struct Bf16Buffers {
     /// `activations[l]` is the input of layer `l + 1`, as written by the previous pass.
     activations: Vec<Bf16Rows>,
-    /// `a^T` of the layer being back-propagated (depth = batch).
+    /// `transposed[l]` is `a^T` of layer `l`'s input (depth = batch), written by the forward
+    /// pass of a training workspace for `l >= 1`.
+    transposed: Vec<Bf16Rows>,
+    /// Whether `transposed` belongs to the last forward pass.
+    transposes_recorded: bool,
+    /// `a^T` of the network input, or of a hidden layer's input where the forward pass did not
+    /// record it.
     input_transposed: Bf16Rows,
+    /// One block of 32 rows of a product the kernel hands out block by block.
+    block: Vec<f32>,
     /// The layer's delta as the weight gradient's B operand (depth = batch).
     delta_packed: Bf16Packed,
     /// The layer's delta as the A operand of `delta W^T`.
@@ -861,6 +940,16 @@ fn add_bias_tanh(matrix: &mut [f32], bias: &[f32]) {
 fn mask_by_positive(gradient: &mut [f32], activation: &[f32]) {
     for (g, &a) in gradient.iter_mut().zip(activation) {
         *g = if a > 0.0 { *g } else { 0.0 };
+    }
+}
+
+/// [`mask_by_positive`] with the activation in bf16 bits: positive means sign clear, not zero
+/// and not NaN (+inf included), as `a > 0.0` on the f32. A ReLU output that is positive in f32
+/// is positive in bf16 unless below 2^-134, where bf16 rounds it to zero.
+fn mask_by_positive_bf16(gradient: &mut [f32], activation: &[u16]) {
+    for (g, &a) in gradient.iter_mut().zip(activation) {
+        let positive = a != 0 && a <= 0x7f80;
+        *g = if positive { *g } else { 0.0 };
     }
 }
 
