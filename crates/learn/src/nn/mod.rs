@@ -20,10 +20,11 @@
 //! [`Kernel::F32`], the `gemm` crate in f32, or [`Kernel::AmxBf16`], Intel AMX tiles on bf16
 //! operands with f32 accumulation (forward `a W`, and both backward products `a^T delta` and
 //! `delta W^T`). With AMX the network keeps bf16 packed copies of `W` and `W^T`, refreshed
-//! whenever its parameters change (once per optimiser step, through [`ParametersMut`]); the
-//! forward pass writes each hidden layer's activations in f32 (for ReLU' and the caller) and in
-//! bf16 (the next product's operand) in the one bias + ReLU pass. Parameters, gradients, Adam
-//! moments and losses stay f32.
+//! whenever its parameters change (once per optimiser step, through [`ParametersMut`]). A hidden
+//! layer's product exists in f32 only 32 rows at a time: the one bias + ReLU pass over each block
+//! writes the bf16 activation (the next product's operand, and ReLU' for the backward pass) and,
+//! in a training workspace, its transpose (the weight gradient's operand). Parameters,
+//! gradients, Adam moments, the output layer and losses stay f32.
 //!
 //! # Backend boundary
 //! [`Mlp`] (parameters), [`MlpWorkspace`] (activations of one batch), [`Adam`] and
@@ -805,7 +806,8 @@ pub struct MlpWorkspace {
     sizes: Vec<usize>,
     batch: usize,
     /// `activations[0]` is the input, `activations[l]` the output of layer `l` after its
-    /// activation; only the first `batch * sizes[l]` values are meaningful.
+    /// activation; only the first `batch * sizes[l]` values are meaningful. With AMX only the
+    /// input and the output are written (hidden layers live in `bf16`).
     activations: Vec<Vec<f32>>,
     /// Back-propagation scratch, each at least `batch * max(sizes)`.
     delta: Vec<f32>,
