@@ -118,26 +118,9 @@ impl Bf16Rows {
     /// the AVX-512 transpose (AMX machines have it), the ragged edges element by element.
     pub(crate) fn fill_from_transpose(&mut self, source: &[f32], rows: usize, depth: usize) {
         assert_eq!(source.len(), rows * depth, "bf16 rows: source length");
-        let stride = self.stride_for(depth);
-        let data = self.reshape(rows, depth);
-        const BLOCK: usize = 16;
-        let (full_rows, full_depth) = (rows - rows % BLOCK, depth - depth % BLOCK);
-        for k_start in (0..full_depth).step_by(BLOCK) {
-            for row_start in (0..full_rows).step_by(BLOCK) {
-                super::amx::transpose_block_to_bf16(
-                    source,
-                    rows,
-                    (k_start, row_start),
-                    data,
-                    stride,
-                );
-            }
-        }
-        for row in 0..rows {
-            let k_from = if row < full_rows { full_depth } else { 0 };
-            for k in k_from..depth {
-                data[row * stride + k] = round_to_bf16(source[k * rows + row]);
-            }
+        self.reshape(rows, depth);
+        if rows > 0 {
+            self.write_transposed_rows(0, source);
         }
     }
 
