@@ -4,7 +4,7 @@
 
 use super::slurm::{self, QueuedTask};
 use super::sweep::{CellState, MANIFEST_FILE, cell_state};
-use super::train::{RUNNING_FILE, read_running_marker};
+use super::train::{CONFIG_FILE, RUNNING_FILE, read_running_marker};
 use anyhow::Context;
 use std::path::Path;
 
@@ -149,7 +149,13 @@ pub fn run(dir: &Path) -> anyhow::Result<()> {
     } else {
         None
     };
-    let width = cells.iter().map(String::len).max().unwrap_or(0);
+    let earlier = earlier_cells(dir, &cells);
+    let width = cells
+        .iter()
+        .chain(&earlier)
+        .map(String::len)
+        .max()
+        .unwrap_or(0);
     let mut counts = std::collections::BTreeMap::<&str, usize>::new();
     for (index, name) in cells.iter().enumerate() {
         let log = dir.join("logs").join(format!("{name}.log"));
@@ -158,22 +164,76 @@ pub fn run(dir: &Path) -> anyhow::Result<()> {
         *counts.entry(status.label()).or_default() += 1;
         println!("{name:<width$}  {}", status.to_string().trim_end());
     }
+    for name in &earlier {
+        let log = dir.join("logs").join(format!("{name}.log"));
+        let status = cell_status(&dir.join(name), &log, None);
+        *counts.entry(status.label()).or_default() += 1;
+        println!(
+            "{name:<width$}  {} (an earlier sweep's cell)",
+            status.to_string().trim_end()
+        );
+    }
     let summary: Vec<String> = counts
         .iter()
         .map(|(key, count)| format!("{count} {key}"))
         .collect();
-    println!("{} cells: {}", cells.len(), summary.join(", "));
+    println!(
+        "{} cells: {}",
+        cells.len() + earlier.len(),
+        summary.join(", ")
+    );
     if submitted_to_slurm && queue.is_none() {
         println!("(squeue is not available here: the scheduler's view is not shown)");
     }
     Ok(())
 }
 
+/// Run directories in `dir` that `cells` (the last sweep's manifest) does not name: the cells of
+/// earlier sweeps into the same directory (one sweep per seed, say), which each rewrote the
+/// manifest with its own cells. Sorted by name.
+fn earlier_cells(dir: &Path, cells: &[String]) -> Vec<String> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    let mut earlier: Vec<String> = entries
+        .filter_map(Result::ok)
+        .filter(|entry| entry.path().join(CONFIG_FILE).is_file())
+        .filter_map(|entry| entry.file_name().into_string().ok())
+        .filter(|name| !cells.contains(name))
+        .collect();
+    earlier.sort();
+    earlier
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::commands::train::{CONFIG_FILE, SUMMARY_FILE};
+    use crate::commands::train::SUMMARY_FILE;
     use dynagoal_learn::checkpoint::CHECKPOINT_FILE;
+
+    #[test]
+    fn cells_of_earlier_sweeps_into_the_directory_are_found() {
+        let dir = std::env::temp_dir().join(format!("dynagoal-earlier-{}", std::process::id()));
+        for name in [
+            "Env__env__seed1",
+            "Env__env__seed2",
+            "logs",
+            "Env__env__seed3",
+        ] {
+            std::fs::create_dir_all(dir.join(name)).unwrap();
+        }
+        for name in ["Env__env__seed1", "Env__env__seed2"] {
+            std::fs::write(dir.join(name).join(CONFIG_FILE), "").unwrap();
+        }
+        // seed3 never started (no config.toml): only a manifest could name it.
+        let manifest = ["Env__env__seed2".to_string()];
+        assert_eq!(earlier_cells(&dir, &manifest), vec!["Env__env__seed1"]);
+        assert_eq!(
+            earlier_cells(&dir.join("missing"), &manifest),
+            Vec::<String>::new()
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn status_comes_from_the_run_directory_the_log_and_the_queue() {
