@@ -5,7 +5,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::bf16::{Bf16Packed, Bf16Rows, through_bf16};
-use super::reference::{ReferenceMlp, central_differences, to_f64};
+use super::reference::{ReferenceMlp, central_differences, forward_and_gradients, to_f64};
 use super::*;
 
 /// True where AMX runs; otherwise prints why the calling test is skipped.
@@ -143,18 +143,8 @@ fn bf16_network_gradients_match_central_differences() {
         let loss_weights = random_values(&mut rng, batch * sizes[3]);
 
         let mut workspace = mlp.workspace();
-        let output = mlp.forward(&input, &mut workspace).to_vec();
-        let mut parameter_gradient = vec![f32::NAN; mlp.parameter_count()];
-        let mut input_gradient = vec![f32::NAN; input.len()];
-        mlp.backward(
-            &mut workspace,
-            &loss_weights,
-            Some(&mut parameter_gradient),
-            Some(InputGradient {
-                columns: 0..sizes[0],
-                values: &mut input_gradient,
-            }),
-        );
+        let (output, parameter_gradient, input_gradient) =
+            forward_and_gradients(&mlp, &mut workspace, &input, &loss_weights);
 
         let reference = ReferenceMlp::from_mlp(&mlp);
         let input_f64 = to_f64(&input);
@@ -382,19 +372,7 @@ fn block_wise_passes_match_the_emulated_bf16_network_and_inference_workspaces() 
         let input = random_values(&mut rng, batch * sizes[0]);
         let loss_weights = random_values(&mut rng, batch * sizes[3]);
         let gradients = |mut workspace: MlpWorkspace| {
-            let output = mlp.forward(&input, &mut workspace).to_vec();
-            let mut parameters = vec![f32::NAN; mlp.parameter_count()];
-            let mut inputs = vec![f32::NAN; input.len()];
-            mlp.backward(
-                &mut workspace,
-                &loss_weights,
-                Some(&mut parameters),
-                Some(InputGradient {
-                    columns: 0..sizes[0],
-                    values: &mut inputs,
-                }),
-            );
-            (output, parameters, inputs)
+            forward_and_gradients(&mlp, &mut workspace, &input, &loss_weights)
         };
         let training = gradients(mlp.workspace());
         let inference = gradients(mlp.inference_workspace());

@@ -2,7 +2,7 @@
 //! parameter layout from the module docs (it shares no code with [`super::Mlp`]) and central
 //! finite differences.
 
-use super::{Mlp, OutputActivation};
+use super::{InputGradient, Mlp, MlpWorkspace, OutputActivation};
 
 /// An f64 copy of an [`Mlp`]'s weights with a naive, loop-by-loop forward pass.
 #[derive(Debug, Clone)]
@@ -97,4 +97,27 @@ pub(crate) fn max_relative_error(analytic: &[f32], numeric: &[f64], floor: f64) 
 
 pub(crate) fn to_f64(values: &[f32]) -> Vec<f64> {
     values.iter().map(|&v| f64::from(v)).collect()
+}
+
+/// One forward and one backward pass of `input` on `workspace` for the loss `sum c y` with
+/// `c = loss_weights`: the output, dLoss/dparameters and dLoss/dinput (every input column).
+pub(crate) fn forward_and_gradients(
+    mlp: &Mlp,
+    workspace: &mut MlpWorkspace,
+    input: &[f32],
+    loss_weights: &[f32],
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let output = mlp.forward(input, workspace).to_vec();
+    let mut parameter_gradient = vec![f32::NAN; mlp.parameter_count()];
+    let mut input_gradient = vec![f32::NAN; input.len()];
+    mlp.backward(
+        workspace,
+        loss_weights,
+        Some(&mut parameter_gradient),
+        Some(InputGradient {
+            columns: 0..mlp.input_dim(),
+            values: &mut input_gradient,
+        }),
+    );
+    (output, parameter_gradient, input_gradient)
 }

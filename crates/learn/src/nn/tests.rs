@@ -3,7 +3,9 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::reference::{ReferenceMlp, central_differences, max_relative_error, to_f64};
+use super::reference::{
+    ReferenceMlp, central_differences, forward_and_gradients, max_relative_error, to_f64,
+};
 use super::*;
 
 /// Analytic (f32) gradients must match f64 central differences to this relative error.
@@ -58,18 +60,8 @@ fn gradients_match_central_differences() {
         let loss_weights = random_values(&mut rng, BATCH * SIZES[3], 1.0);
 
         let mut workspace = mlp.workspace();
-        mlp.forward(&input, &mut workspace);
-        let mut parameter_gradient = vec![f32::NAN; mlp.parameter_count()];
-        let mut input_gradient = vec![f32::NAN; input.len()];
-        mlp.backward(
-            &mut workspace,
-            &loss_weights,
-            Some(&mut parameter_gradient),
-            Some(InputGradient {
-                columns: 0..SIZES[0],
-                values: &mut input_gradient,
-            }),
-        );
+        let (_, parameter_gradient, input_gradient) =
+            forward_and_gradients(&mlp, &mut workspace, &input, &loss_weights);
 
         let reference = ReferenceMlp::from_mlp(&mlp);
         let input_f64 = to_f64(&input);
