@@ -106,6 +106,14 @@ const OVERLAYS: &[(&str, &str)] = &[
         "rl_zoo_tqc",
         include_str!("../../../configs/presets/rl_zoo_tqc.toml"),
     ),
+    (
+        "sac_8_workers",
+        include_str!("../../../configs/presets/sac_8_workers.toml"),
+    ),
+    (
+        "tqc_8_workers",
+        include_str!("../../../configs/presets/tqc_8_workers.toml"),
+    ),
 ];
 
 /// The overlay `--algo NAME` applies first (rl-zoo's recipe for that backbone), or, for DDPG
