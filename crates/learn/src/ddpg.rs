@@ -455,10 +455,8 @@ impl Ddpg {
         let mut actor_step =
             move || actor_optimizer.step(&mut actor.parameters_mut(), actor_gradient);
         if config.parallel_update {
-            std::thread::scope(|scope| {
-                scope.spawn(actor_step);
-                critic_step();
-            });
+            // On the thread pool's persistent threads (see compute_gradients).
+            rayon::join(critic_step, actor_step);
         } else {
             critic_step();
             actor_step();
@@ -759,14 +757,10 @@ impl Ddpg {
         };
 
         let (critic_loss, (actor_loss, mean_q)) = if config.parallel_update {
-            std::thread::scope(|scope| {
-                let actor_thread = scope.spawn(actor_half);
-                let critic_loss = critic_half();
-                (
-                    critic_loss,
-                    actor_thread.join().expect("actor gradient thread panicked"),
-                )
-            })
+            // Persistent pool threads, not a thread spawned per update: on AMX a new thread's
+            // first tile instruction makes Linux allocate its tile state, which cost the
+            // two-thread update a third of its speed at batch 256.
+            rayon::join(critic_half, actor_half)
         } else {
             (critic_half(), actor_half())
         };

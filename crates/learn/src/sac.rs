@@ -949,31 +949,21 @@ fn sample_squashed(
     }
 }
 
-/// Runs `work` on every item, one thread per item after the first when `parallel`, and returns
-/// the results in order. The work is independent per critic, so the order changes nothing.
+/// Runs `work` on every item, on the thread pool's threads when `parallel`, and returns the
+/// results in order. The work is independent per critic, so the order changes nothing.
+/// Persistent pool threads, not a thread spawned per call: on AMX a new thread's first tile
+/// instruction makes Linux allocate its tile state, a cost paid at every update otherwise.
 fn for_each_critic<T: Send, R: Send>(
     parallel: bool,
     items: impl Iterator<Item = T>,
-    work: impl Fn(T) -> R + Sync,
+    work: impl Fn(T) -> R + Sync + Send,
 ) -> Vec<R> {
+    use rayon::prelude::*;
     if !parallel {
         return items.map(work).collect();
     }
-    let mut items = items;
-    let Some(first) = items.next() else {
-        return Vec::new();
-    };
-    std::thread::scope(|scope| {
-        let work = &work;
-        let handles: Vec<_> = items.map(|item| scope.spawn(move || work(item))).collect();
-        let mut results = vec![work(first)];
-        results.extend(
-            handles
-                .into_iter()
-                .map(|handle| handle.join().expect("critic thread panicked")),
-        );
-        results
-    })
+    let items: Vec<T> = items.collect();
+    items.into_par_iter().with_min_len(1).map(work).collect()
 }
 
 impl Agent for SoftActorCritic {

@@ -179,8 +179,17 @@ impl DistanceClassifier {
                 first_gradient,
             )
         } else {
-            let (first_loss, second_loss) = std::thread::scope(|scope| {
-                let second = scope.spawn(|| {
+            let (first_loss, second_loss) = rayon::join(
+                || {
+                    half(
+                        input_first,
+                        labels_first,
+                        first_workspace,
+                        first_output,
+                        first_gradient,
+                    )
+                },
+                || {
                     half(
                         input_second,
                         labels_second,
@@ -188,16 +197,8 @@ impl DistanceClassifier {
                         second_output,
                         second_gradient,
                     )
-                });
-                let first = half(
-                    input_first,
-                    labels_first,
-                    first_workspace,
-                    first_output,
-                    first_gradient,
-                );
-                (first, second.join().expect("classifier thread panicked"))
-            });
+                },
+            );
             // Each half's gradient is a mean over its rows; weight them by their sizes.
             let (weight_first, weight_second) = (
                 split as f32 / batch as f32,
