@@ -170,7 +170,7 @@ impl DistanceClassifier {
             &mut self.output_gradient,
             &mut self.gradient,
         );
-        let loss = if split == batch {
+        let mut first_half = || {
             half(
                 input_first,
                 labels_first,
@@ -178,27 +178,19 @@ impl DistanceClassifier {
                 first_output,
                 first_gradient,
             )
+        };
+        let loss = if split == batch {
+            first_half()
         } else {
-            let (first_loss, second_loss) = rayon::join(
-                || {
-                    half(
-                        input_first,
-                        labels_first,
-                        first_workspace,
-                        first_output,
-                        first_gradient,
-                    )
-                },
-                || {
-                    half(
-                        input_second,
-                        labels_second,
-                        second_workspace,
-                        second_output,
-                        second_gradient,
-                    )
-                },
-            );
+            let (first_loss, second_loss) = rayon::join(first_half, || {
+                half(
+                    input_second,
+                    labels_second,
+                    second_workspace,
+                    second_output,
+                    second_gradient,
+                )
+            });
             // Each half's gradient is a mean over its rows; weight them by their sizes.
             let (weight_first, weight_second) = (
                 split as f32 / batch as f32,
