@@ -113,25 +113,29 @@ fn bench_updates(
             );
         }
     };
-    run(updates_per_repetition.div_ceil(2).max(3));
-    let (wall, cpu): (Vec<f64>, Vec<f64>) = (0..REPETITIONS)
-        .map(|_| {
-            let (start, start_cpu) = (Instant::now(), thread_cpu_seconds());
-            run(updates_per_repetition);
-            let count = updates_per_repetition as f64;
-            (
-                count / start.elapsed().as_secs_f64(),
-                count / (thread_cpu_seconds() - start_cpu),
-            )
-        })
-        .unzip();
+    // On a thread of rayon's pool, where the training loop runs its updates (`train::update`):
+    // the two-thread update's joins then start from inside the pool.
+    let (wall, cpu): (Vec<f64>, Vec<f64>) = rayon::scope(|_| {
+        run(updates_per_repetition.div_ceil(2).max(3));
+        (0..REPETITIONS)
+            .map(|_| {
+                let (start, start_cpu) = (Instant::now(), thread_cpu_seconds());
+                run(updates_per_repetition);
+                let count = updates_per_repetition as f64;
+                (
+                    count / start.elapsed().as_secs_f64(),
+                    count / (thread_cpu_seconds() - start_cpu),
+                )
+            })
+            .unzip()
+    });
     let (median, min, max) = summary(wall);
     let (cpu_median, _, _) = summary(cpu);
     let threads = if parallel_update { 2 } else { 1 };
     println!(
         "ddpg update, {kernel:>8}, batch {batch:>5}, {threads} thread(s): median {median:8.2} updates/s \
          (min {min:.2}, max {max:.2}; {REPETITIONS} x {updates_per_repetition} updates); \
-         {cpu_median:.2} per CPU-second of the main thread",
+         {cpu_median:.2} per CPU-second of the thread running them",
         kernel = format!("{kernel:?}"),
     );
     Rate {

@@ -439,7 +439,22 @@ fn store(
 }
 
 /// One cycle's agent updates on HER batches from the whole buffer.
+///
+/// They run on a thread of rayon's pool, where the agents' two-thread updates (`rayon::join`)
+/// run their halves: a join from outside the pool hands its work to a pool thread and parks
+/// the caller until it is done, two wake-ups per join and two joins per DDPG update. From
+/// inside, the other pool thread steals the second half while still spinning from the last one.
 fn update(
+    state: &mut LoopState,
+    batch: &mut TrainingBatch,
+    config: &ResolvedConfig,
+    spec: &EnvSpec,
+    epoch: usize,
+) -> Result<(), TrainError> {
+    rayon::scope(|_| update_here(state, batch, config, spec, epoch))
+}
+
+fn update_here(
     state: &mut LoopState,
     batch: &mut TrainingBatch,
     config: &ResolvedConfig,

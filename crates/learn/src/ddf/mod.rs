@@ -514,17 +514,22 @@ impl DdfGoals {
         } else if let Some(classifier) = self.classifier.as_mut() {
             classifier.set_normalizer(normalizer);
         }
-        let mut loss = f32::NAN;
-        for _ in 0..self.config.train_steps {
-            self.sample_pairs(&window, &training, self.config.batch_size, rng);
-            let classifier = self.classifier.as_mut().expect("created above");
-            loss = classifier.train_step(
-                &self.pair_firsts,
-                &self.pair_seconds,
-                &self.labels,
-                self.config.parallel_training,
-            );
-        }
+        // On a thread of rayon's pool, like the agent's updates (train.rs `update`): the
+        // two-thread steps' joins then start from inside it.
+        let loss = rayon::scope(|_| {
+            let mut loss = f32::NAN;
+            for _ in 0..self.config.train_steps {
+                self.sample_pairs(&window, &training, self.config.batch_size, rng);
+                let classifier = self.classifier.as_mut().expect("created above");
+                loss = classifier.train_step(
+                    &self.pair_firsts,
+                    &self.pair_seconds,
+                    &self.labels,
+                    self.config.parallel_training,
+                );
+            }
+            loss
+        });
 
         self.sample_pairs(&window, &validation, self.config.validation_pairs, rng);
         let classifier = self.classifier.as_mut().expect("created above");
