@@ -146,12 +146,33 @@ fn train_writes_a_run_directory_that_eval_reads() {
         "actor_loss",
         "mean_q",
         "env_steps_per_s",
+        "collect_time_s",
+        "update_time_s",
+        "evaluate_time_s",
     ] {
         assert!(
             header.split(',').any(|c| c == column),
             "missing column {column} in {header}"
         );
     }
+    // The phases' times are parts of the epoch's wall time (the first epoch's is `wall_time_s`;
+    // each is printed to the millisecond, so a tiny env's phase may read 0).
+    let names: Vec<&str> = header.split(',').collect();
+    let first: Vec<f64> = lines
+        .clone()
+        .next()
+        .unwrap()
+        .split(',')
+        .map(|value| value.parse().unwrap_or(f64::NAN))
+        .collect();
+    let value = |name: &str| first[names.iter().position(|n| *n == name).unwrap()];
+    let phases = ["collect_time_s", "update_time_s", "evaluate_time_s"].map(value);
+    assert!(
+        phases.iter().all(|&seconds| seconds >= 0.0)
+            && phases.iter().sum::<f64>() <= value("wall_time_s") + 2e-3,
+        "phases {phases:?} vs wall time {}",
+        value("wall_time_s")
+    );
     assert_eq!(lines.count(), 2);
     let event_files: Vec<u64> = std::fs::read_dir(&run_dir)
         .unwrap()

@@ -63,7 +63,10 @@ fn metrics_without_wall_clock(run_dir: &Path) -> Vec<String> {
         .map(|line| {
             line.split(',')
                 .zip(&header)
-                .filter(|(_, name)| !matches!(**name, "wall_time_s" | "env_steps_per_s"))
+                .filter(|(_, name)| {
+                    !matches!(**name, "wall_time_s" | "env_steps_per_s")
+                        && !name.ends_with("_time_s")
+                })
                 .map(|(value, _)| value)
                 .collect::<Vec<_>>()
                 .join(",")

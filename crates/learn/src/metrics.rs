@@ -24,6 +24,8 @@ pub struct EpochMetrics {
     pub env_steps_per_s: f64,
     /// MuJoCo warnings (instability, full arena) seen this epoch.
     pub sim_warnings: u64,
+    /// Where the epoch's wall time went.
+    pub phase_times: PhaseTimes,
     /// Curriculum columns (`ddf_*`), in a fixed order per run.
     pub extra: Vec<(String, f64)>,
 }
@@ -36,7 +38,13 @@ impl EpochMetrics {
         "train_success",
         "test_success",
     ];
-    pub const TRAILING_COLUMNS: [&'static str; 2] = ["env_steps_per_s", "sim_warnings"];
+    pub const TRAILING_COLUMNS: [&'static str; 5] = [
+        "env_steps_per_s",
+        "sim_warnings",
+        "collect_time_s",
+        "update_time_s",
+        "evaluate_time_s",
+    ];
 
     /// The header of this row's table.
     pub fn column_names(&self) -> Vec<&str> {
@@ -66,9 +74,26 @@ impl EpochMetrics {
         values.extend(self.statistics.iter().map(|(_, value)| value.to_string()));
         values.push(format!("{:.1}", self.env_steps_per_s));
         values.push(self.sim_warnings.to_string());
+        let PhaseTimes {
+            collect_s,
+            update_s,
+            evaluate_s,
+        } = self.phase_times;
+        values.extend([collect_s, update_s, evaluate_s].map(|seconds| format!("{seconds:.3}")));
         values.extend(self.extra.iter().map(|(_, value)| value.to_string()));
         values
     }
+}
+
+/// Seconds of an epoch's wall time the loop spent collecting training episodes, updating the
+/// agent (with the overlapped schedule: the updates and the next cycle's collection beside
+/// them), and evaluating; the rest is storing, the proposer's refit, snapshots and saving. Like
+/// the wall time, not restored on resume: a resumed epoch counts from the restart.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PhaseTimes {
+    pub collect_s: f64,
+    pub update_s: f64,
+    pub evaluate_s: f64,
 }
 
 pub trait MetricSink {

@@ -86,6 +86,12 @@ pub fn scalars(metrics: &EpochMetrics) -> Vec<(String, f64)> {
         ("time/wall_time_s".to_string(), metrics.wall_time_s),
         ("time/env_steps_per_s".to_string(), metrics.env_steps_per_s),
         ("env/sim_warnings".to_string(), metrics.sim_warnings as f64),
+        ("time/collect_s".to_string(), metrics.phase_times.collect_s),
+        ("time/update_s".to_string(), metrics.phase_times.update_s),
+        (
+            "time/evaluate_s".to_string(),
+            metrics.phase_times.evaluate_s,
+        ),
     ]);
     scalars.extend(metrics.extra.iter().map(|(name, value)| {
         let tag = match name.split_once('_') {
@@ -265,6 +271,7 @@ mod tests {
             ],
             env_steps_per_s: 1.0,
             sim_warnings: 0,
+            phase_times: Default::default(),
             extra: Vec::new(),
         };
         sink.epoch(&metrics).unwrap();
@@ -304,6 +311,7 @@ mod tests {
             ],
             env_steps_per_s: 20.0,
             sim_warnings: 0,
+            phase_times: Default::default(),
             extra: vec![("ddf_validation_accuracy".into(), 0.5)],
         };
         let scalars = scalars(&metrics);

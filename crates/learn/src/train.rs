@@ -27,7 +27,7 @@ use crate::curriculum::{
     CurriculumContext, EpisodeReport, GOALS_FILE, GoalProposer, GoalSnapshots,
 };
 use crate::evaluation::{EpisodeResult, evaluate_episodes, reset_seeds};
-use crate::metrics::{EpochMetrics, MetricSink};
+use crate::metrics::{EpochMetrics, MetricSink, PhaseTimes};
 use crate::policy::{Exploration, Policy, PolicyError, PolicyScratch};
 use crate::replay::{Episode, EpisodeSource, ReplayBuffer, ReplayError, TransitionSample};
 use dynagoal_core::{
@@ -752,6 +752,7 @@ pub fn train(
             .map_err(TrainError::Checkpoint)
     };
 
+    let mut phase_times = PhaseTimes::default();
     while state.progress.epoch < schedule.epochs {
         let epoch = state.progress.epoch;
         while state.progress.cycle < schedule.cycles_per_epoch {
@@ -765,6 +766,7 @@ pub fn train(
             // 1. Collect and 2. store, unless the previous cycle collected these episodes
             // while it updated (the overlapped schedule).
             if !overlapped || state.progress.cycle == 0 {
+                let collect_start = Instant::now();
                 let plans = plan(&mut workers[0], &mut state, proposer)?;
                 let outcomes = collect(
                     &mut workers,
@@ -774,8 +776,10 @@ pub fn train(
                     &mut episodes,
                 )?;
                 record_outcomes(&mut state.progress, proposer, outcomes);
+                phase_times.collect_s += collect_start.elapsed().as_secs_f64();
                 store_new(&mut state, &mut episodes, &mut normalizer_sample)?;
             }
+            let update_start = Instant::now();
             // 3. Update: the agent on HER batches from the whole buffer. Overlapped: meanwhile
             // another thread collects the next cycle's episodes with the policy as it is now.
             let collect_next = overlapped && state.progress.cycle + 1 < schedule.cycles_per_epoch;
@@ -796,6 +800,7 @@ pub fn train(
             } else {
                 update(&mut state, &mut batch, config, &spec, epoch)?;
             }
+            phase_times.update_s += update_start.elapsed().as_secs_f64();
             // The agent's end-of-cycle step (DDPG's target networks).
             state.agent.end_cycle();
             state.policy.sync_actor(state.agent.actor());
@@ -815,12 +820,14 @@ pub fn train(
         }
 
         // 5. Evaluate the deterministic policy on the env's own goals.
+        let evaluate_start = Instant::now();
         let evaluation = evaluate_on(
             &mut workers,
             &state.policy,
             schedule.eval_episodes,
             |index| seeds.derive_seed(&format!("eval/reset/{epoch}/{index}")),
         )?;
+        phase_times.evaluate_s = evaluate_start.elapsed().as_secs_f64();
         state.progress.sim_warnings += evaluation.sim_warnings;
         let test_success = evaluation.success;
         state.progress.test_success = test_success.is_finite().then_some(test_success);
@@ -876,6 +883,7 @@ pub fn train(
             env_steps_per_s: (progress.env_steps - progress.epoch_start_steps) as f64
                 / epoch_start.elapsed().as_secs_f64(),
             sim_warnings: progress.sim_warnings,
+            phase_times: std::mem::take(&mut phase_times),
             extra,
         };
         sink.epoch(&metrics).map_err(TrainError::Metrics)?;

@@ -217,6 +217,7 @@ fn timeless(rows: &[EpochMetrics]) -> Vec<String> {
                 EpochMetrics {
                     wall_time_s: 0.0,
                     env_steps_per_s: 0.0,
+                    phase_times: Default::default(),
                     ..row.clone()
                 }
             )

@@ -216,12 +216,23 @@ fn bench_env(args: EnvBenchArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Keeps the per-epoch rates.
-struct Rates(Vec<f64>);
+/// Keeps the per-epoch rates, and where each epoch's time went.
+#[derive(Default)]
+struct Rates {
+    rates: Vec<f64>,
+    /// Per epoch: its wall time and its phases' (the loop's `*_time_s` columns).
+    times: Vec<(f64, dynagoal_learn::metrics::PhaseTimes)>,
+    last_wall_time_s: f64,
+}
 
 impl dynagoal_learn::metrics::MetricSink for Rates {
     fn epoch(&mut self, metrics: &dynagoal_learn::metrics::EpochMetrics) -> std::io::Result<()> {
-        self.0.push(metrics.env_steps_per_s);
+        self.rates.push(metrics.env_steps_per_s);
+        self.times.push((
+            metrics.wall_time_s - self.last_wall_time_s,
+            metrics.phase_times,
+        ));
+        self.last_wall_time_s = metrics.wall_time_s;
         Ok(())
     }
 }
@@ -423,7 +434,7 @@ fn bench_train_schedule(
         threads,
         resolved.config.ddpg.parallel_update,
     );
-    let mut rates = Rates(Vec::new());
+    let mut rates = Rates::default();
     let stop = std::sync::atomic::AtomicBool::new(false);
     let config_toml = String::new();
     let control = dynagoal_learn::train::RunControl {
@@ -441,14 +452,37 @@ fn bench_train_schedule(
     );
     std::fs::remove_dir_all(&run_dir).ok();
     result?;
-    let mut timed = rates.0[1..].to_vec();
+    let mut timed = rates.rates[1..].to_vec();
     let value = median(&mut timed);
     println!(
         "end-to-end env steps/s: median {value:.0} over {} epochs [{:.0}, {:.0}] (warm-up epoch {:.0})",
         timed.len(),
         timed[0],
         timed[timed.len() - 1],
-        rates.0[0]
+        rates.rates[0]
+    );
+    let wall: f64 = rates.times[1..].iter().map(|(wall, _)| wall).sum();
+    let share = |phase: fn(&dynagoal_learn::metrics::PhaseTimes) -> f64| {
+        100.0
+            * rates.times[1..]
+                .iter()
+                .map(|(_, times)| phase(times))
+                .sum::<f64>()
+            / wall
+    };
+    let (collect, update, evaluate) = (
+        share(|times| times.collect_s),
+        share(|times| times.update_s),
+        share(|times| times.evaluate_s),
+    );
+    println!(
+        "  wall time of the timed epochs: collect {collect:.1}%, update {update:.1}%{}, evaluate {evaluate:.1}%, the rest {:.1}%",
+        if schedule.rollouts == dynagoal_learn::config::RolloutSchedule::Overlapped {
+            " (with the next cycle's collection beside it)"
+        } else {
+            ""
+        },
+        100.0 - collect - update - evaluate,
     );
     Ok(value)
 }
