@@ -106,14 +106,19 @@ pub trait MetricSink {
 /// Appends rows to `metrics.csv`, flushing each so a crash loses at most the current epoch.
 pub struct CsvSink {
     file: std::fs::File,
-    header_written: bool,
+    path: std::path::PathBuf,
+    /// The header of the rows already in the file (a resumed run's), if any.
+    existing_header: Option<String>,
+    header_started: bool,
 }
 
 impl CsvSink {
     pub fn create(path: &Path) -> std::io::Result<Self> {
         Ok(Self {
             file: std::fs::File::create(path)?,
-            header_written: false,
+            path: path.to_path_buf(),
+            existing_header: None,
+            header_started: false,
         })
     }
 
@@ -126,8 +131,44 @@ impl CsvSink {
         let file = std::fs::OpenOptions::new().append(true).open(path)?;
         Ok(Self {
             file,
-            header_written: !kept.is_empty(),
+            path: path.to_path_buf(),
+            existing_header: kept.lines().next().map(str::to_string),
+            header_started: false,
         })
+    }
+
+    /// Before the first row: writes the header, or, where the kept rows have other columns (a
+    /// run started by a version with other columns), rewrites them under the new header,
+    /// column by column by name, `NaN` where a column is new, so that every row of the file
+    /// matches its header.
+    fn start(&mut self, names: &[&str]) -> std::io::Result<()> {
+        let header = names.join(",");
+        match self.existing_header.take() {
+            None => writeln!(self.file, "{header}"),
+            Some(existing) if existing == header => Ok(()),
+            Some(existing) => {
+                let text = std::fs::read_to_string(&self.path)?;
+                let old: Vec<&str> = existing.split(',').collect();
+                let mut rewritten = format!("{header}\n");
+                for line in text.lines().skip(1) {
+                    let values: Vec<&str> = line.split(',').collect();
+                    let row: Vec<&str> = names
+                        .iter()
+                        .map(|name| {
+                            old.iter()
+                                .position(|column| column == name)
+                                .and_then(|index| values.get(index).copied())
+                                .unwrap_or("NaN")
+                        })
+                        .collect();
+                    rewritten.push_str(&row.join(","));
+                    rewritten.push('\n');
+                }
+                crate::policy::write_atomically(&self.path, rewritten.as_bytes())?;
+                self.file = std::fs::OpenOptions::new().append(true).open(&self.path)?;
+                Ok(())
+            }
+        }
     }
 }
 
@@ -149,9 +190,9 @@ pub fn keep_rows_before_epoch(text: &str, next_epoch: usize) -> String {
 
 impl MetricSink for CsvSink {
     fn epoch(&mut self, metrics: &EpochMetrics) -> std::io::Result<()> {
-        if !self.header_written {
-            writeln!(self.file, "{}", metrics.column_names().join(","))?;
-            self.header_written = true;
+        if !self.header_started {
+            self.start(&metrics.column_names())?;
+            self.header_started = true;
         }
         writeln!(self.file, "{}", metrics.values().join(","))?;
         self.file.flush()
@@ -165,5 +206,80 @@ impl MetricSink for Vec<Box<dyn MetricSink + '_>> {
     }
     fn cycle(&mut self, epoch: usize, cycle: usize) {
         self.iter_mut().for_each(|sink| sink.cycle(epoch, cycle));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(epoch: usize) -> EpochMetrics {
+        EpochMetrics {
+            epoch,
+            env_steps: 100 * (epoch as u64 + 1),
+            wall_time_s: 1.0,
+            train_success: 0.5,
+            test_success: 0.25,
+            statistics: vec![("critic_loss".to_string(), 2.0)],
+            env_steps_per_s: 100.0,
+            sim_warnings: 0,
+            phase_times: PhaseTimes {
+                collect_s: 0.25,
+                update_s: 0.5,
+                evaluate_s: 0.125,
+            },
+            extra: Vec::new(),
+        }
+    }
+
+    /// A run started by a version with other columns resumes into a file whose every row
+    /// matches its header: kept rows are re-laid under the new header by column name, NaN
+    /// where a column is new; a column the new version dropped goes.
+    #[test]
+    fn resuming_a_file_with_other_columns_rewrites_its_rows_under_the_new_header() {
+        let path = std::env::temp_dir().join(format!("dynagoal-csv-{}.csv", std::process::id()));
+        std::fs::write(
+            &path,
+            "epoch,env_steps,critic_loss,old_column\n0,100,3,7\n1,200,4,8\n2,300,5,9\n",
+        )
+        .unwrap();
+        let mut sink = CsvSink::resume(&path, 2).unwrap();
+        sink.epoch(&row(2)).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        std::fs::remove_file(&path).ok();
+        let lines: Vec<&str> = text.lines().collect();
+        let header: Vec<&str> = lines[0].split(',').collect();
+        assert_eq!(header, row(2).column_names());
+        assert_eq!(lines.len(), 4, "{text}");
+        for line in &lines[1..] {
+            assert_eq!(line.split(',').count(), header.len(), "{line}");
+        }
+        let cell = |line: &str, name: &str| {
+            let index = header.iter().position(|column| *column == name).unwrap();
+            line.split(',').nth(index).unwrap().to_string()
+        };
+        assert_eq!(cell(lines[1], "env_steps"), "100");
+        assert_eq!(cell(lines[2], "critic_loss"), "4");
+        assert_eq!(cell(lines[1], "update_time_s"), "NaN");
+        assert_eq!(cell(lines[3], "epoch"), "2");
+        assert_eq!(cell(lines[3], "update_time_s"), "0.500");
+        assert!(!text.contains("old_column"));
+    }
+
+    /// The same columns: the kept rows stay byte for byte.
+    #[test]
+    fn resuming_a_file_with_the_same_columns_only_appends() {
+        let path =
+            std::env::temp_dir().join(format!("dynagoal-csv-same-{}.csv", std::process::id()));
+        let mut sink = CsvSink::create(&path).unwrap();
+        sink.epoch(&row(0)).unwrap();
+        sink.epoch(&row(1)).unwrap();
+        drop(sink);
+        let before = std::fs::read_to_string(&path).unwrap();
+        let mut sink = CsvSink::resume(&path, 1).unwrap();
+        sink.epoch(&row(1)).unwrap();
+        let after = std::fs::read_to_string(&path).unwrap();
+        std::fs::remove_file(&path).ok();
+        assert_eq!(after, before);
     }
 }
