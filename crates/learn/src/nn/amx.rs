@@ -16,7 +16,7 @@
 
 use std::sync::OnceLock;
 
-use super::bf16::{Bf16Packed, Bf16Rows, TILE_COLUMNS, TILE_DEPTH, TILE_ROWS};
+use super::bf16::{Bf16Packed, Bf16Rows, TILE_COLUMNS, TILE_DEPTH, TILE_ROWS, round_to_bf16};
 
 /// Linux `arch_prctl` codes (arch/x86/include/uapi/asm/prctl.h) and the tile-data feature bit.
 const ARCH_GET_XCOMP_PERM: u64 = 0x1022;
@@ -388,8 +388,11 @@ impl EdgeTile {
 /// operand is the only one that needs a transpose; element by element it costs more than the
 /// product itself.
 ///
+/// Where [`available`] has failed (the layouts are still built by tests on such machines) the
+/// same block is written element by element.
+///
 /// # Panics
-/// If [`available`] has not succeeded or the block overhangs either slice.
+/// If the block overhangs either slice.
 pub(crate) fn transpose_block_to_bf16(
     source: &[f32],
     source_stride: usize,
@@ -397,9 +400,6 @@ pub(crate) fn transpose_block_to_bf16(
     out: &mut [u16],
     out_stride: usize,
 ) {
-    if let Err(reason) = available() {
-        panic!("AVX-512 transpose called where AMX is unavailable: {reason}");
-    }
     assert!(
         first_row + 16 <= source_stride
             && (first_depth + 15) * source_stride + first_row + 16 <= source.len(),
@@ -410,6 +410,15 @@ pub(crate) fn transpose_block_to_bf16(
             && (first_row + 15) * out_stride + first_depth + 16 <= out.len(),
         "transpose block outside the output"
     );
+    if available().is_err() {
+        for i in 0..16 {
+            for j in 0..16 {
+                out[(first_row + j) * out_stride + first_depth + i] =
+                    round_to_bf16(source[(first_depth + i) * source_stride + first_row + j]);
+            }
+        }
+        return;
+    }
     // SAFETY: `available()` checked AVX-512F and AVX512-BF16; the asserts above bound every
     // row read (16 f32 from `(first_depth + i) * source_stride + first_row`) and written (16
     // bf16 at `(first_row + j) * out_stride + first_depth`).
@@ -450,8 +459,10 @@ unsafe fn transpose_block(
 /// p]`, with `out` starting at the block. It packs `W^T` for the kernel, whose pairs are
 /// neighbours in a row of `W`.
 ///
+/// Where [`available`] has failed the same block is copied element by element.
+///
 /// # Panics
-/// If [`available`] has not succeeded or the block overhangs either slice.
+/// If the block overhangs either slice.
 pub(crate) fn transpose_pair_block(
     source: &[u32],
     source_stride: usize,
@@ -459,9 +470,6 @@ pub(crate) fn transpose_pair_block(
     out: &mut [u32],
     out_stride: usize,
 ) {
-    if let Err(reason) = available() {
-        panic!("AVX-512 transpose called where AMX is unavailable: {reason}");
-    }
     assert!(
         first_column + 16 <= source_stride
             && (first_row + 15) * source_stride + first_column + 16 <= source.len(),
@@ -471,6 +479,15 @@ pub(crate) fn transpose_pair_block(
         16 <= out_stride && 15 * out_stride + 16 <= out.len(),
         "transpose block outside the output"
     );
+    if available().is_err() {
+        for j in 0..16 {
+            for p in 0..16 {
+                out[p * out_stride + j] =
+                    source[(first_row + j) * source_stride + first_column + p];
+            }
+        }
+        return;
+    }
     // SAFETY: `available()` checked AVX-512F; the asserts bound the 16 rows of 16 values read
     // and written.
     unsafe {

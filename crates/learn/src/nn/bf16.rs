@@ -115,7 +115,8 @@ impl Bf16Rows {
 
     /// Rounds the transpose of the row-major `depth x rows` matrix `source` into this buffer
     /// (the weight gradient's `a^T`, whose depth is the batch). Whole 16 x 16 blocks go through
-    /// the AVX-512 transpose (AMX machines have it), the ragged edges element by element.
+    /// the AVX-512 transpose (AMX machines have it; elsewhere, where only tests call this, a
+    /// plain copy), the ragged edges element by element.
     pub(crate) fn fill_from_transpose(&mut self, source: &[f32], rows: usize, depth: usize) {
         assert_eq!(source.len(), rows * depth, "bf16 rows: source length");
         self.reshape(rows, depth);
