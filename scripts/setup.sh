@@ -18,6 +18,15 @@ robotics_wheel_sha256=a1743530431cb377e6b3b956d284bc96436fc68bac1648ef205054c178
 gymnasium_version=1.4.0
 gymnasium_wheel_sha256=1cb947c59e7c72d8eabb2c2274c00cd20948e69f8452a9ef4092223be24fdf0e
 
+# The MuJoCo library comes from the Linux x86-64 wheel; on anything else it would fail later, at
+# link time, with a message about the wrong ELF class.
+platform="$(uname -sm)"
+if [ "$platform" != "Linux x86_64" ]; then
+  echo "setup: dynagoal fetches MuJoCo for Linux x86-64 only, and this machine is $platform;" \
+    "run it on a Linux x86-64 machine (the Rust crates themselves build for other targets)" >&2
+  exit 1
+fi
+
 python="${PYTHON:-python3}"
 command -v "$python" >/dev/null || { echo "setup: python3 with pip is needed to fetch MuJoCo (apt-get install python3-pip)" >&2; exit 1; }
 

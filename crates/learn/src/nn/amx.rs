@@ -19,10 +19,14 @@ use std::sync::OnceLock;
 use super::bf16::{Bf16Packed, Bf16Rows, TILE_COLUMNS, TILE_DEPTH, TILE_ROWS, round_to_bf16};
 
 /// Linux `arch_prctl` codes (arch/x86/include/uapi/asm/prctl.h) and the tile-data feature bit.
+#[cfg(all(target_arch = "x86_64", target_os = "linux"))]
 const ARCH_GET_XCOMP_PERM: u64 = 0x1022;
+#[cfg(all(target_arch = "x86_64", target_os = "linux"))]
 const ARCH_REQ_XCOMP_PERM: u64 = 0x1023;
+#[cfg(all(target_arch = "x86_64", target_os = "linux"))]
 const XFEATURE_XTILEDATA: u64 = 18;
 /// XCR0 bits 17 (XTILECFG) and 18 (XTILEDATA): the OS saves and restores tile state.
+#[cfg(all(target_arch = "x86_64", target_os = "linux"))]
 const XCR0_TILE_BITS: u64 = (1 << 17) | (1 << 18);
 
 /// Whether the AMX kernel may run in this process; the first call does the detection and the
@@ -111,6 +115,7 @@ unsafe fn xgetbv0() -> u64 {
 }
 
 /// The tile configuration `ldtilecfg` reads (palette 1): 64 bytes, 64-byte aligned.
+#[cfg(target_arch = "x86_64")]
 #[repr(C, align(64))]
 struct TileConfig {
     palette: u8,
@@ -124,6 +129,7 @@ struct TileConfig {
 
 /// Every tile used is 16 rows of 64 bytes: C as 16 x 16 f32, A as 16 x 32 bf16, B as 16 pair
 /// rows of 16 x 2 bf16.
+#[cfg(target_arch = "x86_64")]
 const CONFIG: TileConfig = TileConfig {
     palette: 1,
     start_row: 0,
@@ -133,6 +139,7 @@ const CONFIG: TileConfig = TileConfig {
 };
 
 /// Bytes in one tile row.
+#[cfg(target_arch = "x86_64")]
 const ROW_BYTES: usize = 64;
 
 /// `output = a b` for the `a.rows() x b.columns()` row-major f32 `output`, on AMX tiles with f32
@@ -193,8 +200,8 @@ enum Destination<'o> {
 fn product(
     a: &Bf16Rows,
     b: &Bf16Packed,
-    mut destination: Destination<'_>,
-    mut finish_rows: impl FnMut(std::ops::Range<usize>, &mut [f32]),
+    destination: Destination<'_>,
+    finish_rows: impl FnMut(std::ops::Range<usize>, &mut [f32]),
 ) {
     if let Err(reason) = available() {
         panic!("AMX kernel called where AMX is unavailable: {reason}");
@@ -231,14 +238,36 @@ fn product(
     if rows == 0 || columns == 0 {
         return;
     }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = (destination, finish_rows, padded_rows, padded_columns);
+        unreachable!("AMX is never available off x86-64 (checked above)");
+    }
+    #[cfg(target_arch = "x86_64")]
+    tile_product(
+        (a, b),
+        (rows, columns, padded_rows, padded_columns, stride),
+        destination,
+        finish_rows,
+    );
+}
 
+/// The tile loop of [`product`], which has checked every length it relies on.
+#[cfg(target_arch = "x86_64")]
+fn tile_product(
+    (a, b): (&Bf16Rows, &Bf16Packed),
+    (rows, columns, padded_rows, padded_columns, stride): (usize, usize, usize, usize, usize),
+    mut destination: Destination<'_>,
+    mut finish_rows: impl FnMut(std::ops::Range<usize>, &mut [f32]),
+) {
     let a_row_bytes = stride * 2;
     let output_row_bytes = columns * 4;
     let mut edge = EdgeTile([0.0; TILE_ROWS * TILE_COLUMNS]);
     let a_data = a.data().as_ptr();
     let b_data = b.data().as_ptr();
 
-    // SAFETY: `available()` succeeded, so the CPU has AMX and this process may use tile data.
+    // SAFETY: `available()` succeeded (checked by `product`, the only caller, with every
+    // length below), so the CPU has AMX and this process may use tile data.
     // Every tile load reads 16 rows of 64 bytes:
     // - A strip at row `r` (< padded_rows, a multiple of 16) and depth `k` (< stride, a
     //   multiple of 32): bytes `[(r * stride + k) * 2, ((r + 15) * stride + k + 32) * 2)`, inside
@@ -358,9 +387,11 @@ fn product(
 }
 
 /// One C tile stored aside when it overhangs the output.
+#[cfg(target_arch = "x86_64")]
 #[repr(C, align(64))]
 struct EdgeTile([f32; TILE_ROWS * TILE_COLUMNS]);
 
+#[cfg(target_arch = "x86_64")]
 impl EdgeTile {
     /// Copies the part of this tile (placed at `first`) that lies inside the `rows x columns`
     /// row-major `output`.
@@ -410,31 +441,33 @@ pub(crate) fn transpose_block_to_bf16(
             && (first_row + 15) * out_stride + first_depth + 16 <= out.len(),
         "transpose block outside the output"
     );
-    if available().is_err() {
-        for i in 0..16 {
-            for j in 0..16 {
-                out[(first_row + j) * out_stride + first_depth + i] =
-                    round_to_bf16(source[(first_depth + i) * source_stride + first_row + j]);
-            }
+    #[cfg(target_arch = "x86_64")]
+    if available().is_ok() {
+        // SAFETY: `available()` checked AVX-512F and AVX512-BF16; the asserts above bound every
+        // row read (16 f32 from `(first_depth + i) * source_stride + first_row`) and written (16
+        // bf16 at `(first_row + j) * out_stride + first_depth`).
+        unsafe {
+            transpose_block(
+                source.as_ptr().add(first_depth * source_stride + first_row),
+                source_stride,
+                out.as_mut_ptr().add(first_row * out_stride + first_depth),
+                out_stride,
+            );
         }
         return;
     }
-    // SAFETY: `available()` checked AVX-512F and AVX512-BF16; the asserts above bound every
-    // row read (16 f32 from `(first_depth + i) * source_stride + first_row`) and written (16
-    // bf16 at `(first_row + j) * out_stride + first_depth`).
-    unsafe {
-        transpose_block(
-            source.as_ptr().add(first_depth * source_stride + first_row),
-            source_stride,
-            out.as_mut_ptr().add(first_row * out_stride + first_depth),
-            out_stride,
-        );
+    for i in 0..16 {
+        for j in 0..16 {
+            out[(first_row + j) * out_stride + first_depth + i] =
+                round_to_bf16(source[(first_depth + i) * source_stride + first_row + j]);
+        }
     }
 }
 
 /// # Safety
 /// AVX-512F and AVX512-BF16 present; 16 rows of 16 f32 readable at `source + i * source_stride`
 /// and 16 rows of 16 u16 writable at `out + j * out_stride`.
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512bf16,avx512vl")]
 unsafe fn transpose_block(
     source: *const f32,
@@ -479,32 +512,33 @@ pub(crate) fn transpose_pair_block(
         16 <= out_stride && 15 * out_stride + 16 <= out.len(),
         "transpose block outside the output"
     );
-    if available().is_err() {
-        for j in 0..16 {
-            for p in 0..16 {
-                out[p * out_stride + j] =
-                    source[(first_row + j) * source_stride + first_column + p];
+    #[cfg(target_arch = "x86_64")]
+    if available().is_ok() {
+        // SAFETY: `available()` checked AVX-512F; the asserts bound the 16 rows of 16 values
+        // read and written.
+        unsafe {
+            use std::arch::x86_64::*;
+            let base = source
+                .as_ptr()
+                .add(first_row * source_stride + first_column);
+            let rows =
+                std::array::from_fn(|j| _mm512_loadu_ps(base.add(j * source_stride) as *const f32));
+            for (p, values) in transpose16(rows).into_iter().enumerate() {
+                _mm512_storeu_ps(out.as_mut_ptr().add(p * out_stride) as *mut f32, values);
             }
         }
         return;
     }
-    // SAFETY: `available()` checked AVX-512F; the asserts bound the 16 rows of 16 values read
-    // and written.
-    unsafe {
-        use std::arch::x86_64::*;
-        let base = source
-            .as_ptr()
-            .add(first_row * source_stride + first_column);
-        let rows =
-            std::array::from_fn(|j| _mm512_loadu_ps(base.add(j * source_stride) as *const f32));
-        for (p, values) in transpose16(rows).into_iter().enumerate() {
-            _mm512_storeu_ps(out.as_mut_ptr().add(p * out_stride) as *mut f32, values);
+    for j in 0..16 {
+        for p in 0..16 {
+            out[p * out_stride + j] = source[(first_row + j) * source_stride + first_column + p];
         }
     }
 }
 
 /// The 16 x 16 transpose of 32-bit lanes: element `j` of output `i` is element `i` of input
 /// `j`. Shuffles only move bits, so it serves f32 and bf16 pairs alike.
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 #[allow(clippy::needless_range_loop)] // Transposes read clearest with explicit indices.
 fn transpose16(rows: [std::arch::x86_64::__m512; 16]) -> [std::arch::x86_64::__m512; 16] {
