@@ -361,6 +361,75 @@ fn kernel_choice_is_validated_forced_by_the_environment_and_recorded() {
     let _ = std::fs::remove_dir_all(&run_dir);
 }
 
+/// A run that recorded an AMX kernel (`auto` on an AMX machine) and is resumed where AMX is
+/// missing (a Slurm task requeued onto another node, a run copied to a laptop) continues on f32
+/// and says so; where AMX runs it keeps its kernel. The recorded kernel is written into
+/// config.toml here as an AMX machine would have, since no test can choose the CPU it runs on.
+#[test]
+fn a_run_recorded_on_amx_resumes_on_f32_where_amx_is_missing() {
+    let run_dir = temp_dir("kernel-moved");
+    let run = run_dir.to_str().unwrap();
+    let train = |args: &[&str]| -> Output {
+        Command::new(env!("CARGO_BIN_EXE_dynagoal"))
+            .args(["train", "--quiet", "--no-tensorboard"])
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let output = train(&["--env", "PointReach-v0", "--epochs", "1", "--run-dir", run]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let config_path = run_dir.join("config.toml");
+    let config = std::fs::read_to_string(&config_path).unwrap();
+    let recorded_on_amx: String = config
+        .lines()
+        .filter(|line| !line.starts_with("nn_kernel_fallback"))
+        .map(|line| {
+            if line.starts_with("nn_kernel =") {
+                "nn_kernel = \"amx_bf16_f32_first_layer\"\n".to_string()
+            } else {
+                format!("{line}\n")
+            }
+        })
+        .collect();
+    assert!(recorded_on_amx.contains("kernel = \"auto\""), "{config}");
+    std::fs::write(&config_path, &recorded_on_amx).unwrap();
+
+    let output = train(&["--resume", run, "--epochs", "2"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let config = std::fs::read_to_string(&config_path).unwrap();
+    if dynagoal_learn::nn::amx_available().is_ok() {
+        assert!(
+            !stderr(&output).contains("cannot run here"),
+            "{}",
+            stderr(&output)
+        );
+        assert!(
+            config.contains("nn_kernel = \"amx_bf16_f32_first_layer\""),
+            "{config}"
+        );
+    } else {
+        assert!(
+            stderr(&output).contains("amx_bf16_f32_first_layer kernel, which cannot run here")
+                && stderr(&output).contains("continues on f32"),
+            "{}",
+            stderr(&output)
+        );
+        assert!(config.contains("nn_kernel = \"f32\""), "{config}");
+        assert!(config.contains("nn_kernel_fallback = "), "{config}");
+        // Moved once: the next resume finds f32 recorded and says nothing.
+        let output = train(&["--resume", run, "--epochs", "3"]);
+        assert!(output.status.success(), "{}", stderr(&output));
+        assert!(
+            !stderr(&output).contains("cannot run here"),
+            "{}",
+            stderr(&output)
+        );
+    }
+    let metrics = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
+    assert!(metrics.lines().count() >= 3, "{metrics}");
+    let _ = std::fs::remove_dir_all(&run_dir);
+}
+
 #[test]
 fn ddf_run_on_fetch_reach_writes_diagnostics_and_goal_snapshots() {
     let run_dir = temp_dir("ddf");

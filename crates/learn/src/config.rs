@@ -272,15 +272,55 @@ impl ResolvedConfig {
         "sac.parallel_update",
     ];
 
-    /// Whether `other` is the same run up to the [`Self::RESUME_SETTINGS`].
+    /// Whether `other` is the same run up to the [`Self::RESUME_SETTINGS`] and the kernel the
+    /// run moved to (see [`Self::kernel_on_resume`]): a checkpoint written before a move
+    /// belongs to the run continued after it.
     pub fn same_run_as(&self, other: &ResolvedConfig) -> bool {
         let mut other = other.clone();
+        other.derived.nn_kernel = self.derived.nn_kernel;
+        other.derived.nn_kernel_fallback = self.derived.nn_kernel_fallback.clone();
         other.config.schedule.epochs = self.config.schedule.epochs;
         other.config.schedule.rollout_threads = self.config.schedule.rollout_threads;
         other.config.schedule.checkpoint_every = self.config.schedule.checkpoint_every;
         other.config.ddpg.parallel_update = self.config.ddpg.parallel_update;
         other.config.sac.parallel_update = self.config.sac.parallel_update;
         *self == other
+    }
+}
+
+/// What resuming a run does with the kernel it recorded, on a machine where AMX is or is not
+/// `available`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum KernelOnResume {
+    /// The recorded kernel runs here: keep it, so the run continues exactly.
+    Keep,
+    /// The run recorded an AMX kernel that cannot run here, and its `nn.kernel` is `auto`
+    /// (which asks for the fastest kernel the machine has): continue on f32. From here on its
+    /// results differ from a continuation on an AMX machine, as any run's do across CPUs.
+    FallBackToF32 { recorded: Kernel, reason: String },
+    /// The run asked for an AMX kernel by name, which cannot run here.
+    Refuse { recorded: Kernel, reason: String },
+}
+
+impl ResolvedConfig {
+    /// Decides [`KernelOnResume`] for this run given whether AMX is `available` here (a
+    /// Slurm task requeued onto a node without AMX, a run copied to another machine).
+    pub fn kernel_on_resume(&self, available: Result<(), &str>) -> KernelOnResume {
+        let recorded = self.derived.nn_kernel;
+        match available {
+            _ if !recorded.uses_amx() => KernelOnResume::Keep,
+            Ok(()) => KernelOnResume::Keep,
+            Err(reason) if self.config.nn.kernel == KernelChoice::Auto => {
+                KernelOnResume::FallBackToF32 {
+                    recorded,
+                    reason: reason.to_string(),
+                }
+            }
+            Err(reason) => KernelOnResume::Refuse {
+                recorded,
+                reason: reason.to_string(),
+            },
+        }
     }
 }
 
@@ -471,5 +511,40 @@ mod tests {
         let mut other_seed = base.clone();
         other_seed.seed += 1;
         assert!(!base.same_run_as(&other_seed));
+    }
+
+    #[test]
+    fn a_resumed_run_keeps_a_kernel_that_runs_and_leaves_amx_only_where_auto_chose_it() {
+        let mut run = resolved(TrainConfig::default());
+        let missing = Err("no AMX here");
+        run.derived.nn_kernel = Kernel::F32;
+        assert_eq!(run.kernel_on_resume(missing), KernelOnResume::Keep);
+        assert_eq!(run.kernel_on_resume(Ok(())), KernelOnResume::Keep);
+
+        run.derived.nn_kernel = Kernel::AmxBf16F32FirstLayer;
+        assert_eq!(run.kernel_on_resume(Ok(())), KernelOnResume::Keep);
+        assert_eq!(run.config.nn.kernel, KernelChoice::Auto);
+        assert_eq!(
+            run.kernel_on_resume(missing),
+            KernelOnResume::FallBackToF32 {
+                recorded: Kernel::AmxBf16F32FirstLayer,
+                reason: "no AMX here".into()
+            }
+        );
+        // The run continued on f32 is still the run its checkpoints were written by.
+        let mut moved = run.clone();
+        moved.derived.nn_kernel = Kernel::F32;
+        moved.derived.nn_kernel_fallback = Some("no AMX here".into());
+        assert!(moved.same_run_as(&run) && run.same_run_as(&moved));
+
+        run.config.nn.kernel = KernelChoice::AmxBf16;
+        run.derived.nn_kernel = Kernel::AmxBf16;
+        assert_eq!(
+            run.kernel_on_resume(missing),
+            KernelOnResume::Refuse {
+                recorded: Kernel::AmxBf16,
+                reason: "no AMX here".into()
+            }
+        );
     }
 }

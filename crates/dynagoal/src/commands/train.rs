@@ -6,10 +6,11 @@ use clap::Args;
 use dynagoal_envs::AssetDir;
 use dynagoal_learn::agent::Algorithm;
 use dynagoal_learn::checkpoint::TrainState;
-use dynagoal_learn::config::{GoalSource, ResolvedConfig, TrainConfig};
+use dynagoal_learn::config::{GoalSource, KernelOnResume, ResolvedConfig, TrainConfig};
 use dynagoal_learn::curriculum::build_proposer;
 use dynagoal_learn::evaluation::{Z_95, wilson_interval};
 use dynagoal_learn::metrics::{CsvSink, EpochMetrics, MetricSink};
+use dynagoal_learn::nn::Kernel;
 use dynagoal_learn::policy::write_atomically;
 use dynagoal_learn::tensorboard::TensorBoardSink;
 use dynagoal_learn::train::{RunControl, TrainError, TrainSummary, train};
@@ -287,6 +288,33 @@ fn warn_if_kernel_variable_is_ignored(resolved: &ResolvedConfig) -> anyhow::Resu
     Ok(())
 }
 
+/// A run that recorded an AMX kernel, resumed where AMX cannot run: with `nn.kernel = auto`
+/// it continues on f32 (returns true: `resolved` now says so), with AMX asked for by name it
+/// stops with what to do. Either way it says so.
+fn move_off_a_kernel_that_cannot_run(
+    run_dir: &Path,
+    resolved: &mut ResolvedConfig,
+) -> anyhow::Result<bool> {
+    match resolved.kernel_on_resume(dynagoal_learn::nn::amx_available()) {
+        KernelOnResume::Keep => Ok(false),
+        KernelOnResume::FallBackToF32 { recorded, reason } => {
+            eprintln!(
+                "warning: {} ran on the {} kernel, which cannot run here ({reason}); as its nn.kernel is auto it continues on f32 (from here on its results differ from a continuation on a machine with AMX)",
+                run_dir.display(),
+                recorded.name(),
+            );
+            resolved.derived.nn_kernel = Kernel::F32;
+            resolved.derived.nn_kernel_fallback = Some(reason);
+            Ok(true)
+        }
+        KernelOnResume::Refuse { recorded, reason } => bail!(
+            "{} was started with nn.kernel = \"{}\", which cannot run here ({reason}): resume it on a machine with AMX (runs started with nn.kernel = \"auto\" continue on f32 where AMX is missing)",
+            run_dir.display(),
+            recorded.name(),
+        ),
+    }
+}
+
 /// Loads the config and checkpoint of a run to resume, applying `--epochs` and the `--set`
 /// overrides that [`ResolvedConfig::RESUME_SETTINGS`] allows; an extended run gets its new
 /// config.toml and loses its summary.json (it is unfinished again).
@@ -306,6 +334,11 @@ fn prepare_resume(
         eprintln!("warning: {warning}");
     }
     let state = resumed.state;
+    if move_off_a_kernel_that_cannot_run(run_dir, &mut resolved)? {
+        text = resolved_text(&resolved)?;
+        write_atomically(&run_dir.join(CONFIG_FILE), text.as_bytes())
+            .with_context(|| format!("run directory {} is not writable", run_dir.display()))?;
+    }
     warn_if_kernel_variable_is_ignored(&resolved)?;
     let mut overrides = args.overrides.clone();
     if let Some(epochs) = args.epochs {
