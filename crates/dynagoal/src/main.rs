@@ -5,6 +5,7 @@
 
 mod commands;
 mod config_file;
+mod cpu;
 mod help;
 mod runs;
 mod stats;
@@ -64,6 +65,11 @@ fn cli_command() -> clap::Command {
 }
 
 fn main() -> ExitCode {
+    // First, before any vectorised code: a binary built for another CPU says so instead of
+    // dying of SIGILL.
+    if !cpu::built_for_this_cpu() {
+        return ExitCode::FAILURE;
+    }
     match try_main() {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
