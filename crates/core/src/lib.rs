@@ -12,12 +12,14 @@
 #![forbid(unsafe_code)]
 
 pub mod conformance;
+pub mod coverage;
 pub mod env;
 pub mod env_kwargs;
 pub mod point;
 pub mod reward;
 pub mod seed;
 
+pub use coverage::{CoveragePlan, CoveragePoint, CoverageResult};
 pub use env::{
     EnvError, EnvSpec, EpisodeClock, GoalEnv, GoalObservation, ResetOptions, SimWarning,
     StepOutcome,

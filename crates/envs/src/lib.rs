@@ -10,6 +10,7 @@
 
 pub mod ant_maze;
 pub mod assets;
+pub mod coverage;
 pub mod fetch;
 pub mod maze;
 pub mod maze_env;

@@ -74,6 +74,19 @@ pub fn evaluate_episodes<E: GoalEnv + ?Sized>(
     env: &mut E,
     episodes: impl IntoIterator<Item = usize>,
     reset_seed: impl Fn(usize) -> u64,
+    observe: impl FnMut(&mut E, EvaluationMoment),
+) -> Result<Vec<EpisodeResult>, EnvError> {
+    let reset = |episode| ResetOptions::seeded(reset_seed(episode));
+    evaluate_episodes_reset_by(policy, env, episodes, reset, observe)
+}
+
+/// [`evaluate_episodes`] with each episode's whole reset given (`reset(i)`): a coverage
+/// evaluation sets the start and the goal as well as the seed.
+pub fn evaluate_episodes_reset_by<E: GoalEnv + ?Sized>(
+    policy: &Policy,
+    env: &mut E,
+    episodes: impl IntoIterator<Item = usize>,
+    reset: impl Fn(usize) -> ResetOptions,
     mut observe: impl FnMut(&mut E, EvaluationMoment),
 ) -> Result<Vec<EpisodeResult>, EnvError> {
     let mut observation = GoalObservation::for_spec(env.spec());
@@ -82,7 +95,7 @@ pub fn evaluate_episodes<E: GoalEnv + ?Sized>(
     let episodes = episodes.into_iter();
     let mut results = Vec::with_capacity(episodes.size_hint().0);
     for episode in episodes {
-        env.reset(&ResetOptions::seeded(reset_seed(episode)), &mut observation)?;
+        env.reset(&reset(episode), &mut observation)?;
         observe(
             env,
             EvaluationMoment {

@@ -11,6 +11,7 @@
 pub mod agent;
 pub mod checkpoint;
 pub mod config;
+pub mod coverage;
 pub mod curriculum;
 pub mod ddf;
 pub mod ddpg;
