@@ -3,6 +3,7 @@
 //! that is saved in every run directory.
 
 use crate::agent::Algorithm;
+use crate::coverage::CoverageConfig;
 use crate::curriculum::SnapshotConfig;
 use crate::curriculum::mega::MegaConfig;
 use crate::ddf::{DdfConfig, DistanceBins};
@@ -31,6 +32,8 @@ pub struct TrainConfig {
     pub mega: MegaConfig,
     /// Goal snapshots (`goals.csv`), for every goal source.
     pub snapshots: SnapshotConfig,
+    /// The per-epoch coverage evaluation on mazes (`coverage.csv`, the `coverage` columns).
+    pub coverage: CoverageConfig,
     /// Gymnasium's env keyword arguments (`[env]`, `--env-kwargs`): the env is built from the
     /// id and these, so a resumed, evaluated or swept run rebuilds the same env.
     pub env: EnvKwargs,
@@ -446,6 +449,21 @@ impl TrainConfig {
             self.snapshots.goals,
             "must be at least 1",
         )?;
+        let coverage = &self.coverage;
+        check(
+            coverage.points_per_cell_side > 0,
+            "coverage.points_per_cell_side",
+            coverage.points_per_cell_side,
+            "must be at least 1 (1 = each free cell's centre, 4 = GoalGAN's 4 x 4 per cell)",
+        )?;
+        if let Some(start) = coverage.start {
+            check(
+                start.iter().all(|value| value.is_finite()),
+                "coverage.start",
+                format!("{start:?}"),
+                "must be two finite numbers [x, y]",
+            )?;
+        }
         let ddf_bins = match goals {
             GoalSource::Ddf => Some(self.ddf.validate(spec.max_episode_steps)?),
             GoalSource::Env => None,

@@ -8,7 +8,13 @@ use crate::evaluation::{EpisodeResult, evaluate_episodes_reset_by};
 use crate::policy::Policy;
 use dynagoal_core::{CoveragePlan, CoverageResult, EnvError, GoalEnv, ResetOptions, SeedTree};
 use serde::{Deserialize, Serialize};
+use std::io::Write as _;
 use std::num::NonZeroUsize;
+use std::path::PathBuf;
+
+/// The run directory's per-point coverage results, one row per point per evaluated epoch
+/// (`dynagoal plot coverage` draws them).
+pub const COVERAGE_FILE: &str = "coverage.csv";
 
 /// The per-epoch coverage evaluation (`[coverage]`); off unless a maze preset turns it on.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -57,16 +63,16 @@ fn coverage_reset(plan: &CoveragePlan, seeds: &SeedTree, index: usize) -> ResetO
 /// Runs every episode of `plan` with the deterministic `policy`, spread over `envs` (point `i`
 /// on env `i % envs.len()`, all in parallel); the results depend on neither the number of envs
 /// nor their order. `seed` derives the episodes' reset seeds.
-pub fn evaluate_coverage(
+pub fn evaluate_coverage<E: GoalEnv + ?Sized>(
     policy: &Policy,
-    envs: &mut [&mut dyn GoalEnv],
+    envs: &mut [&mut E],
     plan: &CoveragePlan,
     seed: u64,
 ) -> Result<CoverageResult, EnvError> {
     let episodes = plan.points.len();
     let lanes = envs.len().min(episodes);
     let seeds = SeedTree::new(seed);
-    let run = |lane: usize, env: &mut dyn GoalEnv| {
+    let run = |lane: usize, env: &mut E| {
         let indices = (lane..episodes).step_by(lanes);
         let reset = |index| coverage_reset(plan, &seeds, index);
         evaluate_episodes_reset_by(policy, env, indices, reset, |_, _| {})
@@ -93,6 +99,68 @@ pub fn evaluate_coverage(
         .map(|index| per_lane[index % lanes][index / lanes].success)
         .collect();
     Ok(CoverageResult::new(plan, successes))
+}
+
+/// `coverage.csv`: every evaluated point's result, appended each evaluated epoch.
+pub struct CoverageLog {
+    path: PathBuf,
+    file: Option<std::fs::File>,
+}
+
+impl CoverageLog {
+    pub fn new(path: PathBuf) -> Self {
+        Self { path, file: None }
+    }
+
+    /// Continues a resumed run's log, dropping the rows of epochs from `next_epoch` on (they
+    /// are evaluated again).
+    pub fn resume(path: PathBuf, next_epoch: usize) -> std::io::Result<Self> {
+        let Ok(text) = std::fs::read_to_string(&path) else {
+            return Ok(Self::new(path));
+        };
+        let kept = crate::metrics::keep_rows_before_epoch(&text, next_epoch);
+        crate::policy::write_atomically(&path, kept.as_bytes())?;
+        let file = std::fs::OpenOptions::new().append(true).open(&path)?;
+        Ok(Self {
+            path,
+            file: Some(file),
+        })
+    }
+
+    pub fn append(
+        &mut self,
+        (epoch, env_steps): (usize, u64),
+        plan: &CoveragePlan,
+        result: &CoverageResult,
+    ) -> std::io::Result<()> {
+        if self.file.is_none() {
+            let mut file = std::fs::File::create(&self.path)?;
+            writeln!(
+                file,
+                "epoch,env_steps,point,start_x,start_y,goal_x,goal_y,row,col,far,success"
+            )?;
+            self.file = Some(file);
+        }
+        let file = self.file.as_mut().expect("opened above");
+        let mut rows = String::new();
+        for (index, (point, success)) in plan.points.iter().zip(&result.successes).enumerate() {
+            use std::fmt::Write as _;
+            let _ = writeln!(
+                rows,
+                "{epoch},{env_steps},{index},{},{},{},{},{},{},{},{}",
+                point.start[0],
+                point.start[1],
+                point.goal[0],
+                point.goal[1],
+                point.cell[0],
+                point.cell[1],
+                u8::from(point.far),
+                u8::from(*success),
+            );
+        }
+        file.write_all(rows.as_bytes())?;
+        file.flush()
+    }
 }
 
 #[cfg(test)]

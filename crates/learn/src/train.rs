@@ -23,6 +23,7 @@ use crate::checkpoint::{
     CHECKPOINT_FILE, CheckpointError, Mean, Progress, StatisticMeans, TrainState,
 };
 use crate::config::{ResolvedConfig, RolloutSchedule};
+use crate::coverage::{COVERAGE_FILE, CoverageLog, evaluate_coverage};
 use crate::curriculum::{
     CurriculumContext, EpisodeReport, GOALS_FILE, GoalProposer, GoalSnapshots,
 };
@@ -31,7 +32,8 @@ use crate::metrics::{EpochMetrics, MetricSink, PhaseTimes};
 use crate::policy::{Exploration, Policy, PolicyError, PolicyScratch};
 use crate::replay::{Episode, EpisodeSource, ReplayBuffer, ReplayError, TransitionSample};
 use dynagoal_core::{
-    EnvError, EnvSpec, GoalEnv, GoalObservation, GoalReward, ResetOptions, SeedTree, SimWarning,
+    CoveragePlan, EnvError, EnvSpec, GoalEnv, GoalObservation, GoalReward, ResetOptions, SeedTree,
+    SimWarning,
 };
 use rand_chacha::ChaCha8Rng;
 use std::borrow::Cow;
@@ -62,6 +64,8 @@ pub enum TrainError {
     Metrics(std::io::Error),
     #[error("cannot write goal snapshots: {0}")]
     Snapshots(std::io::Error),
+    #[error("cannot write coverage results: {0}")]
+    Coverage(std::io::Error),
     #[error("the envs do not match: {0}")]
     Envs(String),
     #[error(transparent)]
@@ -495,6 +499,8 @@ pub struct RunControl<'a> {
     pub config_toml: &'a str,
     /// Set (by a signal handler) to stop at the next cycle boundary with a checkpoint.
     pub stop: &'a AtomicBool,
+    /// The coverage plan evaluated when `coverage.enabled` (the binary builds it from the maze).
+    pub coverage: Option<&'a CoveragePlan>,
 }
 
 /// Everything the loop changes as it runs besides the proposer: exactly what a checkpoint holds.
@@ -726,6 +732,13 @@ pub fn train(
         GoalSnapshots::new(run_dir.join(GOALS_FILE))
     };
     let snapshot_seed = seeds.derive_seed("snapshot/reset");
+    let coverage_plan = control.coverage.filter(|_| config.config.coverage.enabled);
+    let coverage_path = run_dir.join(COVERAGE_FILE);
+    let mut coverage_log = if state.progress.epoch > 0 || state.progress.cycle > 0 {
+        CoverageLog::resume(coverage_path, state.progress.epoch).map_err(TrainError::Coverage)?
+    } else {
+        CoverageLog::new(coverage_path)
+    };
     let overlapped = schedule.rollouts == RolloutSchedule::Overlapped;
     let plan = |worker: &mut Worker, state: &mut LoopState, proposer: &mut dyn GoalProposer| {
         plan_episodes(schedule.episodes_per_cycle, worker, &seeds, state, proposer)
@@ -827,6 +840,25 @@ pub fn train(
             schedule.eval_episodes,
             |index| seeds.derive_seed(&format!("eval/reset/{epoch}/{index}")),
         )?;
+        // 5b. Coverage (mazes): the same policy from a fixed start to every goal of the plan.
+        let mut coverage_metrics = Vec::new();
+        if let Some(plan) = coverage_plan {
+            let (mut coverage, mut far_coverage) = (f64::NAN, f64::NAN);
+            if config.config.coverage.due(epoch, schedule.epochs) {
+                let mut envs: Vec<&mut (dyn GoalEnv + 'static)> = workers
+                    .iter_mut()
+                    .map(|worker| worker.env.as_mut())
+                    .collect();
+                let seed = seeds.derive_seed(&format!("coverage/{epoch}"));
+                let result = evaluate_coverage(&state.policy, &mut envs, plan, seed)?;
+                coverage_log
+                    .append((epoch, state.progress.env_steps), plan, &result)
+                    .map_err(TrainError::Coverage)?;
+                (coverage, far_coverage) = (result.coverage, result.far_coverage);
+            }
+            coverage_metrics.push(("coverage".to_string(), coverage));
+            coverage_metrics.push(("coverage_far".to_string(), far_coverage));
+        }
         phase_times.evaluate_s = evaluate_start.elapsed().as_secs_f64();
         state.progress.sim_warnings += evaluation.sim_warnings;
         let test_success = evaluation.success;
@@ -871,7 +903,8 @@ pub fn train(
         state.policy.save(&policy_path, &spec.id)?;
         let progress = &mut state.progress;
         progress.last_saved_epoch = Some(epoch);
-        let mut extra = progress.goals.take_metrics();
+        let mut extra = coverage_metrics;
+        extra.extend(progress.goals.take_metrics());
         extra.extend(proposer.take_epoch_metrics());
         let metrics = EpochMetrics {
             epoch,

@@ -48,6 +48,7 @@ fn trained_run() -> &'static Path {
             resume: None,
             config_toml: "the config",
             stop: &stop,
+            coverage: None,
         };
         train(
             &resolved,

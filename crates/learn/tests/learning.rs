@@ -48,6 +48,7 @@ fn run(config: TrainConfig, threads: usize, seed: u64, label: &str) -> Vec<Epoch
         resume: None,
         config_toml: "",
         stop: &stop,
+        coverage: None,
     };
     let summary = train(&resolved, envs, &mut EnvGoals, &mut rows, &run_dir, control).unwrap();
     assert!(run_dir.join("policy.safetensors").is_file());
@@ -114,6 +115,7 @@ fn a_saved_policy_evaluates_the_same_on_one_env_or_several_and_with_the_observer
         resume: None,
         config_toml: "",
         stop: &stop,
+        coverage: None,
     };
     let envs: Vec<Box<dyn GoalEnv>> = vec![Box::new(env)];
     train(
@@ -298,6 +300,7 @@ fn an_overlapped_run_stopped_mid_epoch_resumes_exactly() {
         resume: None,
         config_toml: "overlapped",
         stop: &stop,
+        coverage: None,
     };
     let stopped = train(
         &resolved,
@@ -322,6 +325,7 @@ fn an_overlapped_run_stopped_mid_epoch_resumes_exactly() {
         resume: Some(state),
         config_toml: "overlapped",
         stop: &resumed_stop,
+        coverage: None,
     };
     let mut rows = Rows(sink.rows);
     train(

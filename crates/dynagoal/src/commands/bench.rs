@@ -437,10 +437,13 @@ fn bench_train_schedule(
     let mut rates = Rates::default();
     let stop = std::sync::atomic::AtomicBool::new(false);
     let config_toml = String::new();
+    // A preset's coverage evaluation is part of its evaluation phase, so the bench runs it.
+    let coverage = crate::commands::train::coverage_plan(&resolved)?;
     let control = dynagoal_learn::train::RunControl {
         resume: None,
         config_toml: &config_toml,
         stop: &stop,
+        coverage: coverage.as_ref(),
     };
     let result = dynagoal_learn::train::train(
         &resolved,

@@ -3,6 +3,7 @@
 use crate::config_file;
 use anyhow::{Context, bail};
 use clap::Args;
+use dynagoal_core::CoveragePlan;
 use dynagoal_envs::AssetDir;
 use dynagoal_learn::agent::Algorithm;
 use dynagoal_learn::checkpoint::TrainState;
@@ -394,6 +395,21 @@ fn prepare_resume(
 
 /// A label names a method in Markdown tables, legends and directory names: keep it to
 /// characters that are safe in all three.
+/// The maze coverage plan a run's `[coverage]` table asks for (`None` when it is off).
+pub fn coverage_plan(resolved: &ResolvedConfig) -> anyhow::Result<Option<CoveragePlan>> {
+    let coverage = &resolved.config.coverage;
+    if !coverage.enabled {
+        return Ok(None);
+    }
+    let plan = dynagoal_envs::coverage::coverage_plan(
+        &resolved.env_id,
+        &resolved.config.env,
+        coverage.points_per_cell_side,
+        coverage.start,
+    )?;
+    Ok(Some(plan))
+}
+
 fn check_label(label: &str) -> anyhow::Result<()> {
     let allowed = |c: char| c.is_ascii_alphanumeric() || "_-.+".contains(c);
     if label.is_empty() || !label.chars().all(allowed) {
@@ -446,6 +462,8 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
                 check_label(label)?;
             }
             resolved.label = args.label.clone();
+            // A coverage table the env cannot honour is refused before a run directory exists.
+            coverage_plan(&resolved)?;
             let run_dir = args.run_dir.clone().unwrap_or_else(|| {
                 PathBuf::from("runs").join(format!(
                     "{env_id}__{}__seed{}__{}",
@@ -464,6 +482,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(reason) = &resolved.derived.nn_kernel_fallback {
         eprintln!("nn.kernel = auto: the f32 kernel runs, AMX is unavailable ({reason})");
     }
+    let coverage = coverage_plan(&resolved)?;
     let schedule = &resolved.config.schedule;
     let threads = schedule.rollout_threads.min(schedule.episodes_per_cycle);
     let envs = (0..threads)
@@ -524,6 +543,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         resume,
         config_toml: &resolved_text,
         stop: &stop,
+        coverage: coverage.as_ref(),
     };
     let marker = RunningMarker::create(&run_dir);
     let result = train(
