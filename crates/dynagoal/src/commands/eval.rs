@@ -8,8 +8,10 @@ use crate::config_file;
 use crate::video::{FrameArgs, VideoRecorder, caption};
 use anyhow::bail;
 use clap::Args;
-use dynagoal_core::EnvSpec;
+use dynagoal_core::{CoveragePlan, EnvSpec, GoalEnv};
 use dynagoal_envs::AssetDir;
+use dynagoal_learn::config::ResolvedConfig;
+use dynagoal_learn::coverage::evaluate_coverage;
 use dynagoal_learn::evaluation::{EvaluationSummary, evaluate_episodes, reset_seeds};
 use dynagoal_learn::policy::Policy;
 use dynagoal_learn::tensor_file::Integrity;
@@ -39,6 +41,94 @@ pub struct EvalArgs {
     video: Option<PathBuf>,
     #[command(flatten)]
     frame: FrameArgs,
+    /// Coverage instead of the env's goals (mazes): from a fixed start to a K x K grid of goals
+    /// in every free cell; success per goal, the mean over all and over the far region.
+    #[arg(long, conflicts_with_all = ["video", "episodes"])]
+    coverage: bool,
+    /// Coverage grid points per cell side (K); default: the run's coverage.points_per_cell_side.
+    #[arg(
+        long,
+        value_name = "K",
+        requires = "coverage",
+        allow_negative_numbers = true
+    )]
+    points_per_cell_side: Option<usize>,
+    /// Coverage start X,Y; default: the run's coverage.start, else the map's "r" cell.
+    #[arg(
+        long,
+        value_name = "X,Y",
+        requires = "coverage",
+        allow_hyphen_values = true
+    )]
+    start: Option<String>,
+}
+
+#[derive(Serialize)]
+struct CoverageReport<'a> {
+    env_id: &'a str,
+    points: usize,
+    points_per_cell_side: usize,
+    coverage: f64,
+    coverage_far: f64,
+    far_points: usize,
+    plan: &'a CoveragePlan,
+    successes: &'a [bool],
+}
+
+/// `eval --coverage`: the coverage plan of the run's maze, evaluated once on two envs.
+fn run_coverage(
+    args: &EvalArgs,
+    resolved: &ResolvedConfig,
+    policy: &Policy,
+    kwargs: &dynagoal_core::EnvKwargs,
+    assets: &AssetDir,
+) -> anyhow::Result<()> {
+    let env_id = resolved.env_id.as_str();
+    let side = args
+        .points_per_cell_side
+        .unwrap_or(resolved.config.coverage.points_per_cell_side);
+    let start = match &args.start {
+        Some(text) => {
+            let xy = crate::commands::env::parse_numbers::<f64>(text, Some(2), "--start")?;
+            Some([xy[0], xy[1]])
+        }
+        None => resolved.config.coverage.start,
+    };
+    let plan = dynagoal_envs::coverage::coverage_plan(env_id, kwargs, side, start)?;
+    let mut envs = (0..2)
+        .map(|_| dynagoal_envs::make_with(env_id, kwargs, assets))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut lanes: Vec<&mut (dyn GoalEnv + 'static)> =
+        envs.iter_mut().map(|env| env.as_mut()).collect();
+    let result = evaluate_coverage(policy, &mut lanes, &plan, args.seed)?;
+    let far_points = plan.points.iter().filter(|point| point.far).count();
+    if args.json {
+        let report = CoverageReport {
+            env_id,
+            points: plan.points.len(),
+            points_per_cell_side: side,
+            coverage: result.coverage,
+            coverage_far: result.far_coverage,
+            far_points,
+            plan: &plan,
+            successes: &result.successes,
+        };
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        let reached = result.successes.iter().filter(|&&success| success).count();
+        println!(
+            "{env_id}: coverage {:.3} ({reached} of {} goals, {side} x {side} per free cell, \
+             from {:?}); far region {:.3} of {far_points} goals (deterministic policy)",
+            result.coverage,
+            plan.points.len(),
+            plan.points
+                .first()
+                .map(|point| point.start)
+                .unwrap_or_default(),
+            result.far_coverage,
+        );
+    }
+    Ok(())
 }
 
 #[derive(Serialize)]
@@ -84,6 +174,9 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         }
         Ok(())
     };
+    if args.coverage {
+        return run_coverage(&args, &resolved, &policy, &kwargs, &assets);
+    }
     let results = match &args.video {
         None => {
             let env = dynagoal_envs::make_with(env_id, &kwargs, &assets)?;

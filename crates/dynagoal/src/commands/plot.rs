@@ -5,7 +5,10 @@
 //!   goal method, the mean over seeds with a ±1 std band -> `curves.png` and `curves.svg`.
 //! - `plot goals RUN_DIR`: the goals a curriculum proposed, or the env's (`goals.csv`), top and
 //!   side view, coloured by epoch -> `goals.png` in the run directory.
+//! - `plot coverage RUN_DIR`: the maze with each coverage goal coloured by success, one panel
+//!   per chosen epoch (`coverage.csv`) -> `coverage.png` in the run directory.
 
+mod coverage;
 mod curves;
 mod goals;
 mod raster;
@@ -14,6 +17,7 @@ mod style;
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
 
+pub use coverage::plot_coverage;
 pub use curves::plot_curves;
 pub use goals::plot_goals;
 
@@ -25,6 +29,18 @@ pub enum PlotCommand {
     /// The goals a run's curriculum proposed, or the env's own for `--goals env` (its goals.csv);
     /// writes goals.png into the run.
     Goals(GoalsArgs),
+    /// A maze run's coverage from its fixed start (its coverage.csv): each goal coloured by
+    /// whether the policy reached it, one panel per epoch; writes coverage.png into the run.
+    Coverage(CoverageArgs),
+}
+
+#[derive(Args)]
+pub struct CoverageArgs {
+    /// A run directory.
+    run_dir: PathBuf,
+    /// The epochs to draw, e.g. 0,4,9; default: up to four from the first to the last evaluated.
+    #[arg(long, value_delimiter = ',', value_name = "E,E,...")]
+    epochs: Vec<u64>,
 }
 
 #[derive(Args)]
@@ -58,6 +74,10 @@ pub fn run(command: PlotCommand) -> anyhow::Result<()> {
         }
         PlotCommand::Goals(args) => {
             let png = plot_goals(&args.run_dir)?;
+            println!("wrote {}", png.display());
+        }
+        PlotCommand::Coverage(args) => {
+            let png = plot_coverage(&args.run_dir, &args.epochs)?;
             println!("wrote {}", png.display());
         }
     }
