@@ -114,6 +114,10 @@ const OVERLAYS: &[(&str, &str)] = &[
         "tqc_8_workers",
         include_str!("../../../configs/presets/tqc_8_workers.toml"),
     ),
+    (
+        "pointmaze_her_ddpg",
+        include_str!("../../../configs/presets/pointmaze_her_ddpg.toml"),
+    ),
 ];
 
 /// The overlay `--algo NAME` applies first (rl-zoo's recipe for that backbone), or, for DDPG

@@ -1387,8 +1387,8 @@ fn env_kwargs_build_the_env_and_are_saved_for_resume_and_eval() {
     );
     let metrics = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
     assert!(
-        metrics.lines().nth(1).unwrap().starts_with("0,80,"),
-        "2 cycles x 2 episodes x 20 steps: {metrics}"
+        metrics.lines().nth(1).unwrap().starts_with("0,40,"),
+        "2 cycles x 1 episode x 20 steps: {metrics}"
     );
     // Resume and eval rebuild the same env from config.toml.
     let output = dynagoal(
