@@ -81,6 +81,55 @@ pub fn render(inputs: &[PathBuf], thresholds: [f64; 2]) -> anyhow::Result<String
             )?;
         }
         writeln!(out, "\n{DEFINITIONS}")?;
+        let with_coverage: Vec<_> = methods
+            .iter()
+            .filter(|(_, seeds)| seeds.iter().all(|run| run.column("coverage").is_ok()))
+            .collect();
+        if !with_coverage.is_empty() {
+            writeln!(
+                out,
+                "\nCoverage from the fixed start (`coverage`, `coverage_far` in metrics.csv):\n"
+            )?;
+            writeln!(
+                out,
+                "| method | seeds | final coverage | final far-region coverage | area under coverage curve |"
+            )?;
+            writeln!(out, "|---|---|---|---|---|")?;
+            for (method, seeds) in with_coverage {
+                let (common, _) = runs::common_epochs(seeds);
+                let mut cells = Vec::new();
+                for column in ["coverage", "coverage_far"] {
+                    let finals = seeds
+                        .iter()
+                        .map(|run| Ok(last_evaluated(&run.column(column)?[..common])))
+                        .collect::<anyhow::Result<Vec<f64>>>()?;
+                    stream += 1;
+                    cells.push(stats::bootstrap_95(&finals, stats::mean, stream).format(3));
+                }
+                let areas = seeds
+                    .iter()
+                    .map(|run| {
+                        let evaluated: Vec<f64> = run.column("coverage")?[..common]
+                            .iter()
+                            .copied()
+                            .filter(|value| value.is_finite())
+                            .collect();
+                        Ok(stats::area_under_curve(&evaluated))
+                    })
+                    .collect::<anyhow::Result<Vec<f64>>>()?;
+                stream += 1;
+                cells.push(stats::bootstrap_95(&areas, stats::mean, stream).format(3));
+                writeln!(
+                    out,
+                    "| {method} | {} | {} | {} | {} |",
+                    seeds.len(),
+                    cells[0],
+                    cells[1],
+                    cells[2]
+                )?;
+            }
+            writeln!(out, "\n{COVERAGE_DEFINITIONS}")?;
+        }
         let evaluated = methods
             .iter()
             .map(|(method, seeds)| Ok((method, final_evaluations(seeds)?)))
@@ -207,6 +256,22 @@ const DEFINITIONS: &str = "*Final test success*: mean over seeds of `test_succes
     over its whole run; mean and interval over the k of n seeds that reached X (the others never did; — if \
     none). *Wall time*: mean over seeds of `wall_time_s` in each run's last row. Success is Gymnasium's \
     `is_success` at an episode's last step.";
+
+const COVERAGE_DEFINITIONS: &str = "*Coverage*: a run's success rate over its coverage grid \
+    (coverage.points_per_cell_side^2 goals in every free cell, from the fixed start; GoalGAN's \
+    measure) at the last epoch all seeds reached that evaluated it, mean over seeds with a 95% \
+    percentile-bootstrap interval; *far region*: the same over the cells at least two thirds of \
+    the longest path from the start. *Area*: a seed's mean coverage over its evaluated epochs.";
+
+/// The last evaluated (finite) value of a column that is NaN where nothing was evaluated.
+fn last_evaluated(values: &[f64]) -> f64 {
+    values
+        .iter()
+        .rev()
+        .copied()
+        .find(|value| value.is_finite())
+        .unwrap_or(f64::NAN)
+}
 
 /// The cells of one method's row, formatted.
 struct MethodRow {
