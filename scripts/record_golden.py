@@ -528,6 +528,10 @@ MAZE_SCENARIOS = [
      {"maze_map": FIXED_U_MAZE}, 25),
     ("AntMaze_UMaze-v5", "fixed_start_gait", 100, keep_maze, lambda s: GaitPolicy(period=10.0),
      {"maze_map": FIXED_U_MAZE}, 26),
+    # Ant-v5's options that AntMaze-v5 forwards: no contact forces in the observation, 10 MuJoCo
+    # steps per env step.
+    ("AntMaze_UMaze-v5", "no_contact_forces_frame_skip_10", 100, umaze_wall_choose,
+     lambda s: GaitPolicy(), {"include_cfrc_ext_in_observation": False, "frame_skip": 10}, None),
     ("PointMaze_UMaze-v3", "random", 250, keep_maze, lambda s: MazeRandomPolicy(s, 2), {}, None),
     ("PointMaze_UMaze-v3", "random_seed2", 250, keep_maze, lambda s: MazeRandomPolicy(s, 2), {}, 36),
     ("PointMaze_UMaze-v3", "push_wall", 150, point_umaze_wall_choose,

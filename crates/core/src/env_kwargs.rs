@@ -31,6 +31,14 @@ pub struct EnvKwargs {
     /// Every env: the `TimeLimit` (registered: the id's episode length).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_episode_steps: Option<usize>,
+    /// `AntMaze_*-v5` only, forwarded to Gymnasium's Ant-v5 (registered: true): whether the
+    /// observation ends with the 78 clipped contact forces (false: 27 values, as v4).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub include_cfrc_ext_in_observation: Option<bool>,
+    /// `AntMaze_*-v5` only, forwarded to Gymnasium's Ant-v5 (registered: 5): MuJoCo steps per
+    /// env step, so `dt = frame_skip x 0.01 s`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame_skip: Option<usize>,
 }
 
 impl EnvKwargs {
@@ -57,6 +65,12 @@ impl EnvKwargs {
         if self.max_episode_steps.is_some() {
             keys.push("max_episode_steps");
         }
+        if self.include_cfrc_ext_in_observation.is_some() {
+            keys.push("include_cfrc_ext_in_observation");
+        }
+        if self.frame_skip.is_some() {
+            keys.push("frame_skip");
+        }
         keys
     }
 
@@ -68,6 +82,10 @@ impl EnvKwargs {
             reset_target: overlay.reset_target.or(self.reset_target),
             reward_type: overlay.reward_type.or(self.reward_type),
             max_episode_steps: overlay.max_episode_steps.or(self.max_episode_steps),
+            include_cfrc_ext_in_observation: overlay
+                .include_cfrc_ext_in_observation
+                .or(self.include_cfrc_ext_in_observation),
+            frame_skip: overlay.frame_skip.or(self.frame_skip),
         }
     }
 }

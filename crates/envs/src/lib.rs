@@ -61,12 +61,17 @@ pub enum EnvKwargsError {
     },
     #[error("max_episode_steps must be at least 1")]
     ZeroEpisodeSteps,
+    #[error("frame_skip must be at least 1 (Ant-v5's default is 5)")]
+    ZeroFrameSkip,
     #[error(transparent)]
     Map(#[from] maze::MazeMapError),
 }
 
 const FETCH_KWARGS: &str = "reward_type, max_episode_steps";
 const POINT_REACH_KWARGS: &str = "max_episode_steps";
+const MAZE_KWARGS: &str = "maze_map, continuing_task, reset_target, reward_type, max_episode_steps";
+const ANT_MAZE_V5_KWARGS: &str = "maze_map, continuing_task, reset_target, reward_type, \
+    max_episode_steps, include_cfrc_ext_in_observation, frame_skip";
 
 /// Every id [`make`] accepts.
 pub fn valid_ids() -> Vec<String> {
@@ -236,6 +241,33 @@ pub fn maze_task(id: &str, kwargs: &EnvKwargs) -> Result<MazeTask, MakeError> {
         };
     }
     task.max_episode_steps = episode_steps(kwargs, task.max_episode_steps).map_err(kwargs_error)?;
+    // Gymnasium-Robotics forwards AntMaze-v5's extra kwargs to Ant-v5; v4 and PointMaze take
+    // none of these.
+    let ant_v5 = task.robot == MazeRobot::Ant(AntMazeVersion::V5);
+    let accepted = if ant_v5 {
+        ANT_MAZE_V5_KWARGS
+    } else {
+        MAZE_KWARGS
+    };
+    for (key, given) in [
+        (
+            "include_cfrc_ext_in_observation",
+            kwargs.include_cfrc_ext_in_observation.is_some(),
+        ),
+        ("frame_skip", kwargs.frame_skip.is_some()),
+    ] {
+        if given && !ant_v5 {
+            return Err(kwargs_error(EnvKwargsError::NotForEnv { key, accepted }));
+        }
+    }
+    if let Some(include) = kwargs.include_cfrc_ext_in_observation {
+        task.contact_forces_in_observation = include;
+    }
+    match kwargs.frame_skip {
+        Some(0) => return Err(kwargs_error(EnvKwargsError::ZeroFrameSkip)),
+        Some(frame_skip) => task.frame_skip = frame_skip,
+        None => {}
+    }
     Ok(task)
 }
 

@@ -92,14 +92,6 @@ impl MazeRobot {
         }
     }
 
-    fn observation_dim(self) -> usize {
-        match self {
-            MazeRobot::Ant(ant_maze::AntMazeVersion::V4) => ant_maze::layout::QVEL.end,
-            MazeRobot::Ant(ant_maze::AntMazeVersion::V5) => ant_maze::layout::CONTACT_FORCES.end,
-            MazeRobot::Point => point_maze::layout::QVEL.end,
-        }
-    }
-
     fn action_dim(self) -> usize {
         match self {
             MazeRobot::Ant(_) => ant_maze::ACTION_DIM,
@@ -107,7 +99,8 @@ impl MazeRobot {
         }
     }
 
-    fn frame_skip(self) -> usize {
+    /// MuJoCo steps per env step as registered.
+    pub fn frame_skip(self) -> usize {
         match self {
             MazeRobot::Ant(_) => ant_maze::FRAME_SKIP,
             MazeRobot::Point => point_maze::FRAME_SKIP,
@@ -133,6 +126,11 @@ pub struct MazeTask {
     /// by a new sampled one (at least 0.45 from the robot) after the step that reached it.
     pub reset_target: bool,
     pub max_episode_steps: usize,
+    /// Ant-v5's `include_cfrc_ext_in_observation` (registered: true on v5; v4's Ant has no
+    /// contact forces in its observation, and the ball none at all).
+    pub contact_forces_in_observation: bool,
+    /// MuJoCo steps per env step (Ant-v5's `frame_skip`; registered: the robot's).
+    pub frame_skip: usize,
 }
 
 impl MazeTask {
@@ -146,6 +144,20 @@ impl MazeTask {
             continuing_task: true,
             reset_target: false,
             max_episode_steps: robot.registered_episode_steps(map.size),
+            contact_forces_in_observation: robot == MazeRobot::Ant(ant_maze::AntMazeVersion::V5),
+            frame_skip: robot.frame_skip(),
+        }
+    }
+
+    /// Observation values: the robot's layout, without the Ant's contact forces unless they
+    /// are included.
+    fn observation_dim(&self) -> usize {
+        match self.robot {
+            MazeRobot::Ant(_) if self.contact_forces_in_observation => {
+                ant_maze::layout::CONTACT_FORCES.end
+            }
+            MazeRobot::Ant(_) => ant_maze::layout::QVEL.end,
+            MazeRobot::Point => point_maze::layout::QVEL.end,
         }
     }
 
@@ -269,13 +281,13 @@ impl MazeEnv {
         }
         let spec = EnvSpec {
             id: task.id(),
-            observation_dim: robot.observation_dim(),
+            observation_dim: task.observation_dim(),
             goal_dim: GOAL_DIM,
             action_dim: robot.action_dim(),
             action_low: -1.0,
             action_high: 1.0,
             max_episode_steps: task.max_episode_steps,
-            dt: robot.frame_skip() as f64 * sim.timestep(),
+            dt: task.frame_skip as f64 * sim.timestep(),
             reward: GoalReward {
                 shape: match task.reward_type {
                     MazeRewardType::Sparse => RewardShape::SparseZeroOne,
@@ -371,11 +383,11 @@ impl MazeEnv {
         out.desired_goal.resize(GOAL_DIM, 0.0);
         let obs = &mut out.observation;
         match self.task.robot {
-            MazeRobot::Ant(version) => {
+            MazeRobot::Ant(_) => {
                 use ant_maze::layout;
                 obs[layout::QPOS].copy_from_slice(&qpos[2..]);
                 obs[layout::QVEL].copy_from_slice(qvel);
-                if version == ant_maze::AntMazeVersion::V5 {
+                if self.task.contact_forces_in_observation {
                     let (low, high) = ant_maze::CONTACT_FORCE_RANGE;
                     // Faithful: `cfrc_ext` as last computed; after a reset that is
                     // mj_resetData's zeros (Python's reset runs only mj_forward, which does not
@@ -422,7 +434,7 @@ impl MazeEnv {
                 }
             }
         }
-        for _ in 0..self.task.robot.frame_skip() {
+        for _ in 0..self.task.frame_skip {
             self.sim.step();
         }
         // Faithful: `_step_mujoco_simulation` fills cfrc_ext once, after the last substep.

@@ -477,10 +477,43 @@ fn kwargs_set_the_episode_and_reward_and_bad_ones_name_the_key_and_rule() {
             r#"{"maze_map": [[1, 1, 1, 1], [1, "c", "g", 1], [1, 1, 1, 1]]}"#,
             "maze_map's only start cell (1, 1) is also a goal cell",
         ),
+        (
+            "PointMaze_UMaze-v3",
+            r#"{"include_cfrc_ext_in_observation": false}"#,
+            "include_cfrc_ext_in_observation does not apply to this env (it takes: maze_map,",
+        ),
+        (
+            "AntMaze_UMaze-v4",
+            r#"{"frame_skip": 10}"#,
+            "frame_skip does not apply",
+        ),
+        (
+            "FetchReach-v4",
+            r#"{"frame_skip": 10}"#,
+            "frame_skip does not apply",
+        ),
+        (
+            "AntMaze_UMaze-v5",
+            r#"{"frame_skip": 0}"#,
+            "frame_skip must be at least 1",
+        ),
     ];
     for (id, json, expected) in cases {
         let message = error(id, json);
         assert!(message.contains(expected), "{id} {json}: {message}");
         assert!(message.contains(id), "{message}");
     }
+}
+
+#[test]
+fn ant_v5_options_set_the_observation_and_the_step_length() {
+    let registered = env_with("AntMaze_UMaze-v5", EnvKwargs::default());
+    assert_eq!(registered.spec().observation_dim, 105);
+    let options = env_with(
+        "AntMaze_UMaze-v5",
+        kwargs(r#"{"include_cfrc_ext_in_observation": false, "frame_skip": 10}"#),
+    );
+    assert_eq!(options.spec().observation_dim, 27, "v4's 27 values");
+    assert_eq!(options.spec().id, "AntMaze_UMaze-v5", "the id is kept");
+    assert!((options.spec().dt - 2.0 * registered.spec().dt).abs() < 1e-12);
 }
