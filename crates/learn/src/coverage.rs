@@ -86,7 +86,7 @@ pub fn evaluate_coverage<E: GoalEnv + ?Sized>(
                 .enumerate()
                 .map(|(lane, env)| {
                     let run = &run;
-                    scope.spawn(move || run(lane, &mut **env))
+                    scope.spawn(move || run(lane, env))
                 })
                 .collect();
             handles
