@@ -92,6 +92,19 @@ const EXAMPLES: &[Examples] = &[
         )],
     ),
     (
+        &["plot", "coverage"],
+        &[
+            (
+                "A fixed-start maze run's coverage at four epochs (writes coverage.png into it)",
+                "dynagoal plot coverage runs/my_maze_run",
+            ),
+            (
+                "Chosen epochs",
+                "dynagoal plot coverage runs/my_maze_run --epochs 0,4,9",
+            ),
+        ],
+    ),
+    (
         &["report"],
         &[
             ("A Markdown table of a sweep", "dynagoal report sweeps/push"),
