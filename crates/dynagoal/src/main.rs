@@ -73,10 +73,24 @@ fn main() -> ExitCode {
     match try_main() {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
-            eprintln!("error: {error:#}");
+            eprintln!("error: {}", error_message(&error));
             ExitCode::FAILURE
         }
     }
+}
+
+/// The error and its causes, each said once: library errors often already show their source
+/// in their own message (`"env kwargs for {id}: {source}"`), which anyhow's chain would repeat.
+fn error_message(error: &anyhow::Error) -> String {
+    let mut message = error.to_string();
+    for cause in error.chain().skip(1) {
+        let text = cause.to_string();
+        if !message.contains(&text) {
+            message.push_str(": ");
+            message.push_str(&text);
+        }
+    }
+    message
 }
 
 fn try_main() -> anyhow::Result<()> {
@@ -114,6 +128,23 @@ mod tests {
             out.push(sub_path.clone());
             subcommand_paths(sub, sub_path, out);
         }
+    }
+
+    #[test]
+    fn an_error_names_each_cause_once() {
+        // As a library error whose message shows its source: the source is said once.
+        let error = anyhow::anyhow!("maze_map has no free cell")
+            .context("env kwargs for PointMaze_UMaze-v3: maze_map has no free cell")
+            .context("invalid config");
+        assert_eq!(
+            error_message(&error),
+            "invalid config: env kwargs for PointMaze_UMaze-v3: maze_map has no free cell"
+        );
+        let plain = anyhow::anyhow!("no such file").context("cannot read config.toml");
+        assert_eq!(
+            error_message(&plain),
+            "cannot read config.toml: no such file"
+        );
     }
 
     #[test]

@@ -220,10 +220,13 @@ fn train_writes_a_run_directory_that_eval_reads() {
         ],
         None,
     );
+    let message = stderr(&output);
     assert!(
-        !output.status.success() && stderr(&output).contains("already holds a run"),
-        "{}",
-        stderr(&output)
+        !output.status.success()
+            && message.contains("already holds a run")
+            && message.contains(&format!("train --resume {run}"))
+            && message.contains("--epochs N"),
+        "{message}"
     );
     std::fs::remove_dir_all(&run_dir).unwrap();
 }
@@ -604,6 +607,25 @@ fn sweep_runs_every_cell_once_and_resumes_restarts_or_extends_the_rest() {
     assert_eq!(
         metrics_without_wall_clock(&out.join("PointReach-v0__ddf__seed1")).len(),
         2
+    );
+
+    // One more seed swept into the same directory: the manifest lists every cell it holds.
+    let mut one_more = longer;
+    (one_more[4], one_more[6]) = ("env", "2");
+    let fourth = dynagoal(&one_more, None);
+    assert!(fourth.status.success(), "{}", stderr(&fourth));
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["cells"].as_array().unwrap().len(), 5, "{manifest}");
+    assert_eq!(
+        manifest["seeds"],
+        serde_json::json!([0, 1, 2]),
+        "{manifest}"
+    );
+    assert_eq!(
+        manifest["goals"],
+        serde_json::json!(["env", "ddf"]),
+        "{manifest}"
     );
 
     // Other settings would leave resumed cells on the old ones: refused.
@@ -994,8 +1016,9 @@ fn corrupt_or_mismatched_checkpoints_are_refused_with_a_clear_error() {
         output.status.success()
             && message.contains("corrupt or truncated")
             && message.contains("resuming from the previous checkpoint")
-            && message.contains("checkpoint.previous.safetensors"),
-        "{message}"
+            && message.contains("checkpoint.previous.safetensors")
+            && !message.contains("start a new run or restore a backup"),
+        "only what happens: {message}"
     );
     // Both damaged: refused, naming both.
     for (path, good) in [(&checkpoint, &bytes), (&previous, &previous_bytes)] {
@@ -1534,4 +1557,34 @@ fn a_label_is_recorded_in_the_run_config_and_checked() {
         String::from_utf8_lossy(&report.stdout)
     );
     std::fs::remove_dir_all(run_dir).unwrap();
+}
+
+#[test]
+fn the_printed_next_commands_start_with_the_program_as_invoked() {
+    let run_dir = temp_dir("program-name");
+    let run = run_dir.to_str().unwrap();
+    // `./dynagoal` (the front-door script) says how it was called.
+    let output = Command::new(env!("CARGO_BIN_EXE_dynagoal"))
+        .args([
+            "train",
+            "--env",
+            "PointReach-v0",
+            "--epochs",
+            "1",
+            "--set",
+            "schedule.cycles_per_epoch=1",
+            "--run-dir",
+            run,
+            "--no-tensorboard",
+        ])
+        .env("DYNAGOAL_PROGRAM", "./dynagoal")
+        .output()
+        .unwrap();
+    assert!(output.status.success(), "{}", stderr(&output));
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains(&format!("./dynagoal eval {run} --episodes 200")),
+        "{stdout}"
+    );
+    std::fs::remove_dir_all(&run_dir).unwrap();
 }

@@ -403,6 +403,10 @@ impl TrainState<'_> {
             {
                 format!("{} does not exist", path.display())
             }
+            // What happened only: the advice of a refusal does not fit a resume that goes on.
+            CheckpointError::Corrupt { path, reason } => {
+                format!("checkpoint {path} is corrupt or truncated ({reason})")
+            }
             other => other.to_string(),
         };
         let latest_error = match Self::load(&latest, env_id, config_matches) {

@@ -178,6 +178,36 @@ fn check_same_settings(out: &Path, manifest: &serde_json::Value) -> anyhow::Resu
     Ok(())
 }
 
+/// `manifest` with the envs, goal sources, seeds and cells of the sweeps that wrote into `out`
+/// before (a sweep run one seed at a time into one directory), earlier ones first, so the
+/// manifest lists every cell the directory holds.
+fn with_earlier_cells(out: &Path, manifest: serde_json::Value) -> serde_json::Value {
+    let previous: Option<serde_json::Value> = std::fs::read_to_string(out.join(MANIFEST_FILE))
+        .ok()
+        .and_then(|text| serde_json::from_str(&text).ok());
+    match previous {
+        Some(previous) => merged_manifest(&previous, manifest),
+        None => manifest,
+    }
+}
+
+fn merged_manifest(
+    previous: &serde_json::Value,
+    mut manifest: serde_json::Value,
+) -> serde_json::Value {
+    for key in ["envs", "goals", "seeds", "cells"] {
+        let mut union: Vec<serde_json::Value> =
+            previous[key].as_array().cloned().unwrap_or_default();
+        for value in manifest[key].as_array().cloned().unwrap_or_default() {
+            if !union.contains(&value) {
+                union.push(value);
+            }
+        }
+        manifest[key] = serde_json::Value::Array(union);
+    }
+    manifest
+}
+
 /// The `dynagoal` arguments that run `cell` in `run_dir`.
 fn train_arguments(cell: &Cell, start: Start, args: &SweepArgs, run_dir: &Path) -> Vec<OsString> {
     let mut arguments: Vec<OsString> = Vec::new();
@@ -302,6 +332,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         "cells": cells.iter().map(Cell::name).collect::<Vec<_>>(),
     });
     check_same_settings(&out, &manifest)?;
+    let manifest = with_earlier_cells(&out, manifest);
     dynagoal_learn::policy::write_atomically(
         &out.join(MANIFEST_FILE),
         serde_json::to_string_pretty(&manifest)?.as_bytes(),

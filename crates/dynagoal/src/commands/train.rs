@@ -186,12 +186,24 @@ fn utc_timestamp() -> String {
     )
 }
 
+/// The program as the user invoked it, for the commands we print: the front-door script says
+/// how it was called (`./dynagoal`, in `DYNAGOAL_PROGRAM`); otherwise the binary's own `argv[0]`
+/// (`dynagoal` from PATH, or the path it was run by).
+pub fn program_name() -> String {
+    std::env::var("DYNAGOAL_PROGRAM")
+        .ok()
+        .filter(|name| !name.is_empty())
+        .or_else(|| std::env::args().next())
+        .unwrap_or_else(|| "dynagoal".to_string())
+}
+
 /// Creates the run directory, refusing to overwrite an earlier run's results.
 fn prepare_run_dir(path: &Path) -> anyhow::Result<()> {
     if path.join(METRICS_FILE).exists() || path.join(CONFIG_FILE).exists() {
+        let (dir, program) = (path.display(), program_name());
         bail!(
-            "{} already holds a run; pass another --run-dir",
-            path.display()
+            "{dir} already holds a run; to continue it: {program} train --resume {dir} (add \
+             --epochs N to extend it to N epochs); to start another, pass another --run-dir"
         );
     }
     std::fs::create_dir_all(path)
@@ -561,7 +573,8 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         Ok(summary) => summary,
         Err(TrainError::Interrupted { epoch, cycle }) => {
             eprintln!(
-                "interrupted at epoch {epoch}, cycle {cycle}; checkpoint written. Resume with: dynagoal train --resume {}",
+                "interrupted at epoch {epoch}, cycle {cycle}; checkpoint written. Resume with: {} train --resume {}",
+                program_name(),
                 run_dir.display()
             );
             std::process::exit(130);
@@ -582,7 +595,7 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
     if !args.quiet {
         print!(
             "{}",
-            end_of_run_summary(&summary, schedule.eval_episodes, &run_dir)
+            end_of_run_summary(&summary, schedule.eval_episodes, &run_dir, &program_name())
         );
     }
     Ok(())
@@ -590,7 +603,12 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
 
 /// What a user needs when a run ends: how good the policy is (with the interval its few test
 /// episodes allow), what it cost, and the next commands.
-fn end_of_run_summary(summary: &TrainSummary, eval_episodes: usize, run_dir: &Path) -> String {
+fn end_of_run_summary(
+    summary: &TrainSummary,
+    eval_episodes: usize,
+    run_dir: &Path,
+    program: &str,
+) -> String {
     let successes = (summary.final_test_success * eval_episodes as f64).round() as usize;
     let (low, high) = wilson_interval(successes, eval_episodes, Z_95);
     let minutes = summary.wall_time_s / 60.0;
@@ -600,9 +618,9 @@ fn end_of_run_summary(summary: &TrainSummary, eval_episodes: usize, run_dir: &Pa
          final test success {success:.3} [{low:.3}, {high:.3}] (95% Wilson, {eval_episodes} episodes of the last epoch)\n\
          run directory: {dir}\n\
          next:\n  \
-           dynagoal eval {dir} --episodes 200          # success over 200 fresh episodes, with its interval\n  \
-           dynagoal plot curves {dir}                  # the learning curve (PNG + SVG)\n  \
-           dynagoal eval {dir} --episodes 3 --video policy.gif   # watch it\n",
+           {program} eval {dir} --episodes 200          # success over 200 fresh episodes, with its interval\n  \
+           {program} plot curves {dir}                  # the learning curve (PNG + SVG)\n  \
+           {program} eval {dir} --episodes 3 --video policy.gif   # watch it\n",
         epochs = summary.epochs,
         steps = summary.env_steps,
         success = summary.final_test_success,
@@ -621,17 +639,18 @@ mod tests {
             final_test_success: 0.9,
             wall_time_s: 1_020.0,
         };
-        let text = end_of_run_summary(&summary, 10, Path::new("runs/push"));
+        let text = end_of_run_summary(&summary, 10, Path::new("runs/push"), "./dynagoal");
         // 9 of 10: Wilson 95% is [0.596, 0.982].
         assert!(
             text.contains("final test success 0.900 [0.596, 0.982]"),
             "{text}"
         );
         assert!(text.contains("800000 env steps in 17.0 min"), "{text}");
+        // The commands as the user can run them: with the program as it was invoked.
         for command in [
-            "dynagoal eval runs/push --episodes 200",
-            "dynagoal plot curves runs/push",
-            "dynagoal eval runs/push --episodes 3 --video policy.gif",
+            "  ./dynagoal eval runs/push --episodes 200",
+            "  ./dynagoal plot curves runs/push",
+            "  ./dynagoal eval runs/push --episodes 3 --video policy.gif",
         ] {
             assert!(text.contains(command), "{command} missing from {text}");
         }
