@@ -70,6 +70,14 @@ const PRESETS: &[(&str, &str)] = &[
         "pointmaze_medium_fixed",
         include_str!("../../../configs/pointmaze_medium_fixed.toml"),
     ),
+    (
+        "pointmaze_umaze_corner",
+        include_str!("../../../configs/pointmaze_umaze_corner.toml"),
+    ),
+    (
+        "pointmaze_medium_corner",
+        include_str!("../../../configs/pointmaze_medium_corner.toml"),
+    ),
 ];
 
 /// Overlays that `--preset NAME` applies on top of the task config, in `configs/presets/`.
@@ -432,6 +440,8 @@ mod tests {
             ("AntMaze_UMaze-v5", "antmaze_umaze_fixed", (1, 1)),
             ("PointMaze_UMaze-v3", "pointmaze_umaze_fixed", (1, 1)),
             ("PointMaze_Medium-v3", "pointmaze_medium_fixed", (1, 1)),
+            ("PointMaze_UMaze-v3", "pointmaze_umaze_corner", (1, 1)),
+            ("PointMaze_Medium-v3", "pointmaze_medium_corner", (1, 1)),
         ] {
             let config = load_with_presets(env_id, None, &[preset.into()], &[], None).unwrap();
             let map = config.env.maze_map.clone().expect("a maze_map");

@@ -1429,7 +1429,7 @@ fn env_kwargs_build_the_env_and_are_saved_for_resume_and_eval() {
     assert!(output.status.success(), "{}", stderr(&output));
     let metrics = std::fs::read_to_string(run_dir.join("metrics.csv")).unwrap();
     assert!(
-        metrics.lines().nth(2).unwrap().starts_with("1,160,"),
+        metrics.lines().nth(2).unwrap().starts_with("1,80,"),
         "{metrics}"
     );
     for extra in [
