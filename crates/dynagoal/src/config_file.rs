@@ -286,7 +286,7 @@ pub fn kernel_from_environment() -> anyhow::Result<Option<KernelChoice>> {
     toml::Value::String(value.clone())
         .try_into()
         .map(Some)
-        .map_err(|_| anyhow::anyhow!("{KERNEL_VARIABLE}={value:?}: expected auto, f32, amx_bf16 or amx_bf16_f32_first_layer"))
+        .map_err(|_| anyhow::anyhow!("{KERNEL_VARIABLE}={value:?}: expected auto, f32, amx_bf16, amx_bf16_f32_first_layer, avx512_bf16 or avx512_bf16_f32_first_layer"))
 }
 
 /// Applies `a.b.c=value` to a TOML table. The value is parsed as TOML (numbers, booleans,

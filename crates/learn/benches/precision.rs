@@ -14,7 +14,7 @@
 
 use dynagoal_learn::checkpoint::TrainState;
 use dynagoal_learn::config::ResolvedConfig;
-use dynagoal_learn::nn::{self, InputGradient, Kernel, Mlp, OutputActivation};
+use dynagoal_learn::nn::{InputGradient, Kernel, Mlp, OutputActivation};
 use dynagoal_learn::normalizer::Normalizer;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -27,10 +27,18 @@ fn main() {
         println!("precision: give a DDPG run's checkpoint.safetensors (see the bench's docs)");
         return;
     };
-    if let Err(reason) = nn::amx_available() {
-        println!("precision: no AMX kernel here ({reason})");
+    // The all-bf16 kernel of this machine: AMX, else AVX512-BF16.
+    let Some(bf16_kernel) = [Kernel::AmxBf16, Kernel::Avx512Bf16]
+        .into_iter()
+        .find(|kernel| kernel.runs_here().is_ok())
+    else {
+        println!(
+            "precision: no bf16 kernel here (AMX: {:?}; AVX512-BF16: {:?})",
+            Kernel::AmxBf16.runs_here(),
+            Kernel::Avx512Bf16.runs_here()
+        );
         return;
-    }
+    };
     let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("cannot read {path}: {e}"));
     let (state, _) = TrainState::from_bytes(&bytes, &path, None)
         .unwrap_or_else(|e| panic!("{path} is not a checkpoint: {e}"));
@@ -54,8 +62,8 @@ fn main() {
         .expect("the critic's shape matches its config");
     let mut bf16_critic = f32_critic.clone();
     bf16_critic
-        .set_kernel(Kernel::AmxBf16)
-        .expect("AMX is available");
+        .set_kernel(bf16_kernel)
+        .expect("checked above");
     let mut observation_normalizer = Normalizer::new(dims.observation_dim);
     observation_normalizer
         .restore(state.observation_normalizer.clone())

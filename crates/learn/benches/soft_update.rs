@@ -9,7 +9,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use dynagoal_learn::agent::{Agent, TransitionBatch};
-use dynagoal_learn::nn::{self, Kernel};
+use dynagoal_learn::nn::Kernel;
 use dynagoal_learn::sac::{SacConfig, SoftActorCritic, TqcConfig};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -23,9 +23,11 @@ const UPDATES_PER_REPETITION: usize = 5;
 
 fn main() {
     let mut kernels = vec![Kernel::F32];
-    match nn::amx_available() {
-        Ok(()) => kernels.push(Kernel::AmxBf16),
-        Err(reason) => println!("no AMX kernel here: {reason}"),
+    for kernel in [Kernel::AmxBf16, Kernel::Avx512Bf16] {
+        match kernel.runs_here() {
+            Ok(()) => kernels.push(kernel),
+            Err(reason) => println!("no {} kernel here: {reason}", kernel.name()),
+        }
     }
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let mut values = |count: usize, low: f32, high: f32| -> Vec<f32> {

@@ -288,27 +288,28 @@ impl ResolvedConfig {
     }
 }
 
-/// What resuming a run does with the kernel it recorded, on a machine where AMX is or is not
-/// `available`.
+/// What resuming a run does with the kernel it recorded, on a machine where that kernel is or
+/// is not `available`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum KernelOnResume {
     /// The recorded kernel runs here: keep it, so the run continues exactly.
     Keep,
-    /// The run recorded an AMX kernel that cannot run here, and its `nn.kernel` is `auto`
+    /// The run recorded a bf16 kernel that cannot run here, and its `nn.kernel` is `auto`
     /// (which asks for the fastest kernel the machine has): continue on f32. From here on its
-    /// results differ from a continuation on an AMX machine, as any run's do across CPUs.
+    /// results differ from a continuation where the kernel runs, as any run's do across CPUs.
     FallBackToF32 { recorded: Kernel, reason: String },
-    /// The run asked for an AMX kernel by name, which cannot run here.
+    /// The run asked for a bf16 kernel by name, which cannot run here.
     Refuse { recorded: Kernel, reason: String },
 }
 
 impl ResolvedConfig {
-    /// Decides [`KernelOnResume`] for this run given whether AMX is `available` here (a
-    /// Slurm task requeued onto a node without AMX, a run copied to another machine).
+    /// Decides [`KernelOnResume`] for this run given whether its recorded kernel is
+    /// `available` here (`Kernel::runs_here`; a Slurm task requeued onto a node without AMX or
+    /// AVX512-BF16, a run copied to another machine).
     pub fn kernel_on_resume(&self, available: Result<(), &str>) -> KernelOnResume {
         let recorded = self.derived.nn_kernel;
         match available {
-            _ if !recorded.uses_amx() => KernelOnResume::Keep,
+            _ if !recorded.uses_bf16() => KernelOnResume::Keep,
             Ok(()) => KernelOnResume::Keep,
             Err(reason) if self.config.nn.kernel == KernelChoice::Auto => {
                 KernelOnResume::FallBackToF32 {

@@ -295,11 +295,11 @@ fn move_off_a_kernel_that_cannot_run(
     run_dir: &Path,
     resolved: &mut ResolvedConfig,
 ) -> anyhow::Result<bool> {
-    match resolved.kernel_on_resume(dynagoal_learn::nn::amx_available()) {
+    match resolved.kernel_on_resume(resolved.derived.nn_kernel.runs_here()) {
         KernelOnResume::Keep => Ok(false),
         KernelOnResume::FallBackToF32 { recorded, reason } => {
             eprintln!(
-                "warning: {} ran on the {} kernel, which cannot run here ({reason}); as its nn.kernel is auto it continues on f32 (from here on its results differ from a continuation on a machine with AMX)",
+                "warning: {} ran on the {} kernel, which cannot run here ({reason}); as its nn.kernel is auto it continues on f32 (from here on its results differ from a continuation on a machine where it runs)",
                 run_dir.display(),
                 recorded.name(),
             );
@@ -308,7 +308,7 @@ fn move_off_a_kernel_that_cannot_run(
             Ok(true)
         }
         KernelOnResume::Refuse { recorded, reason } => bail!(
-            "{} was started with nn.kernel = \"{}\", which cannot run here ({reason}): resume it on a machine with AMX (runs started with nn.kernel = \"auto\" continue on f32 where AMX is missing)",
+            "{} was started with nn.kernel = \"{}\", which cannot run here ({reason}): resume it on a machine where it runs (runs started with nn.kernel = \"auto\" continue on f32 where their kernel is missing)",
             run_dir.display(),
             recorded.name(),
         ),
@@ -462,7 +462,10 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         }
     };
     if let Some(reason) = &resolved.derived.nn_kernel_fallback {
-        eprintln!("nn.kernel = auto: the f32 kernel runs, AMX is unavailable ({reason})");
+        eprintln!(
+            "nn.kernel = auto: the {} kernel runs: {reason}",
+            resolved.derived.nn_kernel.name()
+        );
     }
     let schedule = &resolved.config.schedule;
     let threads = schedule.rollout_threads.min(schedule.episodes_per_cycle);

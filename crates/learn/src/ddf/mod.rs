@@ -409,11 +409,9 @@ impl DdfGoals {
         }
     }
 
-    /// Runs the classifier on `kernel` (f32 unless set); fails where AMX is unavailable.
+    /// Runs the classifier on `kernel` (f32 unless set); fails where that kernel cannot run.
     pub fn with_kernel(mut self, kernel: Kernel) -> Result<Self, NnError> {
-        if kernel.uses_amx() {
-            crate::nn::amx_available().map_err(|reason| NnError::KernelUnavailable { reason })?;
-        }
+        kernel.check_runs_here()?;
         self.kernel = kernel;
         if let Some(classifier) = self.classifier.as_mut() {
             classifier.set_kernel(kernel)?;

@@ -631,17 +631,23 @@ fn parallel_and_sequential_updates_are_bit_identical() {
     assert_eq!(sequential, parallel);
 }
 
-/// On the AMX kernel: losses and both gradients against the f64 reference within bf16
-/// precision (norm-relative), and the two-thread update still bit-identical to one thread.
+/// On each bf16 kernel that runs here: losses and both gradients against the f64 reference
+/// within bf16 precision (norm-relative), and the two-thread update still bit-identical to one
+/// thread.
 #[test]
-fn amx_update_matches_the_reference_within_bf16_precision_and_threads_do_not_matter() {
-    if let Err(reason) = crate::nn::amx_available() {
-        println!("skipping the AMX DDPG test: {reason}");
-        return;
+fn bf16_update_matches_the_reference_within_bf16_precision_and_threads_do_not_matter() {
+    for kernel in [Kernel::AmxBf16, Kernel::Avx512Bf16] {
+        match kernel.runs_here() {
+            Ok(()) => bf16_update_matches_the_reference(kernel),
+            Err(reason) => println!("skipping the {} DDPG test: {reason}", kernel.name()),
+        }
     }
+}
+
+fn bf16_update_matches_the_reference(kernel: Kernel) {
     let mut rng = ChaCha8Rng::seed_from_u64(10);
     let mut agent = agent_with_distinct_targets(&mut rng);
-    agent.set_kernel(Kernel::AmxBf16).expect("AMX available");
+    agent.set_kernel(kernel).expect("kernel runs here");
     let batch = OwnedBatch::random(&mut rng, BATCH, &shape(agent.config().max_action));
     let reference = ReferenceDdpg::new(&agent, &batch);
     let stats = agent
@@ -689,7 +695,7 @@ fn amx_update_matches_the_reference_within_bf16_precision_and_threads_do_not_mat
             ..small_config()
         };
         let mut agent = Ddpg::new(&config, INPUT_DIM, ACTION_DIM, &mut rng).expect("valid config");
-        agent.set_kernel(Kernel::AmxBf16).expect("AMX available");
+        agent.set_kernel(kernel).expect("kernel runs here");
         let mut stats = Vec::new();
         for _ in 0..5 {
             let batch = OwnedBatch::random(&mut rng, 32, &shape(config.max_action));

@@ -58,16 +58,10 @@ fn detect() -> Result<(), &'static str> {
     if !(amx_bf16 && amx_tile) {
         return Err("the CPU has no AMX-BF16 / AMX-TILE (CPUID.7.0:EDX bits 22, 24)");
     }
-    // The transpose pass uses AVX-512 and its bf16 conversion.
-    if !(is_x86_feature_detected!("avx512f")
-        && is_x86_feature_detected!("avx512bw")
-        && is_x86_feature_detected!("avx512vl")
-        && is_x86_feature_detected!("avx512bf16"))
-    {
-        return Err("the CPU has no AVX-512F/BW/VL/BF16");
-    }
+    // The operand transposes use AVX-512 and its bf16 conversion.
+    super::avx512_bf16::available()?;
     // SAFETY: `xgetbv` with ECX = 0 is defined whenever CPUID.1:ECX.OSXSAVE is set (checked).
-    let xcr0 = unsafe { xgetbv0() };
+    let xcr0 = unsafe { super::avx512_bf16::xgetbv0() };
     if xcr0 & XCR0_TILE_BITS != XCR0_TILE_BITS {
         return Err("the OS does not save AMX tile state (XCR0 bits 17-18 clear)");
     }
@@ -96,22 +90,6 @@ fn detect() -> Result<(), &'static str> {
         return Err("Linux did not grant the AMX tile-data permission");
     }
     Ok(())
-}
-
-/// XCR0, read with `xgetbv` (an `asm!` statement: the `_xgetbv` intrinsic needs the `xsave`
-/// target feature, which this function cannot assume).
-///
-/// # Safety
-/// CPUID.1:ECX.OSXSAVE must be set, or the instruction faults.
-#[cfg(all(target_arch = "x86_64", target_os = "linux"))]
-unsafe fn xgetbv0() -> u64 {
-    let (low, high): (u32, u32);
-    // SAFETY: the caller guarantees OSXSAVE; the instruction reads XCR0 into EDX:EAX only.
-    unsafe {
-        std::arch::asm!("xgetbv", in("ecx") 0u32, out("eax") low, out("edx") high,
-            options(nomem, nostack, preserves_flags));
-    }
-    (u64::from(high) << 32) | u64::from(low)
 }
 
 /// The tile configuration `ldtilecfg` reads (palette 1): 64 bytes, 64-byte aligned.
@@ -419,8 +397,8 @@ impl EdgeTile {
 /// operand is the only one that needs a transpose; element by element it costs more than the
 /// product itself.
 ///
-/// Where [`available`] has failed (the layouts are still built by tests on such machines) the
-/// same block is written element by element.
+/// Where AVX-512 is missing (the layouts are still built by tests on such machines) the same
+/// block is written element by element.
 ///
 /// # Panics
 /// If the block overhangs either slice.
@@ -442,8 +420,8 @@ pub(crate) fn transpose_block_to_bf16(
         "transpose block outside the output"
     );
     #[cfg(target_arch = "x86_64")]
-    if available().is_ok() {
-        // SAFETY: `available()` checked AVX-512F and AVX512-BF16; the asserts above bound every
+    if super::avx512_bf16::available().is_ok() {
+        // SAFETY: `avx512_bf16::available()` checked AVX-512F/VL and AVX512-BF16; the asserts above bound every
         // row read (16 f32 from `(first_depth + i) * source_stride + first_row`) and written (16
         // bf16 at `(first_row + j) * out_stride + first_depth`).
         unsafe {
@@ -492,7 +470,7 @@ unsafe fn transpose_block(
 /// p]`, with `out` starting at the block. It packs `W^T` for the kernel, whose pairs are
 /// neighbours in a row of `W`.
 ///
-/// Where [`available`] has failed the same block is copied element by element.
+/// Where AVX-512 is missing the same block is copied element by element.
 ///
 /// # Panics
 /// If the block overhangs either slice.
@@ -513,8 +491,8 @@ pub(crate) fn transpose_pair_block(
         "transpose block outside the output"
     );
     #[cfg(target_arch = "x86_64")]
-    if available().is_ok() {
-        // SAFETY: `available()` checked AVX-512F; the asserts bound the 16 rows of 16 values
+    if super::avx512_bf16::available().is_ok() {
+        // SAFETY: `avx512_bf16::available()` checked AVX-512F; the asserts bound the 16 rows of 16 values
         // read and written.
         unsafe {
             use std::arch::x86_64::*;

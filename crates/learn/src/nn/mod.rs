@@ -16,15 +16,18 @@
 //! Batches are row-major `batch x dim` matrices. A layer computes `a_l = f(a_{l-1} W_l + b_l)`.
 //!
 //! # Kernels
-//! Every matrix product runs on one of two kernels, chosen per network ([`Mlp::set_kernel`]):
-//! [`Kernel::F32`], the `gemm` crate in f32, or [`Kernel::AmxBf16`], Intel AMX tiles on bf16
+//! Every matrix product runs on one of three kernels, chosen per network ([`Mlp::set_kernel`]):
+//! [`Kernel::F32`], the `gemm` crate in f32, or one of two bf16 kernels that multiply bf16
 //! operands with f32 accumulation (forward `a W`, and both backward products `a^T delta` and
-//! `delta W^T`). With AMX the network keeps bf16 packed copies of `W` and `W^T`, refreshed
-//! whenever its parameters change (once per optimiser step, through [`ParametersMut`]). A hidden
-//! layer's product exists in f32 only 32 rows at a time: the one bias + ReLU pass over each block
-//! writes the bf16 activation (the next product's operand, and ReLU' for the backward pass) and,
-//! in a training workspace, its transpose (the weight gradient's operand). Parameters,
-//! gradients, Adam moments, the output layer and losses stay f32.
+//! `delta W^T`): [`Kernel::AmxBf16`] on Intel AMX tiles, [`Kernel::Avx512Bf16`] on AVX512-BF16's
+//! `vdpbf16ps` (CPUs without tiles). Both read the same operand layouts and share every pass
+//! around the products, so they differ only in how f32 sums are ordered. With bf16 the network
+//! keeps bf16 packed copies of `W` and `W^T`, refreshed whenever its parameters change (once per
+//! optimiser step, through [`ParametersMut`]). A hidden layer's product exists in f32 only 32
+//! rows at a time: the one bias + ReLU pass over each block writes the bf16 activation (the next
+//! product's operand, and ReLU' for the backward pass) and, in a training workspace, its
+//! transpose (the weight gradient's operand). Parameters, gradients, Adam moments, the output
+//! layer and losses stay f32.
 //!
 //! # Backend boundary
 //! [`Mlp`] (parameters), [`MlpWorkspace`] (activations of one batch), [`Adam`] and
@@ -33,6 +36,8 @@
 
 #[allow(unsafe_code)] // AMX detection and the tile kernel (`asm!`), bounds-checked first.
 mod amx;
+#[allow(unsafe_code)] // AVX-512 detection and the `vdpbf16ps` kernel, bounds-checked first.
+mod avx512_bf16;
 mod bf16;
 #[allow(unsafe_code)] // The one call into the gemm crate's raw-pointer API, bounds-checked first.
 mod matmul;
@@ -68,11 +73,14 @@ pub enum NnError {
         /// The length handed in.
         actual: usize,
     },
-    /// The AMX kernel was asked for where it cannot run.
+    /// A bf16 kernel was asked for where it cannot run.
     #[error(
-        "nn.kernel asks for the AMX kernel, which cannot run here: {reason}; use \"auto\" or \"f32\""
+        "nn.kernel asks for the {} kernel, which cannot run here: {reason}; use \"auto\" (the fastest kernel this machine has) or \"f32\"",
+        kernel.name()
     )]
     KernelUnavailable {
+        /// The kernel asked for.
+        kernel: Kernel,
         /// What the detection found missing.
         reason: &'static str,
     },
@@ -91,6 +99,51 @@ pub enum Kernel {
     /// unrounded): where bf16 rounding moves the critic's action gradient most (`cargo bench
     /// --bench precision`, docs/results.md).
     AmxBf16F32FirstLayer,
+    /// bf16 products on AVX512-BF16 (`vdpbf16ps`) with f32 accumulation, for CPUs without AMX.
+    Avx512Bf16,
+    /// [`Kernel::Avx512Bf16`] with the first layer's forward product in f32, as
+    /// [`Kernel::AmxBf16F32FirstLayer`].
+    Avx512Bf16F32FirstLayer,
+}
+
+/// Which instructions a bf16 kernel's products run on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Bf16Products {
+    Amx,
+    Avx512,
+}
+
+impl Bf16Products {
+    /// Whether these instructions can run here (`Err` says why not).
+    fn available(self) -> Result<(), &'static str> {
+        match self {
+            Self::Amx => amx::available(),
+            Self::Avx512 => avx512_bf16::available(),
+        }
+    }
+
+    /// `output = a b`.
+    fn matmul(self, output: &mut [f32], a: &Bf16Rows, b: &Bf16Packed) {
+        match self {
+            Self::Amx => amx::matmul_bf16(output, a, b),
+            Self::Avx512 => avx512_bf16::matmul_bf16(output, a, b),
+        }
+    }
+
+    /// `a b` handed to `finish_rows` 32 rows at a time through `block` (see
+    /// `amx::matmul_bf16_blocks`).
+    fn matmul_blocks(
+        self,
+        a: &Bf16Rows,
+        b: &Bf16Packed,
+        block: &mut [f32],
+        finish_rows: impl FnMut(Range<usize>, &mut [f32]),
+    ) {
+        match self {
+            Self::Amx => amx::matmul_bf16_blocks(a, b, block, finish_rows),
+            Self::Avx512 => avx512_bf16::matmul_bf16_blocks(a, b, block, finish_rows),
+        }
+    }
 }
 
 impl Kernel {
@@ -100,12 +153,45 @@ impl Kernel {
             Self::F32 => "f32",
             Self::AmxBf16 => "amx_bf16",
             Self::AmxBf16F32FirstLayer => "amx_bf16_f32_first_layer",
+            Self::Avx512Bf16 => "avx512_bf16",
+            Self::Avx512Bf16F32FirstLayer => "avx512_bf16_f32_first_layer",
         }
     }
 
-    /// Whether the products run on AMX tiles (and need AMX to run).
-    pub fn uses_amx(self) -> bool {
+    /// Whether the products run in bf16 (and need a CPU extension to run).
+    pub fn uses_bf16(self) -> bool {
         self != Self::F32
+    }
+
+    /// Whether this kernel can run in this process (`Err` says what is missing). The first
+    /// call for an AMX kernel makes the Linux tile-data permission request.
+    pub fn runs_here(self) -> Result<(), &'static str> {
+        self.bf16_products().map_or(Ok(()), Bf16Products::available)
+    }
+
+    /// [`Kernel::runs_here`] as the error `nn.kernel` validation reports.
+    pub fn check_runs_here(self) -> Result<(), NnError> {
+        self.runs_here()
+            .map_err(|reason| NnError::KernelUnavailable {
+                kernel: self,
+                reason,
+            })
+    }
+
+    fn bf16_products(self) -> Option<Bf16Products> {
+        match self {
+            Self::F32 => None,
+            Self::AmxBf16 | Self::AmxBf16F32FirstLayer => Some(Bf16Products::Amx),
+            Self::Avx512Bf16 | Self::Avx512Bf16F32FirstLayer => Some(Bf16Products::Avx512),
+        }
+    }
+
+    /// Whether the first layer's forward product stays f32 (the `_f32_first_layer` variants).
+    fn f32_first_layer(self) -> bool {
+        matches!(
+            self,
+            Self::AmxBf16F32FirstLayer | Self::Avx512Bf16F32FirstLayer
+        )
     }
 }
 
@@ -113,8 +199,9 @@ impl Kernel {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum KernelChoice {
-    /// AMX where this CPU and OS allow it (with the first layer's forward product in f32,
-    /// [`Kernel::AmxBf16F32FirstLayer`]), f32 otherwise.
+    /// The fastest kernel this CPU and OS allow, each with the first layer's forward product
+    /// in f32: [`Kernel::AmxBf16F32FirstLayer`] where AMX runs, else
+    /// [`Kernel::Avx512Bf16F32FirstLayer`] where AVX512-BF16 runs, else f32.
     #[default]
     Auto,
     /// Always f32.
@@ -123,38 +210,56 @@ pub enum KernelChoice {
     AmxBf16,
     /// AMX with the first layer's forward product in f32, an error where unavailable.
     AmxBf16F32FirstLayer,
+    /// AVX512-BF16, an error where unavailable.
+    Avx512Bf16,
+    /// AVX512-BF16 with the first layer's forward product in f32, an error where unavailable.
+    Avx512Bf16F32FirstLayer,
 }
 
-/// A resolved [`KernelChoice`]: the kernel, and why `auto` fell back to f32 if it did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// A resolved [`KernelChoice`]: the kernel, and why `auto` did not pick AMX if it did not.
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ResolvedKernel {
     /// What the networks run on.
     pub kernel: Kernel,
-    /// Set when `auto` could not use AMX: what was missing.
-    pub fallback_reason: Option<&'static str>,
+    /// Set when `auto` could not use AMX: what was missing (and, where it fell back to f32,
+    /// what AVX512-BF16 missed).
+    pub fallback_reason: Option<String>,
 }
 
 impl KernelChoice {
-    /// Detects AMX if needed (the first call makes the Linux tile-data permission request, so
-    /// make it before spawning threads).
+    /// Detects the kernels' instructions if needed (the first AMX detection makes the Linux
+    /// tile-data permission request, so make it before spawning threads).
     pub fn resolve(self) -> Result<ResolvedKernel, NnError> {
-        let resolved = |kernel, fallback_reason| ResolvedKernel {
-            kernel,
-            fallback_reason,
+        let named = |kernel: Kernel| {
+            kernel.check_runs_here().map(|()| ResolvedKernel {
+                kernel,
+                fallback_reason: None,
+            })
         };
-        match (self, amx::available()) {
-            (Self::F32, _) => Ok(resolved(Kernel::F32, None)),
+        match self {
+            Self::F32 => named(Kernel::F32),
+            Self::AmxBf16 => named(Kernel::AmxBf16),
+            Self::AmxBf16F32FirstLayer => named(Kernel::AmxBf16F32FirstLayer),
+            Self::Avx512Bf16 => named(Kernel::Avx512Bf16),
+            Self::Avx512Bf16F32FirstLayer => named(Kernel::Avx512Bf16F32FirstLayer),
             // `auto` keeps the first layer's forward product in f32: all-bf16 cost FetchPush's
-            // 8-worker recipe final success (docs/results.md), this variant did not.
-            (Self::AmxBf16, Ok(())) => Ok(resolved(Kernel::AmxBf16, None)),
-            (Self::Auto, Ok(())) => Ok(resolved(Kernel::AmxBf16F32FirstLayer, None)),
-            (Self::Auto, Err(reason)) => Ok(resolved(Kernel::F32, Some(reason))),
-            (Self::AmxBf16F32FirstLayer, Ok(())) => {
-                Ok(resolved(Kernel::AmxBf16F32FirstLayer, None))
-            }
-            (Self::AmxBf16 | Self::AmxBf16F32FirstLayer, Err(reason)) => {
-                Err(NnError::KernelUnavailable { reason })
-            }
+            // 8-worker recipe final success on AMX (docs/results.md), this variant did not.
+            Self::Auto => Ok(match (amx::available(), avx512_bf16::available()) {
+                (Ok(()), _) => ResolvedKernel {
+                    kernel: Kernel::AmxBf16F32FirstLayer,
+                    fallback_reason: None,
+                },
+                (Err(amx), Ok(())) => ResolvedKernel {
+                    kernel: Kernel::Avx512Bf16F32FirstLayer,
+                    fallback_reason: Some(format!("AMX is unavailable ({amx})")),
+                },
+                (Err(amx), Err(avx512)) => ResolvedKernel {
+                    kernel: Kernel::F32,
+                    fallback_reason: Some(format!(
+                        "AMX is unavailable ({amx}), and so is AVX512-BF16 ({avx512})"
+                    )),
+                },
+            }),
         }
     }
 }
@@ -165,8 +270,8 @@ pub fn amx_available() -> Result<(), &'static str> {
 }
 
 /// Runs `products` products of a `rows x depth` by a `depth x columns` matrix on `kernel`,
-/// operands prepared once (for AMX: already in bf16, no conversion): what benchmarks time to
-/// compare the kernels shape by shape and to find the tile peak. `Err` if AMX cannot run.
+/// operands prepared once (for bf16: already converted): what benchmarks time to compare the
+/// kernels shape by shape and to find the tile peak. `Err` if the kernel cannot run here.
 pub fn kernel_products(
     kernel: Kernel,
     (rows, depth, columns): (usize, usize, usize),
@@ -187,14 +292,18 @@ pub fn kernel_products(
                 std::hint::black_box(&mut output);
             }
         }
-        Kernel::AmxBf16 | Kernel::AmxBf16F32FirstLayer => {
-            amx::available()?;
+        Kernel::AmxBf16
+        | Kernel::AmxBf16F32FirstLayer
+        | Kernel::Avx512Bf16
+        | Kernel::Avx512Bf16F32FirstLayer => {
+            kernel.runs_here()?;
+            let products_on = kernel.bf16_products().expect("a bf16 kernel");
             let mut a_rows = Bf16Rows::default();
             a_rows.fill_from(&a, rows, depth);
             let mut b_packed = Bf16Packed::default();
             b_packed.fill_from(&b, depth, columns);
             for _ in 0..products {
-                amx::matmul_bf16(&mut output, &a_rows, &b_packed);
+                products_on.matmul(&mut output, &a_rows, &b_packed);
                 std::hint::black_box(&mut output);
             }
         }
@@ -246,12 +355,12 @@ pub struct Mlp {
     output_activation: OutputActivation,
     parameters: Vec<f32>,
     kernel: Kernel,
-    /// With [`Kernel::AmxBf16`], per layer the bf16 copies of the current parameters; empty
-    /// with f32.
+    /// With a bf16 kernel, per layer the bf16 copies of the current parameters; empty with
+    /// f32.
     packed: Vec<PackedLayer>,
 }
 
-/// One layer's weights as the AMX kernel reads them.
+/// One layer's weights as the bf16 kernels read them.
 #[derive(Debug, Clone, PartialEq)]
 struct PackedLayer {
     /// `W` (`inputs x outputs`), for the forward product.
@@ -260,8 +369,8 @@ struct PackedLayer {
     transposed: Bf16Packed,
 }
 
-/// Mutable access to an [`Mlp`]'s flat parameters; dropping it refreshes the AMX kernel's
-/// bf16 copies, so they can never be stale.
+/// Mutable access to an [`Mlp`]'s flat parameters; dropping it refreshes the bf16 kernels'
+/// copies, so they can never be stale.
 #[derive(Debug)]
 pub struct ParametersMut<'a> {
     mlp: &'a mut Mlp,
@@ -346,12 +455,10 @@ impl Mlp {
         self.kernel
     }
 
-    /// Switches kernels; the parameters stay as they are. Fails, changing nothing, when AMX is
-    /// asked for where it cannot run.
+    /// Switches kernels; the parameters stay as they are. Fails, changing nothing, when a
+    /// kernel is asked for where it cannot run.
     pub fn set_kernel(&mut self, kernel: Kernel) -> Result<(), NnError> {
-        if kernel.uses_amx() {
-            amx::available().map_err(|reason| NnError::KernelUnavailable { reason })?;
-        }
+        kernel.check_runs_here()?;
         self.kernel = kernel;
         self.repack();
         Ok(())
@@ -359,9 +466,9 @@ impl Mlp {
 
     /// Rebuilds the bf16 copies from the parameters (nothing with f32).
     fn repack(&mut self) {
-        match self.kernel {
-            Kernel::F32 => self.packed.clear(),
-            Kernel::AmxBf16 | Kernel::AmxBf16F32FirstLayer => {
+        match self.kernel.bf16_products() {
+            None => self.packed.clear(),
+            Some(_) => {
                 self.packed.resize_with(self.layers.len(), || PackedLayer {
                     weights: Bf16Packed::default(),
                     transposed: Bf16Packed::default(),
@@ -443,7 +550,7 @@ impl Mlp {
     }
 
     /// A workspace for forward passes that no weight gradient follows (target networks,
-    /// acting, a critic differentiated only in its input). With AMX its forward passes skip
+    /// acting, a critic differentiated only in its input). With bf16 its forward passes skip
     /// the transposed activations only weight gradients read; [`Mlp::backward`] still works on
     /// it, building them then. With f32 it is [`Mlp::workspace`].
     pub fn inference_workspace(&self) -> MlpWorkspace {
@@ -480,8 +587,8 @@ impl Mlp {
     /// If `workspace` belongs to a network of other sizes.
     pub fn forward_prepared<'w>(&self, workspace: &'w mut MlpWorkspace) -> &'w [f32] {
         self.check_workspace(workspace);
-        if self.kernel.uses_amx() {
-            return self.forward_amx(workspace);
+        if let Some(products) = self.kernel.bf16_products() {
+            return self.forward_bf16(products, workspace);
         }
         let batch = workspace.batch;
         let last = self.layers.len() - 1;
@@ -562,8 +669,9 @@ impl Mlp {
         if parameter_gradient.is_none() && input_gradient.is_none() {
             return;
         }
-        if self.kernel.uses_amx() {
-            self.backward_amx(
+        if let Some(products) = self.kernel.bf16_products() {
+            self.backward_bf16(
+                products,
                 workspace,
                 output_gradient,
                 parameter_gradient,
@@ -629,11 +737,15 @@ impl Mlp {
         }
     }
 
-    /// [`Mlp::forward_prepared`] on the AMX kernel. Hidden layers' products are handed out 32
+    /// [`Mlp::forward_prepared`] on a bf16 kernel. Hidden layers' products are handed out 32
     /// rows at a time and never stored whole in f32: the one pass over each block adds the bias,
     /// applies ReLU and writes the bf16 forms later products read (the next layer's input and,
     /// for a training workspace, the transpose the weight gradient reads).
-    fn forward_amx<'w>(&self, workspace: &'w mut MlpWorkspace) -> &'w [f32] {
+    fn forward_bf16<'w>(
+        &self,
+        products: Bf16Products,
+        workspace: &'w mut MlpWorkspace,
+    ) -> &'w [f32] {
         let batch = workspace.batch;
         let last = self.layers.len() - 1;
         let records_transposes = workspace.records_weight_operands;
@@ -650,7 +762,7 @@ impl Mlp {
         transposed.resize_with(self.layers.len(), Bf16Rows::default);
         let widest = self.sizes.iter().copied().max().unwrap_or(0);
         grow(block, 2 * bf16::TILE_ROWS * widest);
-        let f32_first_layer = self.kernel == Kernel::AmxBf16F32FirstLayer;
+        let f32_first_layer = self.kernel.f32_first_layer();
         if !f32_first_layer {
             bf16_activations[0].fill_from(
                 &activations[0][..batch * self.input_dim()],
@@ -704,12 +816,12 @@ impl Mlp {
                         finish_rows(start..start + values.len() / layer.outputs, values);
                     }
                 } else {
-                    amx::matmul_bf16_blocks(&before[index], &packed.weights, block, finish_rows);
+                    products.matmul_blocks(&before[index], &packed.weights, block, finish_rows);
                 }
             } else {
                 let output = &mut activations[index + 1][..batch * layer.outputs];
                 if !f32_product {
-                    amx::matmul_bf16(output, &before[index], &packed.weights);
+                    products.matmul(output, &before[index], &packed.weights);
                 }
                 match self.output_activation {
                     OutputActivation::Identity => add_bias(output, bias),
@@ -722,12 +834,13 @@ impl Mlp {
         workspace.output()
     }
 
-    /// [`Mlp::backward`] on the AMX kernel, after its checks. As in the forward pass, the
+    /// [`Mlp::backward`] on a bf16 kernel, after its checks. As in the forward pass, the
     /// hidden deltas exist in f32 only 32 rows at a time: the pass over each block applies
     /// ReLU' (from the bf16 activations), writes the two bf16 layouts the next products read
     /// and adds the block's rows into the bias gradient.
-    fn backward_amx(
+    fn backward_bf16(
         &self,
+        products: Bf16Products,
         workspace: &mut MlpWorkspace,
         output_gradient: &[f32],
         mut parameter_gradient: Option<&mut [f32]>,
@@ -789,7 +902,7 @@ impl Mlp {
                     input_transposed.fill_transposed_from(&bf16_activations[index]);
                     &*input_transposed
                 };
-                amx::matmul_bf16(weight_gradient, operand, delta_packed);
+                products.matmul(weight_gradient, operand, delta_packed);
             }
             if index > 0 {
                 // delta_{l-1} = (delta_l W_l^T) * relu'(z_{l-1}); on each finished block of rows,
@@ -814,7 +927,7 @@ impl Mlp {
                 } = &mut *bf16;
                 let input = bf16_activations[index].data();
                 let next_rows = next_delta_rows.rows_mut(batch, width);
-                amx::matmul_bf16_blocks(delta_rows, &packed.transposed, block, |rows, values| {
+                products.matmul_blocks(delta_rows, &packed.transposed, block, |rows, values| {
                     let input_rows =
                         input[rows.start * stride..rows.end * stride].chunks_exact(stride);
                     let out_rows =
@@ -842,7 +955,7 @@ impl Mlp {
                 // The whole input gradient costs little more than some of its columns (the
                 // tile is 16 columns wide anyway); then keep the wanted ones.
                 let full = &mut delta_previous[..batch * layer.inputs];
-                amx::matmul_bf16(full, &bf16.delta_rows, &packed.transposed);
+                products.matmul(full, &bf16.delta_rows, &packed.transposed);
                 let width = wanted.columns.len();
                 for (out, row) in wanted
                     .values
@@ -872,7 +985,7 @@ pub struct MlpWorkspace {
     sizes: Vec<usize>,
     batch: usize,
     /// `activations[0]` is the input, `activations[l]` the output of layer `l` after its
-    /// activation; only the first `batch * sizes[l]` values are meaningful. With AMX only the
+    /// activation; only the first `batch * sizes[l]` values are meaningful. With bf16 only the
     /// input and the output are written (hidden layers live in `bf16`).
     activations: Vec<Vec<f32>>,
     /// Back-propagation scratch, each at least `batch * max(sizes)`.
@@ -880,14 +993,14 @@ pub struct MlpWorkspace {
     delta_previous: Vec<f32>,
     /// Whether `activations` hold a forward pass of the current input.
     forward_done: bool,
-    /// Whether AMX forward passes also write the transposed activations the weight gradients
+    /// Whether bf16 forward passes also write the transposed activations the weight gradients
     /// read (true unless made by [`Mlp::inference_workspace`]).
     records_weight_operands: bool,
-    /// The AMX kernel's operands (empty with f32).
+    /// The bf16 kernels' operands (empty with f32).
     bf16: Bf16Buffers,
 }
 
-/// bf16 operands of one batch for the AMX kernel; they grow like the f32 buffers.
+/// bf16 operands of one batch for the bf16 kernels; they grow like the f32 buffers.
 #[derive(Debug, Clone, Default)]
 struct Bf16Buffers {
     /// `activations[l]` is the input of layer `l + 1`, as written by the previous pass.
@@ -1054,6 +1167,6 @@ pub fn all_finite(values: &[f32]) -> bool {
 }
 
 #[cfg(test)]
-mod amx_tests;
+mod bf16_tests;
 #[cfg(test)]
 mod tests;

@@ -208,7 +208,13 @@ fn all_finite_finds_nan_and_infinity_anywhere() {
 /// Messages name kernels as configs spell them.
 #[test]
 fn kernel_names_are_the_config_spellings() {
-    for kernel in [Kernel::F32, Kernel::AmxBf16, Kernel::AmxBf16F32FirstLayer] {
+    for kernel in [
+        Kernel::F32,
+        Kernel::AmxBf16,
+        Kernel::AmxBf16F32FirstLayer,
+        Kernel::Avx512Bf16,
+        Kernel::Avx512Bf16F32FirstLayer,
+    ] {
         let serialised = serde_json::to_value(kernel).expect("a unit variant serialises");
         assert_eq!(serialised.as_str(), Some(kernel.name()));
     }

@@ -1,5 +1,6 @@
-//! The AMX bf16 kernel against f64 references. Every test skips, saying why, where AMX cannot
-//! run (CI runs on AMX machines, so there they run).
+//! The bf16 kernels (AMX tiles and AVX512-BF16) against f64 references. Each test runs on every
+//! bf16 kernel this machine has and says which it skips and why (CI runs on AMX machines; AMD
+//! Zen 4 and later run the AVX512-BF16 kernel).
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -8,16 +9,28 @@ use super::bf16::{Bf16Packed, Bf16Rows, through_bf16};
 use super::reference::{ReferenceMlp, central_differences, forward_and_gradients, to_f64};
 use super::*;
 
-/// True where AMX runs; otherwise prints why the calling test is skipped.
-fn amx_or_skip(test: &str) -> bool {
-    match amx::available() {
-        Ok(()) => true,
-        Err(reason) => {
-            println!("skipping {test}: {reason}");
-            false
-        }
-    }
+/// Those of `kernels` that run here; prints why the calling test skips the others.
+fn runnable(test: &str, kernels: &[Kernel]) -> Vec<Kernel> {
+    kernels
+        .iter()
+        .copied()
+        .filter(|kernel| match kernel.runs_here() {
+            Ok(()) => true,
+            Err(reason) => {
+                println!("{test}: skipping {}: {reason}", kernel.name());
+                false
+            }
+        })
+        .collect()
 }
+
+/// The all-bf16 kernels, one per instruction set.
+const ALL_BF16: [Kernel; 2] = [Kernel::AmxBf16, Kernel::Avx512Bf16];
+/// The kernels keeping the first layer's forward product in f32, beside their all-bf16 twins.
+const F32_FIRST_LAYER: [(Kernel, Kernel); 2] = [
+    (Kernel::AmxBf16F32FirstLayer, Kernel::AmxBf16),
+    (Kernel::Avx512Bf16F32FirstLayer, Kernel::Avx512Bf16),
+];
 
 fn random_values(rng: &mut impl Rng, count: usize) -> Vec<f32> {
     (0..count).map(|_| rng.random_range(-2.0..2.0)).collect()
@@ -53,9 +66,14 @@ fn product_error(
 /// from rows and from a transpose.
 #[test]
 fn kernel_matches_f64_product_of_the_rounded_operands_on_ragged_shapes() {
-    if !amx_or_skip("kernel_matches_f64_product_of_the_rounded_operands_on_ragged_shapes") {
-        return;
+    let test = "kernel_matches_f64_product_of_the_rounded_operands_on_ragged_shapes";
+    for kernel in runnable(test, &ALL_BF16) {
+        product_matches_f64_on_ragged_shapes(kernel);
     }
+}
+
+fn product_matches_f64_on_ragged_shapes(kernel: Kernel) {
+    let products = kernel.bf16_products().expect("a bf16 kernel");
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let widths = [1, 4, 28, 33, 256];
     let mut worst = 0.0_f64;
@@ -80,7 +98,7 @@ fn kernel_matches_f64_product_of_the_rounded_operands_on_ragged_shapes() {
                 b_from_transpose.fill_from_transpose(&b_transposed, depth, columns);
 
                 let mut output = vec![f32::NAN; rows * columns];
-                amx::matmul_bf16(&mut output, &a_rows, &b_packed);
+                products.matmul(&mut output, &a_rows, &b_packed);
                 let error = product_error(&output, &a, &b, (rows, depth, columns));
                 assert!(
                     error < 1e-6,
@@ -88,7 +106,7 @@ fn kernel_matches_f64_product_of_the_rounded_operands_on_ragged_shapes() {
                 );
                 worst = worst.max(error);
                 let mut again = vec![f32::NAN; rows * columns];
-                amx::matmul_bf16(&mut again, &a_from_transpose, &b_from_transpose);
+                products.matmul(&mut again, &a_from_transpose, &b_from_transpose);
                 assert_eq!(
                     again, output,
                     "{rows} x {depth} x {columns}: transposed operands"
@@ -96,12 +114,10 @@ fn kernel_matches_f64_product_of_the_rounded_operands_on_ragged_shapes() {
             }
         }
     }
-    println!("worst error relative to sum |a b|: {worst:.2e}");
-}
-
-/// A network with non-zero biases, on the AMX kernel.
-fn amx_network(sizes: &[usize], activation: OutputActivation, seed: u64) -> Mlp {
-    network_on(Kernel::AmxBf16, sizes, activation, seed)
+    println!(
+        "{}: worst error relative to sum |a b|: {worst:.2e}",
+        kernel.name()
+    );
 }
 
 /// A network with non-zero biases, on `kernel`.
@@ -114,7 +130,7 @@ fn network_on(kernel: Kernel, sizes: &[usize], activation: OutputActivation, see
     for (parameter, noise) in mlp.parameters_mut().iter_mut().zip(noise) {
         *parameter += noise;
     }
-    mlp.set_kernel(kernel).expect("AMX available");
+    mlp.set_kernel(kernel).expect("kernel runs here");
     mlp
 }
 
@@ -136,16 +152,20 @@ const BF16_TOLERANCE: f64 = 1e-2;
 
 #[test]
 fn bf16_network_gradients_match_central_differences() {
-    if !amx_or_skip("bf16_network_gradients_match_central_differences") {
-        return;
-    }
+    let kernels = runnable(
+        "bf16_network_gradients_match_central_differences",
+        &[
+            Kernel::AmxBf16,
+            Kernel::AmxBf16F32FirstLayer,
+            Kernel::Avx512Bf16,
+            Kernel::Avx512Bf16F32FirstLayer,
+        ],
+    );
     let sizes = [28, 33, 17, 4];
     let batch = 17;
     let cases = [OutputActivation::Identity, OutputActivation::Tanh]
         .into_iter()
-        .flat_map(|activation| {
-            [Kernel::AmxBf16, Kernel::AmxBf16F32FirstLayer].map(|kernel| (activation, kernel))
-        });
+        .flat_map(|activation| kernels.iter().map(move |&kernel| (activation, kernel)));
     for (activation, kernel) in cases {
         let mlp = network_on(kernel, &sizes, activation, 21);
         let mut rng = ChaCha8Rng::seed_from_u64(22);
@@ -210,11 +230,14 @@ fn bf16_network_gradients_match_central_differences() {
 /// `set_parameters`, and switching kernels back and forth.
 #[test]
 fn packed_weights_follow_parameter_changes() {
-    if !amx_or_skip("packed_weights_follow_parameter_changes") {
-        return;
+    for kernel in runnable("packed_weights_follow_parameter_changes", &ALL_BF16) {
+        packed_weights_follow_parameter_changes_on(kernel);
     }
+}
+
+fn packed_weights_follow_parameter_changes_on(kernel: Kernel) {
     let sizes = [5, 40, 3];
-    let mut mlp = amx_network(&sizes, OutputActivation::Identity, 31);
+    let mut mlp = network_on(kernel, &sizes, OutputActivation::Identity, 31);
     let mut rng = ChaCha8Rng::seed_from_u64(32);
     let input = random_values(&mut rng, 9 * sizes[0]);
     let before = mlp.forward(&input, &mut mlp.workspace()).to_vec();
@@ -223,7 +246,7 @@ fn packed_weights_follow_parameter_changes() {
     }
     let after = mlp.forward(&input, &mut mlp.workspace()).to_vec();
     let mut fresh = Mlp::new(&sizes, OutputActivation::Identity, &mut rng).expect("valid sizes");
-    fresh.set_kernel(Kernel::AmxBf16).expect("AMX available");
+    fresh.set_kernel(kernel).expect("kernel runs here");
     fresh.set_parameters(mlp.parameters()).expect("same sizes");
     assert_eq!(
         fresh.forward(&input, &mut fresh.workspace()),
@@ -236,10 +259,13 @@ fn packed_weights_follow_parameter_changes() {
     let f32_output = f32_copy.forward(&input, &mut f32_copy.workspace()).to_vec();
     let f32_f64 = to_f64(&f32_output);
     assert!(norm_relative_error(&after, &f32_f64) < BF16_TOLERANCE);
-    f32_copy.set_kernel(Kernel::AmxBf16).expect("AMX available");
+    f32_copy.set_kernel(kernel).expect("kernel runs here");
     assert_eq!(f32_copy, mlp);
 }
 
+/// `auto` picks AMX, else AVX512-BF16, else f32 (each bf16 kernel in its f32-first-layer
+/// variant) and says why it passed over AMX; a kernel named explicitly resolves to itself or to
+/// an error naming it and what is missing.
 #[test]
 fn kernel_choice_resolves_to_what_can_run() {
     assert_eq!(
@@ -250,26 +276,48 @@ fn kernel_choice_resolves_to_what_can_run() {
         })
     );
     let auto = KernelChoice::Auto.resolve().expect("auto always resolves");
-    match amx::available() {
-        Ok(()) => {
-            assert_eq!(auto.kernel, Kernel::AmxBf16F32FirstLayer);
-            assert_eq!(
-                KernelChoice::AmxBf16.resolve().map(|r| r.kernel),
-                Ok(Kernel::AmxBf16)
-            );
-        }
-        Err(reason) => {
-            assert_eq!(auto.kernel, Kernel::F32);
-            assert_eq!(auto.fallback_reason, Some(reason));
-            assert_eq!(
-                KernelChoice::AmxBf16.resolve(),
-                Err(NnError::KernelUnavailable { reason })
-            );
-        }
+    let (amx, avx512) = (amx::available(), avx512_bf16::available());
+    let expected = match (amx, avx512) {
+        (Ok(()), _) => Kernel::AmxBf16F32FirstLayer,
+        (Err(_), Ok(())) => Kernel::Avx512Bf16F32FirstLayer,
+        (Err(_), Err(_)) => Kernel::F32,
+    };
+    assert_eq!(auto.kernel, expected);
+    let reason = auto.fallback_reason.clone().unwrap_or_default();
+    match amx {
+        Ok(()) => assert_eq!(auto.fallback_reason, None),
+        Err(missing) => assert!(reason.contains(missing), "{reason}"),
+    }
+    if let (Err(_), Err(missing)) = (amx, avx512) {
+        assert!(reason.contains(missing), "{reason}");
+    }
+    for (choice, kernel, available) in [
+        (KernelChoice::AmxBf16, Kernel::AmxBf16, amx),
+        (
+            KernelChoice::AmxBf16F32FirstLayer,
+            Kernel::AmxBf16F32FirstLayer,
+            amx,
+        ),
+        (KernelChoice::Avx512Bf16, Kernel::Avx512Bf16, avx512),
+        (
+            KernelChoice::Avx512Bf16F32FirstLayer,
+            Kernel::Avx512Bf16F32FirstLayer,
+            avx512,
+        ),
+    ] {
+        let expected = match available {
+            Ok(()) => Ok(ResolvedKernel {
+                kernel,
+                fallback_reason: None,
+            }),
+            Err(reason) => Err(NnError::KernelUnavailable { kernel, reason }),
+        };
+        assert_eq!(choice.resolve(), expected, "{choice:?}");
+        assert_eq!(kernel.runs_here(), available, "{kernel:?}");
     }
 }
 
-/// The AMX network's arithmetic in f64: every operand rounded to bf16 where the kernel rounds
+/// The bf16 network's arithmetic in f64: every operand rounded to bf16 where the kernel rounds
 /// it, products and sums exact. Against it only the kernel's f32 accumulation differs, so a
 /// wrong row, column or block in any pass shows as an error far above that.
 struct Bf16Emulation {
@@ -375,12 +423,16 @@ fn emulate_bf16_network(
 /// the training workspace's results bit for bit.
 #[test]
 fn block_wise_passes_match_the_emulated_bf16_network_and_inference_workspaces() {
-    if !amx_or_skip("block_wise_passes_match_the_emulated_bf16_network_and_inference_workspaces") {
-        return;
+    let test = "block_wise_passes_match_the_emulated_bf16_network_and_inference_workspaces";
+    for kernel in runnable(test, &ALL_BF16) {
+        block_wise_passes_match_the_emulation_on(kernel);
     }
+}
+
+fn block_wise_passes_match_the_emulation_on(kernel: Kernel) {
     let sizes = [28, 70, 33, 4];
     for batch in [1, 31, 32, 33, 70, 257] {
-        let mlp = amx_network(&sizes, OutputActivation::Tanh, 41);
+        let mlp = network_on(kernel, &sizes, OutputActivation::Tanh, 41);
         let mut rng = ChaCha8Rng::seed_from_u64(42 + batch as u64);
         let input = random_values(&mut rng, batch * sizes[0]);
         let loss_weights = random_values(&mut rng, batch * sizes[3]);
@@ -389,7 +441,7 @@ fn block_wise_passes_match_the_emulated_bf16_network_and_inference_workspaces() 
         };
         let training = gradients(mlp.workspace());
         let inference = gradients(mlp.inference_workspace());
-        assert_eq!(training, inference, "batch {batch}");
+        assert_eq!(training, inference, "{kernel:?} batch {batch}");
         let emulated = emulate_bf16_network(&mlp, &input, &loss_weights, batch);
         for (what, amx, exact) in [
             ("output", &training.0, &emulated.output),
@@ -401,7 +453,7 @@ fn block_wise_passes_match_the_emulated_bf16_network_and_inference_workspaces() 
             ("input gradient", &training.2, &emulated.input_gradient),
         ] {
             let error = norm_relative_error(amx, exact);
-            assert!(error < 1e-6, "batch {batch} {what}: {error:e}");
+            assert!(error < 1e-6, "{kernel:?} batch {batch} {what}: {error:e}");
         }
     }
 }
@@ -412,20 +464,24 @@ fn block_wise_passes_match_the_emulated_bf16_network_and_inference_workspaces() 
 /// last, partial block of rows.
 #[test]
 fn f32_first_layer_matches_the_f32_kernel_there_and_bf16_after() {
-    if !amx_or_skip("f32_first_layer_matches_the_f32_kernel_there_and_bf16_after") {
-        return;
+    for (mixed_kernel, bf16_kernel) in F32_FIRST_LAYER {
+        match mixed_kernel.runs_here() {
+            Ok(()) => f32_first_layer_matches_on(mixed_kernel, bf16_kernel),
+            Err(reason) => println!("skipping {}: {reason}", mixed_kernel.name()),
+        }
     }
+}
+
+fn f32_first_layer_matches_on(mixed_kernel: Kernel, bf16_kernel: Kernel) {
     let sizes = [28, 256, 33, 4];
     for batch in [1, 17, 33, 256] {
         let mut rng = ChaCha8Rng::seed_from_u64(40 + batch as u64);
         let input = random_values(&mut rng, batch * sizes[0]);
         let f32_network = network_on(Kernel::F32, &sizes, OutputActivation::Identity, 41);
         let mut mixed = f32_network.clone();
-        mixed
-            .set_kernel(Kernel::AmxBf16F32FirstLayer)
-            .expect("AMX available");
+        mixed.set_kernel(mixed_kernel).expect("kernel runs here");
         let mut bf16 = f32_network.clone();
-        bf16.set_kernel(Kernel::AmxBf16).expect("AMX available");
+        bf16.set_kernel(bf16_kernel).expect("kernel runs here");
 
         let mut f32_workspace = f32_network.workspace();
         let f32_output = f32_network.forward(&input, &mut f32_workspace).to_vec();
