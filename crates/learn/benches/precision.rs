@@ -61,9 +61,7 @@ fn main() {
         .set_parameters(critic_parameters)
         .expect("the critic's shape matches its config");
     let mut bf16_critic = f32_critic.clone();
-    bf16_critic
-        .set_kernel(bf16_kernel)
-        .expect("checked above");
+    bf16_critic.set_kernel(bf16_kernel).expect("checked above");
     let mut observation_normalizer = Normalizer::new(dims.observation_dim);
     observation_normalizer
         .restore(state.observation_normalizer.clone())

@@ -1,12 +1,14 @@
-//! DDPG update throughput per kernel (f32 gemm, bf16 AMX) and thread count, and batch-1 actor
-//! latency.
+//! DDPG update throughput per kernel (f32 gemm, bf16 on AMX or AVX512-BF16) and thread count,
+//! and batch-1 actor latency.
 //!
 //! Shapes of FetchPush: input 28 (observation 25 + goal 3), action 4, baselines' 3 x 256 networks.
 //! Batch 256 is baselines' batch; 2048 = 8 x 256 the 8-worker recipe's; 4864 = 19 x 256 (on
 //! request) one batch per published MPI worker.
 //! Run with `cargo bench -p dynagoal-learn --bench update` (pin it, e.g. `taskset -c 1`, for
 //! stable numbers); arguments pick batches (`256`, `2048`, `4864`, `actor`) and kernels (`f32`,
-//! `amx`, and on request only `f32_first_layer`).
+//! `amx`, `avx512`, and on request only `f32_first_layer`: each bf16 kernel that runs here in its
+//! f32-first-layer variant). The kernels of one batch and thread count are timed interleaved,
+//! repetition by repetition, so a shared machine's varying load hits them alike.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -87,24 +89,31 @@ fn update_multiply_adds(hidden: &[usize]) -> usize {
     forward + critic_backward + policy_backward + actor_backward
 }
 
-/// Updates/s of one setting.
+/// Updates/s of one batch size and thread count on each of `kernels`, timed interleaved: each
+/// repetition runs every kernel once in turn.
 fn bench_updates(
     batch: usize,
     updates_per_repetition: usize,
-    kernel: Kernel,
+    kernels: &[Kernel],
     parallel_update: bool,
     rng: &mut ChaCha8Rng,
-) -> Rate {
+) -> Vec<Rate> {
     let config = DdpgConfig {
         parallel_update,
         ..DdpgConfig::default()
     };
-    let mut agent =
-        Ddpg::new(&config, INPUT_DIM, ACTION_DIM, rng).expect("default config is valid");
-    agent.set_kernel(kernel).expect("kernel checked available");
+    let agent = Ddpg::new(&config, INPUT_DIM, ACTION_DIM, rng).expect("default config is valid");
+    let mut agents: Vec<Ddpg> = kernels
+        .iter()
+        .map(|&kernel| {
+            let mut agent = agent.clone();
+            agent.set_kernel(kernel).expect("kernel checked available");
+            agent
+        })
+        .collect();
     let data = RandomBatch::new(batch, rng);
     let clip = (-1.0 / (1.0 - DISCOUNT), 0.0);
-    let mut run = |count: usize| {
+    let run = |agent: &mut Ddpg, count: usize| {
         for _ in 0..count {
             black_box(
                 agent
@@ -115,33 +124,44 @@ fn bench_updates(
     };
     // On a thread of rayon's pool, where the training loop runs its updates (`train::update`):
     // the two-thread update's joins then start from inside the pool.
-    let (wall, cpu): (Vec<f64>, Vec<f64>) = rayon::scope(|_| {
-        run(updates_per_repetition.div_ceil(2).max(3));
-        (0..REPETITIONS)
-            .map(|_| {
+    let samples: Vec<Vec<(f64, f64)>> = rayon::scope(|_| {
+        for agent in &mut agents {
+            run(agent, updates_per_repetition.div_ceil(2).max(3));
+        }
+        let mut samples = vec![Vec::new(); kernels.len()];
+        for _ in 0..REPETITIONS {
+            for (agent, samples) in agents.iter_mut().zip(&mut samples) {
                 let (start, start_cpu) = (Instant::now(), thread_cpu_seconds());
-                run(updates_per_repetition);
+                run(agent, updates_per_repetition);
                 let count = updates_per_repetition as f64;
-                (
+                samples.push((
                     count / start.elapsed().as_secs_f64(),
                     count / (thread_cpu_seconds() - start_cpu),
-                )
-            })
-            .unzip()
+                ));
+            }
+        }
+        samples
     });
-    let (median, min, max) = summary(wall);
-    let (cpu_median, _, _) = summary(cpu);
     let threads = if parallel_update { 2 } else { 1 };
-    println!(
-        "ddpg update, {kernel:>8}, batch {batch:>5}, {threads} thread(s): median {median:8.2} updates/s \
-         (min {min:.2}, max {max:.2}; {REPETITIONS} x {updates_per_repetition} updates); \
-         {cpu_median:.2} per CPU-second of the thread running them",
-        kernel = format!("{kernel:?}"),
-    );
-    Rate {
-        wall: median,
-        cpu: (!parallel_update).then_some(cpu_median),
-    }
+    kernels
+        .iter()
+        .zip(samples)
+        .map(|(kernel, samples)| {
+            let (wall, cpu): (Vec<f64>, Vec<f64>) = samples.into_iter().unzip();
+            let (median, min, max) = summary(wall);
+            let (cpu_median, _, _) = summary(cpu);
+            println!(
+                "ddpg update, {kernel:>8}, batch {batch:>5}, {threads} thread(s): median {median:8.2} updates/s \
+                 (min {min:.2}, max {max:.2}; {REPETITIONS} x {updates_per_repetition} updates); \
+                 {cpu_median:.2} per CPU-second of the thread running them",
+                kernel = format!("{kernel:?}"),
+            );
+            Rate {
+                wall: median,
+                cpu: (!parallel_update).then_some(cpu_median),
+            }
+        })
+        .collect()
 }
 
 /// Updates per second of wall time, and (one thread only) per second the thread ran: on a
@@ -185,11 +205,12 @@ fn product_rate(kernel: Kernel, shape: (usize, usize, usize)) -> Option<(f64, f6
     Some((summary(wall).0, summary(cpu).0))
 }
 
-/// The AMX tile peak: 256^3 on pre-packed bf16 operands. Measured twice, keeping the second:
-/// the first runs partly before the tile unit is at full speed (seen here as ~40% lower).
-fn tile_peak() -> Option<(f64, f64)> {
-    product_rate(Kernel::AmxBf16, (256, 256, 256))?;
-    product_rate(Kernel::AmxBf16, (256, 256, 256))
+/// The bf16 peak: 256^3 on pre-packed bf16 operands on `kernel` (AMX tiles, or AVX512-BF16
+/// where AMX is missing). Measured twice, keeping the second: on AMX the first runs partly
+/// before the tile unit is at full speed (seen here as ~40% lower).
+fn bf16_peak(kernel: Kernel) -> Option<(f64, f64)> {
+    product_rate(kernel, (256, 256, 256))?;
+    product_rate(kernel, (256, 256, 256))
 }
 
 /// Each kernel on the update's product shapes at `batch` rows (operands prepared, so this is
@@ -268,7 +289,7 @@ fn bench_actor_latency(kernel: Kernel, rng: &mut ChaCha8Rng) {
 /// `shapes` (on request: each kernel on the update's product shapes), and `f32` / `amx` for one
 /// kernel), e.g. `cargo bench -p dynagoal-learn --bench update -- 256`.
 /// Ends with a table: updates/s per kernel and thread count, GFLOP/s of the update's matrix
-/// products, their share of the AMX tile peak measured in the same run, and AMX / f32.
+/// products, their share of the bf16 peak measured in the same run, and each kernel / f32.
 fn main() {
     let selected: Vec<String> = std::env::args()
         .skip(1)
@@ -277,27 +298,43 @@ fn main() {
     let named = |names: &[&str]| selected.iter().any(|s| names.contains(&s.as_str()));
     let wanted = |name: &str| !named(&["256", "2048", "4864", "actor"]) || named(&[name]);
     let kernel_wanted = |name: &str| {
-        // `f32_first_layer` (the AMX kernel keeping each network's first forward product in
+        // `f32_first_layer` (the bf16 kernels keeping each network's first forward product in
         // f32) only on request.
-        (name != "f32_first_layer" && !named(&["f32", "amx", "f32_first_layer"])) || named(&[name])
+        (name != "f32_first_layer" && !named(&["f32", "amx", "avx512", "f32_first_layer"]))
+            || named(&[name])
     };
     let mut kernels = Vec::new();
     if kernel_wanted("f32") {
         kernels.push(Kernel::F32);
     }
-    if kernel_wanted("amx") {
-        match nn::amx_available() {
-            Ok(()) => kernels.push(Kernel::AmxBf16),
-            Err(reason) => println!("AMX kernel skipped: {reason}"),
+    for (name, kernel, mixed) in [
+        ("amx", Kernel::AmxBf16, Kernel::AmxBf16F32FirstLayer),
+        (
+            "avx512",
+            Kernel::Avx512Bf16,
+            Kernel::Avx512Bf16F32FirstLayer,
+        ),
+    ] {
+        match kernel.runs_here() {
+            Ok(()) => {
+                if kernel_wanted(name) {
+                    kernels.push(kernel);
+                }
+                if kernel_wanted("f32_first_layer") {
+                    kernels.push(mixed);
+                }
+            }
+            Err(reason) => println!("{} kernel skipped: {reason}", kernel.name()),
         }
     }
-    if kernel_wanted("f32_first_layer") && nn::amx_available().is_ok() {
-        kernels.push(Kernel::AmxBf16F32FirstLayer);
-    }
-    let peak = tile_peak();
-    if let Some((wall, cpu)) = peak {
+    let peak_kernel = [Kernel::AmxBf16, Kernel::Avx512Bf16]
+        .into_iter()
+        .find(|kernel| kernel.runs_here().is_ok());
+    let peak = peak_kernel.and_then(bf16_peak);
+    if let (Some(kernel), Some((wall, cpu))) = (peak_kernel, peak) {
         println!(
-            "AMX tile peak, 256^3 on pre-packed bf16 operands: {wall:.0} GFLOP/s ({cpu:.0} per CPU-second)"
+            "bf16 peak ({}), 256^3 on pre-packed bf16 operands: {wall:.0} GFLOP/s ({cpu:.0} per CPU-second)",
+            kernel.name()
         );
     }
     let flops_per_update = 2.0 * update_multiply_adds(&DdpgConfig::default().hidden) as f64;
@@ -308,15 +345,15 @@ fn main() {
             continue;
         }
         for parallel_update in [false, true] {
-            for &kernel in &kernels {
-                let rate = bench_updates(batch, updates, kernel, parallel_update, &mut rng);
+            let rates = bench_updates(batch, updates, &kernels, parallel_update, &mut rng);
+            for (&kernel, rate) in kernels.iter().zip(rates) {
                 rows.push((batch, parallel_update, kernel, rate));
             }
         }
     }
     if !rows.is_empty() {
         println!(
-            "\n| batch | threads | kernel | updates/s (wall) | vs f32 | per CPU-second | vs f32 | GFLOP/s (per CPU-s) | share of tile peak (per CPU-s) |"
+            "\n| batch | threads | kernel | updates/s (wall) | vs f32 | per CPU-second | vs f32 | GFLOP/s (per CPU-s) | share of bf16 peak (per CPU-s) |"
         );
         println!("|---|---|---|---|---|---|---|---|---|");
     }

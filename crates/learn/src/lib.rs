@@ -3,8 +3,9 @@
 //! goal-proposer seam and the training loop ([`train::train`]).
 //!
 //! Boundary: this crate sees environments only through `dynagoal_core` (specs, the pure goal
-//! reward, the `GoalEnv` trait). It never links MuJoCo. Its `unsafe` lives in two leaf modules:
-//! the GEMM call in `nn/matmul.rs` and the AMX tile kernel in `nn/amx.rs`.
+//! reward, the `GoalEnv` trait). It never links MuJoCo. Its `unsafe` lives in three leaf modules:
+//! the GEMM call in `nn/matmul.rs`, the AMX tile kernel in `nn/amx.rs` and the AVX512-BF16
+//! kernel in `nn/avx512_bf16.rs`.
 
 #![deny(unsafe_code)]
 

@@ -1,6 +1,6 @@
 //! The AMX bf16 matrix product: run-time detection, the tile kernel and the AVX-512
-//! transposes that prepare its operands; the crate's second `unsafe` leaf (the first is
-//! [`super::matmul`]).
+//! transposes that prepare its operands (and those of [`super::avx512_bf16`], which reads the
+//! same layouts); the crate's second `unsafe` leaf (the first is [`super::matmul`]).
 //!
 //! Stable Rust has no tile intrinsics, so each tile instruction is one `asm!` statement; the
 //! compiler never allocates `tmm` registers, so statements cannot clobber each other's tiles.
@@ -421,9 +421,9 @@ pub(crate) fn transpose_block_to_bf16(
     );
     #[cfg(target_arch = "x86_64")]
     if super::avx512_bf16::available().is_ok() {
-        // SAFETY: `avx512_bf16::available()` checked AVX-512F/VL and AVX512-BF16; the asserts above bound every
-        // row read (16 f32 from `(first_depth + i) * source_stride + first_row`) and written (16
-        // bf16 at `(first_row + j) * out_stride + first_depth`).
+        // SAFETY: `avx512_bf16::available()` checked AVX-512F/VL and AVX512-BF16; the asserts
+        // above bound every row read (16 f32 from `(first_depth + i) * source_stride +
+        // first_row`) and written (16 bf16 at `(first_row + j) * out_stride + first_depth`).
         unsafe {
             transpose_block(
                 source.as_ptr().add(first_depth * source_stride + first_row),
@@ -492,8 +492,8 @@ pub(crate) fn transpose_pair_block(
     );
     #[cfg(target_arch = "x86_64")]
     if super::avx512_bf16::available().is_ok() {
-        // SAFETY: `avx512_bf16::available()` checked AVX-512F; the asserts bound the 16 rows of 16 values
-        // read and written.
+        // SAFETY: `avx512_bf16::available()` checked AVX-512F; the asserts bound the 16 rows of
+        // 16 values read and written.
         unsafe {
             use std::arch::x86_64::*;
             let base = source

@@ -165,7 +165,11 @@ fn product(
             && padded_columns >= columns,
         "bf16 matmul operand padding"
     );
-    assert_eq!(a.data().len(), padded_rows * stride, "bf16 A operand length");
+    assert_eq!(
+        a.data().len(),
+        padded_rows * stride,
+        "bf16 A operand length"
+    );
     assert_eq!(
         b.data().len(),
         padded_depth / 2 * padded_columns,
@@ -204,7 +208,9 @@ unsafe fn blocked_product(
     mut finish_rows: impl FnMut(Range<usize>, &mut [f32]),
 ) {
     let stride = a.stride();
-    let pairs = stride / 2;
+    // The depth padding is zero, so only pairs holding a real depth index are multiplied (the
+    // tiles must take all 32; a depth-4 product here does 2 pairs, not 16).
+    let pairs = a.depth().div_ceil(2);
     let strips = columns.div_ceil(TILE_COLUMNS);
     let (a_data, b_data) = (a.data().as_ptr(), b.data().as_ptr());
     let strip_length = b.strip_length();
@@ -231,9 +237,9 @@ unsafe fn blocked_product(
                     break;
                 }
                 // SAFETY, reads: A rows `first_row..first_row + 8` (< padded_rows) at pairs
-                // `0..stride/2`, inside `a.data()` (`padded_rows * stride` values); B strips
-                // `first_strip..first_strip + group` (< padded_columns / 16) at pair rows
-                // `0..stride/2`, each strip `strip_length` pairs, inside `b.data()`.
+                // `0..pairs` (`pairs <= stride / 2`), inside `a.data()` (`padded_rows * stride`
+                // values); B strips `first_strip..first_strip + group` (< padded_columns / 16) at
+                // pair rows `0..pairs`, each strip `strip_length` pairs, inside `b.data()`.
                 // Writes: rows `first_row..first_row + stored_rows` (< rows) of the destination
                 // at `(row - base_row) * columns`, strip columns masked to `< columns`; for a
                 // block destination `row - base_row < 32` and it is `32 * columns` long.
