@@ -515,7 +515,7 @@ mod tests {
     }
 
     #[test]
-    fn a_resumed_run_keeps_a_kernel_that_runs_and_leaves_amx_only_where_auto_chose_it() {
+    fn a_resumed_run_keeps_a_kernel_that_runs_and_leaves_bf16_only_where_auto_chose_it() {
         let mut run = resolved(TrainConfig::default());
         let missing = Err("no AMX here");
         run.derived.nn_kernel = Kernel::F32;
@@ -545,6 +545,28 @@ mod tests {
             KernelOnResume::Refuse {
                 recorded: Kernel::AmxBf16,
                 reason: "no AMX here".into()
+            }
+        );
+
+        // The AVX512-BF16 kernels follow the same rules.
+        let no_avx512 = Err("no AVX512-BF16 here");
+        run.config.nn.kernel = KernelChoice::Auto;
+        run.derived.nn_kernel = Kernel::Avx512Bf16F32FirstLayer;
+        assert_eq!(run.kernel_on_resume(Ok(())), KernelOnResume::Keep);
+        assert_eq!(
+            run.kernel_on_resume(no_avx512),
+            KernelOnResume::FallBackToF32 {
+                recorded: Kernel::Avx512Bf16F32FirstLayer,
+                reason: "no AVX512-BF16 here".into()
+            }
+        );
+        run.config.nn.kernel = KernelChoice::Avx512Bf16;
+        run.derived.nn_kernel = Kernel::Avx512Bf16;
+        assert_eq!(
+            run.kernel_on_resume(no_avx512),
+            KernelOnResume::Refuse {
+                recorded: Kernel::Avx512Bf16,
+                reason: "no AVX512-BF16 here".into()
             }
         );
     }

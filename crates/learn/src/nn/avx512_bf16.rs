@@ -20,8 +20,10 @@ use std::sync::OnceLock;
 use super::bf16::{Bf16Packed, Bf16Rows, TILE_COLUMNS, TILE_DEPTH, TILE_ROWS};
 
 /// Rows of C one call of the micro-kernel computes.
+#[cfg(target_arch = "x86_64")]
 const MICRO_ROWS: usize = 8;
 /// 16-column strips of C one call of the micro-kernel computes (at most).
+#[cfg(target_arch = "x86_64")]
 const MICRO_STRIPS: usize = 3;
 /// Rows handed to `finish_rows` at a time: the tile kernel's block, so the passes over the
 /// product see the same blocks on either kernel.
