@@ -471,7 +471,7 @@ impl TrainConfig {
                 * spec.max_episode_steps,
             ddf_bins,
             nn_kernel: kernel.kernel,
-            nn_kernel_fallback: kernel.fallback_reason.map(String::from),
+            nn_kernel_fallback: kernel.fallback_reason,
         };
         Ok(ResolvedConfig {
             env_id: spec.id.clone(),
