@@ -291,27 +291,28 @@ impl ResolvedConfig {
     }
 }
 
-/// What resuming a run does with the kernel it recorded, on a machine where AMX is or is not
-/// `available`.
+/// What resuming a run does with the kernel it recorded, on a machine where that kernel is or
+/// is not `available`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum KernelOnResume {
     /// The recorded kernel runs here: keep it, so the run continues exactly.
     Keep,
-    /// The run recorded an AMX kernel that cannot run here, and its `nn.kernel` is `auto`
+    /// The run recorded a bf16 kernel that cannot run here, and its `nn.kernel` is `auto`
     /// (which asks for the fastest kernel the machine has): continue on f32. From here on its
-    /// results differ from a continuation on an AMX machine, as any run's do across CPUs.
+    /// results differ from a continuation where the kernel runs, as any run's do across CPUs.
     FallBackToF32 { recorded: Kernel, reason: String },
-    /// The run asked for an AMX kernel by name, which cannot run here.
+    /// The run asked for a bf16 kernel by name, which cannot run here.
     Refuse { recorded: Kernel, reason: String },
 }
 
 impl ResolvedConfig {
-    /// Decides [`KernelOnResume`] for this run given whether AMX is `available` here (a
-    /// Slurm task requeued onto a node without AMX, a run copied to another machine).
+    /// Decides [`KernelOnResume`] for this run given whether its recorded kernel is
+    /// `available` here (`Kernel::runs_here`; a Slurm task requeued onto a node without AMX or
+    /// AVX512-BF16, a run copied to another machine).
     pub fn kernel_on_resume(&self, available: Result<(), &str>) -> KernelOnResume {
         let recorded = self.derived.nn_kernel;
         match available {
-            _ if !recorded.uses_amx() => KernelOnResume::Keep,
+            _ if !recorded.uses_bf16() => KernelOnResume::Keep,
             Ok(()) => KernelOnResume::Keep,
             Err(reason) if self.config.nn.kernel == KernelChoice::Auto => {
                 KernelOnResume::FallBackToF32 {
@@ -488,7 +489,7 @@ impl TrainConfig {
                 * spec.max_episode_steps,
             ddf_bins,
             nn_kernel: kernel.kernel,
-            nn_kernel_fallback: kernel.fallback_reason.map(String::from),
+            nn_kernel_fallback: kernel.fallback_reason,
         };
         Ok(ResolvedConfig {
             env_id: spec.id.clone(),
@@ -532,7 +533,7 @@ mod tests {
     }
 
     #[test]
-    fn a_resumed_run_keeps_a_kernel_that_runs_and_leaves_amx_only_where_auto_chose_it() {
+    fn a_resumed_run_keeps_a_kernel_that_runs_and_leaves_bf16_only_where_auto_chose_it() {
         let mut run = resolved(TrainConfig::default());
         let missing = Err("no AMX here");
         run.derived.nn_kernel = Kernel::F32;
@@ -562,6 +563,28 @@ mod tests {
             KernelOnResume::Refuse {
                 recorded: Kernel::AmxBf16,
                 reason: "no AMX here".into()
+            }
+        );
+
+        // The AVX512-BF16 kernels follow the same rules.
+        let no_avx512 = Err("no AVX512-BF16 here");
+        run.config.nn.kernel = KernelChoice::Auto;
+        run.derived.nn_kernel = Kernel::Avx512Bf16F32FirstLayer;
+        assert_eq!(run.kernel_on_resume(Ok(())), KernelOnResume::Keep);
+        assert_eq!(
+            run.kernel_on_resume(no_avx512),
+            KernelOnResume::FallBackToF32 {
+                recorded: Kernel::Avx512Bf16F32FirstLayer,
+                reason: "no AVX512-BF16 here".into()
+            }
+        );
+        run.config.nn.kernel = KernelChoice::Avx512Bf16;
+        run.derived.nn_kernel = Kernel::Avx512Bf16;
+        assert_eq!(
+            run.kernel_on_resume(no_avx512),
+            KernelOnResume::Refuse {
+                recorded: Kernel::Avx512Bf16,
+                reason: "no AVX512-BF16 here".into()
             }
         );
     }
