@@ -4,8 +4,8 @@
 
 use crate::agent::Algorithm;
 use crate::curriculum::SnapshotConfig;
+use crate::curriculum::ddf::{DdfConfig, DistanceBins};
 use crate::curriculum::mega::MegaConfig;
-use crate::ddf::{DdfConfig, DistanceBins};
 use crate::ddpg::DdpgConfig;
 use crate::nn::{Kernel, KernelChoice};
 use crate::replay::Relabel;
@@ -209,7 +209,7 @@ pub enum ConfigError {
     #[error(transparent)]
     Sac(#[from] crate::sac::SacError),
     #[error(transparent)]
-    Ddf(#[from] crate::ddf::DdfConfigError),
+    Ddf(#[from] crate::curriculum::ddf::DdfConfigError),
     #[error(transparent)]
     Mega(#[from] crate::curriculum::mega::MegaConfigError),
     #[error(transparent)]

@@ -12,7 +12,6 @@ pub mod agent;
 pub mod checkpoint;
 pub mod config;
 pub mod curriculum;
-pub mod ddf;
 pub mod ddpg;
 pub mod evaluation;
 pub mod metrics;

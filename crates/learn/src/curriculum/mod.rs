@@ -1,6 +1,6 @@
 //! The goal-proposer seam: at the start of each training episode a proposer may replace the
 //! env's goal. The HER baseline ([`EnvGoals`]) never does; the DDF generator (paper section 3.2,
-//! [`crate::ddf`]) and MEGA / OMEGA ([`mega`]) plug in here. Evaluation never consults a proposer.
+//! [`ddf`]) and MEGA / OMEGA ([`mega`]) plug in here. Evaluation never consults a proposer.
 //!
 //! A proposer reads, never writes, what curricula in the literature use ([`CurriculumContext`]):
 //! the replay buffer, the actor, and the critic as `Q(s, g, pi(s, g))`. It owns its hooks (the
@@ -8,6 +8,7 @@
 //! state. [`build_proposer`] is the one place a goal source becomes a proposer: a new curriculum
 //! is one file and one [`GoalSource`] variant. This module never imports from the training loop.
 
+pub mod ddf;
 pub mod diagnostics;
 pub mod mega;
 mod snapshots;
@@ -18,9 +19,9 @@ pub use snapshots::{GOALS_FILE, GoalSnapshots, SnapshotConfig};
 use crate::agent::GoalValues;
 use crate::checkpoint::ProposerState;
 use crate::config::{GoalSource, ResolvedConfig};
-use crate::ddf::DdfGoals;
 use crate::policy::Policy;
 use crate::replay::ReplayBuffer;
+use ddf::DdfGoals;
 use dynagoal_core::GoalObservation;
 use rand_chacha::ChaCha8Rng;
 use std::path::Path;
