@@ -58,11 +58,11 @@ fn main() {
     let path =
         std::env::temp_dir().join(format!("dynagoal-bench-checkpoint-{}", std::process::id()));
     let write = median_ms(|| {
-        dynagoal_learn::policy::write_atomically(&path, black_box(&bytes)).unwrap();
+        dynagoal_learn::fs::write_atomically(&path, black_box(&bytes)).unwrap();
     });
     let buffered_save = median_ms(|| {
         let bytes = writer(black_box(&arrays)).to_bytes().unwrap();
-        dynagoal_learn::policy::write_atomically(&path, &bytes).unwrap();
+        dynagoal_learn::fs::write_atomically(&path, &bytes).unwrap();
     });
     let streamed_save = median_ms(|| {
         let temporary = writer(black_box(&arrays)).write_temporary(&path).unwrap();

@@ -13,16 +13,14 @@
 //! - the batched, read-only critic view curricula use ([`GoalValues`]);
 //! - its whole state as named tensors plus JSON ([`AgentState`]), for checkpoints.
 //!
-//! [`build_agent`] is the one place an [`Algorithm`] becomes an agent: adding a backbone is one
+//! [`crate::registry::build_agent`] is the one place an [`Algorithm`] becomes an agent: adding a backbone is one
 //! module implementing [`Agent`] and one [`Algorithm`] variant (with its arm there).
 
-use crate::config::ResolvedConfig;
-use crate::ddpg::{Ddpg, DdpgAgent, DdpgError};
+use crate::ddpg::DdpgError;
 use crate::nn::{Kernel, Mlp, MlpWorkspace};
 pub use crate::policy::ActorView;
 use crate::policy::{ActorHead, Exploration, Policy};
-use crate::sac::{SacError, SoftActorCritic};
-use dynagoal_core::EnvSpec;
+use crate::sac::SacError;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -155,63 +153,6 @@ pub trait Agent: Send {
 
     /// Restores [`Agent::save_state`]; every length is checked before anything changes.
     fn load_state(&mut self, state: &AgentState) -> Result<(), AgentError>;
-}
-
-/// The agent `config.config.agent.algo` names, for `spec`'s dimensions, initialised from `rng`,
-/// on the config's kernel.
-pub fn build_agent(
-    config: &ResolvedConfig,
-    spec: &EnvSpec,
-    rng: &mut ChaCha8Rng,
-) -> Result<Box<dyn Agent>, AgentError> {
-    let input_dim = spec.observation_dim + spec.goal_dim;
-    let derived = &config.derived;
-    let discount = derived.discount as f32;
-    let target_clip = (
-        derived
-            .target_clip_low
-            .map_or(f32::NEG_INFINITY, |v| v as f32),
-        derived.target_clip_high.map_or(f32::INFINITY, |v| v as f32),
-    );
-    let mut agent: Box<dyn Agent> = match config.config.agent.algo {
-        Algorithm::Ddpg => {
-            let ddpg = Ddpg::new(&config.config.ddpg, input_dim, spec.action_dim, rng)?;
-            let agent_config = &config.config.agent;
-            Box::new(DdpgAgent {
-                ddpg,
-                discount,
-                target_clip,
-                exploration: Exploration::NoisyDeterministic {
-                    gaussian_noise: agent_config.gaussian_noise,
-                    random_action_probability: agent_config.random_action_probability,
-                    action_bound: config.config.ddpg.max_action,
-                },
-            })
-        }
-        Algorithm::Sac => Box::new(
-            SoftActorCritic::sac(
-                &config.config.sac,
-                input_dim,
-                spec.action_dim,
-                discount,
-                rng,
-            )?
-            .with_target_clip(target_clip),
-        ),
-        Algorithm::Tqc => Box::new(
-            SoftActorCritic::tqc(
-                &config.config.sac,
-                &config.config.tqc,
-                input_dim,
-                spec.action_dim,
-                discount,
-                rng,
-            )?
-            .with_target_clip(target_clip),
-        ),
-    };
-    agent.set_kernel(derived.nn_kernel)?;
-    Ok(agent)
 }
 
 /// Writes critic input rows `[inputs_i, actions_i / action_scale]` into `destination`

@@ -159,6 +159,88 @@ impl EvaluationSummary {
     }
 }
 
+/// The result of an evaluation.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Evaluation {
+    /// Share of episodes that ended in success (`is_success` at the last step).
+    pub success: f64,
+    /// MuJoCo warnings seen.
+    pub sim_warnings: u64,
+    /// Every episode's result, in episode order.
+    pub episodes: Vec<EpisodeResult>,
+}
+
+/// The one evaluation: `episodes` episodes of the deterministic `policy` on the env's own goals,
+/// episode `i` reset with `reset_seed(i)` and run by env `i % envs` (all in parallel).
+/// Episodes are reset by seed and the runner keeps no state between them, so the results do not
+/// depend on the number of workers.
+pub fn evaluate_on<W: AsMut<dyn GoalEnv> + Send>(
+    workers: &mut [W],
+    policy: &Policy,
+    episodes: usize,
+    reset_seed: impl Fn(usize) -> u64 + Sync,
+) -> Result<Evaluation, EnvError> {
+    let lanes = workers.len().min(episodes);
+    let run = |lane: usize, worker: &mut W| {
+        let indices = (lane..episodes).step_by(lanes);
+        evaluate_episodes(policy, worker.as_mut(), indices, &reset_seed, |_, _| {})
+    };
+    let per_lane: Vec<Vec<EpisodeResult>> = match lanes {
+        0 => Vec::new(),
+        1 => vec![run(0, &mut workers[0])?],
+        _ => std::thread::scope(|scope| {
+            let handles: Vec<_> = workers[..lanes]
+                .iter_mut()
+                .enumerate()
+                .map(|(lane, worker)| {
+                    let run = &run;
+                    scope.spawn(move || run(lane, worker))
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|handle| handle.join().expect("evaluation thread panicked"))
+                .collect::<Result<_, _>>()
+        })?,
+    };
+    let results: Vec<EpisodeResult> = (0..episodes)
+        .map(|index| per_lane[index % lanes][index / lanes])
+        .collect();
+    let successes = results.iter().filter(|result| result.success).count();
+    Ok(Evaluation {
+        // NaN for no episodes, as the loop's other undefined means.
+        success: if results.is_empty() {
+            f64::NAN
+        } else {
+            successes as f64 / results.len() as f64
+        },
+        sim_warnings: results.iter().map(|result| result.sim_warnings).sum(),
+        episodes: results,
+    })
+}
+
+/// A saved policy on the env's own goals: the loop's evaluation over `episodes` episodes (one
+/// per env at a time), reset seeds derived from `seed` ([`reset_seeds`]).
+pub fn evaluate(
+    policy: &Policy,
+    mut envs: Vec<Box<dyn GoalEnv>>,
+    episodes: usize,
+    seed: u64,
+) -> Result<Evaluation, EvaluationError> {
+    if envs.is_empty() {
+        return Err(EvaluationError::NoEnvironments);
+    }
+    Ok(evaluate_on(&mut envs, policy, episodes, reset_seeds(seed))?)
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum EvaluationError {
+    #[error("environment: {0}")]
+    Env(#[from] EnvError),
+    #[error("the envs do not match: no environments")]
+    NoEnvironments,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

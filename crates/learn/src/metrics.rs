@@ -127,7 +127,7 @@ impl CsvSink {
     pub fn resume(path: &Path, next_epoch: usize) -> std::io::Result<Self> {
         let text = std::fs::read_to_string(path).unwrap_or_default();
         let kept = keep_rows_before_epoch(&text, next_epoch);
-        crate::policy::write_atomically(path, kept.as_bytes())?;
+        crate::fs::write_atomically(path, kept.as_bytes())?;
         let file = std::fs::OpenOptions::new().append(true).open(path)?;
         Ok(Self {
             file,
@@ -164,7 +164,7 @@ impl CsvSink {
                     rewritten.push_str(&row.join(","));
                     rewritten.push('\n');
                 }
-                crate::policy::write_atomically(&self.path, rewritten.as_bytes())?;
+                crate::fs::write_atomically(&self.path, rewritten.as_bytes())?;
                 self.file = std::fs::OpenOptions::new().append(true).open(&self.path)?;
                 Ok(())
             }

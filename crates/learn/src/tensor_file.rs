@@ -12,7 +12,7 @@
 //! error up to 32 bits and misses random damage with probability 2^-32, which is what a
 //! corruption check needs (it is not a defence against a forger).
 
-use crate::policy::{write_atomically, write_temporary_with};
+use crate::fs::{write_atomically, write_temporary_with};
 use safetensors::tensor::{Dtype, TensorView};
 use serde::{Deserialize, Serialize};
 use std::borrow::Cow;

@@ -12,7 +12,8 @@ use dynagoal_learn::evaluation::{evaluate_episodes, reset_seeds};
 use dynagoal_learn::metrics::{EpochMetrics, MetricSink};
 use dynagoal_learn::policy::Policy;
 use dynagoal_learn::replay::Relabel;
-use dynagoal_learn::train::{POLICY_FILE, RunControl, TrainError, evaluate, train};
+use dynagoal_learn::evaluation::evaluate;
+use dynagoal_learn::train::{POLICY_FILE, RunControl, TrainError, train};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Keeps every row in memory.

@@ -10,10 +10,11 @@ use anyhow::bail;
 use clap::Args;
 use dynagoal_core::EnvSpec;
 use dynagoal_envs::AssetDir;
+use dynagoal_learn::evaluation::evaluate;
 use dynagoal_learn::evaluation::{EvaluationSummary, evaluate_episodes, reset_seeds};
 use dynagoal_learn::policy::Policy;
 use dynagoal_learn::tensor_file::Integrity;
-use dynagoal_learn::train::{POLICY_FILE, evaluate};
+use dynagoal_learn::train::POLICY_FILE;
 use serde::Serialize;
 use std::path::PathBuf;
 

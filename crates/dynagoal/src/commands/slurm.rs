@@ -359,7 +359,7 @@ pub fn submit(submission: &Submission<'_>, options: &SlurmOptions) -> anyhow::Re
     let workdir = std::env::current_dir().context("cannot read the working directory")?;
     let script = batch_script(submission, options, &executable, &workdir);
     let path = submission.out.join(SCRIPT_FILE);
-    dynagoal_learn::policy::write_atomically(&path, script.as_bytes())
+    dynagoal_learn::fs::write_atomically(&path, script.as_bytes())
         .with_context(|| format!("cannot write {}", path.display()))?;
     let output = Command::new("sbatch")
         .arg("--parsable")

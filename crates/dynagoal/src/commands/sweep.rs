@@ -302,7 +302,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
         "cells": cells.iter().map(Cell::name).collect::<Vec<_>>(),
     });
     check_same_settings(&out, &manifest)?;
-    dynagoal_learn::policy::write_atomically(
+    dynagoal_learn::fs::write_atomically(
         &out.join(MANIFEST_FILE),
         serde_json::to_string_pretty(&manifest)?.as_bytes(),
     )?;

@@ -5,7 +5,7 @@
 //! A proposer reads, never writes, what curricula in the literature use ([`CurriculumContext`]):
 //! the replay buffer, the actor, and the critic as `Q(s, g, pi(s, g))`. It owns its hooks (the
 //! per-cycle refit, the per-episode outcome, per-epoch metrics and snapshots) and its checkpoint
-//! state. [`build_proposer`] is the one place a goal source becomes a proposer: a new curriculum
+//! state. [`crate::registry::build_proposer`] is the one place a goal source becomes a proposer: a new curriculum
 //! is one file and one [`GoalSource`] variant. This module never imports from the training loop.
 
 pub mod ddf;
@@ -18,13 +18,10 @@ pub use snapshots::{GOALS_FILE, GoalSnapshots, SnapshotConfig};
 
 use crate::agent::GoalValues;
 use crate::checkpoint::ProposerState;
-use crate::config::{GoalSource, ResolvedConfig};
 use crate::policy::Policy;
 use crate::replay::ReplayBuffer;
-use ddf::DdfGoals;
 use dynagoal_core::GoalObservation;
 use rand_chacha::ChaCha8Rng;
-use std::path::Path;
 
 /// What a proposer may read when it chooses a goal or updates itself.
 pub struct CurriculumContext<'a> {
@@ -93,53 +90,6 @@ pub trait GoalProposer {
     }
 }
 
-#[derive(Debug, thiserror::Error, PartialEq)]
-pub enum CurriculumError {
-    #[error(
-        "--goals ddf needs derived.ddf_bins in the resolved config; resolve the config with --goals ddf"
-    )]
-    MissingDdfBins,
-    #[error(transparent)]
-    Kernel(#[from] crate::nn::NnError),
-}
-
-/// The proposer of `config.goals`. `run_dir` receives a proposer's own diagnostics files.
-pub fn build_proposer(
-    config: &ResolvedConfig,
-    run_dir: &Path,
-) -> Result<Box<dyn GoalProposer>, CurriculumError> {
-    let derived = &config.derived;
-    Ok(match config.goals {
-        GoalSource::Env => Box::new(EnvGoals),
-        GoalSource::Ddf => Box::new(
-            DdfGoals::new(
-                config.config.ddf.clone(),
-                derived
-                    .ddf_bins
-                    .clone()
-                    .ok_or(CurriculumError::MissingDdfBins)?,
-                derived.observation_dim,
-                derived.goal_dim,
-                run_dir.to_path_buf(),
-            )
-            .with_kernel(derived.nn_kernel)?,
-        ),
-        GoalSource::Mega => mega_goals(config, mega::Variant::Mega),
-        GoalSource::Omega => mega_goals(config, mega::Variant::Omega),
-    })
-}
-
-fn mega_goals(config: &ResolvedConfig, variant: mega::Variant) -> Box<dyn GoalProposer> {
-    let derived = &config.derived;
-    Box::new(mega::MegaGoals::new(
-        config.config.mega.clone(),
-        variant,
-        derived.goal_dim,
-        derived.discount,
-        derived.max_episode_steps,
-    ))
-}
-
 /// The baseline: train on the env's own random goals.
 #[derive(Debug, Default)]
 pub struct EnvGoals;
@@ -152,33 +102,5 @@ impl GoalProposer for EnvGoals {
         _: &mut ChaCha8Rng,
     ) -> Option<Vec<f64>> {
         None
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::config::TrainConfig;
-    use dynagoal_core::GoalEnv;
-    use dynagoal_core::point::PointReach;
-
-    #[test]
-    fn every_goal_source_builds_its_proposer_and_a_missing_input_is_an_error() {
-        let spec = PointReach::new().spec().clone();
-        for goals in GoalSource::ALL {
-            let resolved = TrainConfig::default().resolve(&spec, goals, 0).unwrap();
-            assert!(build_proposer(&resolved, &std::env::temp_dir()).is_ok());
-            // The name is the one configs and run directories use.
-            let toml = toml::to_string(&resolved).unwrap();
-            assert!(toml.contains(&format!("goals = \"{}\"", goals.name())));
-        }
-        let mut ddf = TrainConfig::default()
-            .resolve(&spec, GoalSource::Ddf, 0)
-            .unwrap();
-        ddf.derived.ddf_bins = None;
-        assert_eq!(
-            build_proposer(&ddf, &std::env::temp_dir()).err(),
-            Some(CurriculumError::MissingDdfBins)
-        );
     }
 }

@@ -57,7 +57,7 @@ impl GoalSnapshots {
             return Ok(Self::new(path));
         };
         let kept = crate::metrics::keep_rows_before_epoch(&text, next_epoch);
-        crate::policy::write_atomically(&path, kept.as_bytes())?;
+        crate::fs::write_atomically(&path, kept.as_bytes())?;
         let file = std::fs::OpenOptions::new().append(true).open(&path)?;
         Ok(Self {
             path,

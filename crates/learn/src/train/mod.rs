@@ -18,26 +18,30 @@
 //! and the episode's index, and workers' results are gathered in episode order, so the metrics
 //! do not depend on `rollout_threads` or on thread timing.
 
-use crate::agent::{Agent, AgentError, TransitionBatch, build_agent};
-use crate::checkpoint::{
-    CHECKPOINT_FILE, CheckpointError, Mean, Progress, StatisticMeans, TrainState,
-};
+use crate::agent::{Agent, AgentError};
+use crate::checkpoint::{CHECKPOINT_FILE, CheckpointError, TrainState};
 use crate::config::{ResolvedConfig, RolloutSchedule};
 use crate::curriculum::{
     CurriculumContext, EpisodeReport, GOALS_FILE, GoalProposer, GoalSnapshots,
 };
-use crate::evaluation::{EpisodeResult, evaluate_episodes, reset_seeds};
+use crate::evaluation::evaluate_on;
 use crate::metrics::{EpochMetrics, MetricSink, PhaseTimes};
-use crate::policy::{Exploration, Policy, PolicyError, PolicyScratch};
+use crate::policy::{Policy, PolicyError};
+use crate::progress::{Mean, Progress, StatisticMeans};
+use crate::registry::build_agent;
 use crate::replay::{Episode, EpisodeSource, ReplayBuffer, ReplayError, TransitionSample};
-use dynagoal_core::{
-    EnvError, EnvSpec, GoalEnv, GoalObservation, GoalReward, ResetOptions, SeedTree, SimWarning,
-};
+use dynagoal_core::{EnvError, EnvSpec, GoalEnv, GoalReward, SeedTree};
 use rand_chacha::ChaCha8Rng;
 use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
+
+mod batch;
+mod rollout;
+
+use batch::TrainingBatch;
+use rollout::{EpisodeOutcome, EpisodePlan, GoalRecord, Worker, collect, workers_for};
 
 /// The file a run directory keeps its latest policy in.
 pub const POLICY_FILE: &str = "policy.safetensors";
@@ -81,180 +85,6 @@ pub struct TrainSummary {
     pub wall_time_s: f64,
 }
 
-/// An environment with the buffers one rollout thread needs.
-struct Worker {
-    env: Box<dyn GoalEnv>,
-    observation: GoalObservation,
-    scratch: PolicyScratch,
-    action: Vec<f32>,
-}
-
-impl Worker {
-    /// Starts an episode from a derived seed (every episode's seed, so no env state carries over).
-    fn reset(&mut self, seed: u64) -> Result<(), EnvError> {
-        self.env
-            .reset(&ResetOptions::seeded(seed), &mut self.observation)
-    }
-}
-
-/// How one episode ended.
-#[derive(Clone, Copy, Debug, Default)]
-struct EpisodeOutcome {
-    final_success: bool,
-    /// `is_success` at some step: the goal was reached at least once.
-    reached_once: bool,
-    sim_warnings: u64,
-    /// The simulator went unstable (and reset itself): the episode was cut short and its
-    /// recording dropped, since its last transition is a teleport.
-    unstable: bool,
-}
-
-/// Runs `worker`'s current episode (already reset) to its end. With `exploration` the actions are
-/// perturbed and the episode is recorded into `episode`.
-fn run_episode(
-    worker: &mut Worker,
-    policy: &Policy,
-    mut exploration: Option<(&Exploration, &mut ChaCha8Rng)>,
-    mut episode: Option<&mut Episode>,
-) -> Result<EpisodeOutcome, TrainError> {
-    let mut outcome = EpisodeOutcome::default();
-    if let Some(episode) = episode.as_deref_mut() {
-        episode.begin_from(&worker.observation)?;
-    }
-    loop {
-        match exploration.as_mut() {
-            Some((exploration, rng)) => policy.explore(
-                &worker.observation,
-                exploration,
-                &mut worker.scratch,
-                rng,
-                &mut worker.action,
-            ),
-            None => policy.act(&worker.observation, &mut worker.scratch, &mut worker.action),
-        }
-        let step = worker.env.step(&worker.action, &mut worker.observation)?;
-        outcome.sim_warnings += u64::from(step.warning.is_some());
-        if step.warning == Some(SimWarning::Unstable) {
-            outcome.unstable = true;
-            if let Some(episode) = episode {
-                episode.clear();
-            }
-            return Ok(outcome);
-        }
-        outcome.reached_once |= step.is_success;
-        if let Some(episode) = episode.as_deref_mut() {
-            episode.push_step_from(&worker.action, &worker.observation, step.terminated)?;
-        }
-        if step.terminated || step.truncated {
-            outcome.final_success = step.is_success;
-            return Ok(outcome);
-        }
-    }
-}
-
-/// Runs one episode per `(worker, job)` pair, in parallel when there is more than one.
-fn run_wave<J: Send>(
-    workers: &mut [Worker],
-    jobs: Vec<J>,
-    run: impl Fn(&mut Worker, J) -> Result<EpisodeOutcome, TrainError> + Sync,
-) -> Result<Vec<EpisodeOutcome>, TrainError> {
-    if jobs.len() == 1 {
-        let job = jobs.into_iter().next().expect("one job");
-        return Ok(vec![run(&mut workers[0], job)?]);
-    }
-    std::thread::scope(|scope| {
-        let handles: Vec<_> = workers
-            .iter_mut()
-            .zip(jobs)
-            .map(|(worker, job)| {
-                let run = &run;
-                scope.spawn(move || run(worker, job))
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|handle| handle.join().expect("rollout thread panicked"))
-            .collect()
-    })
-}
-
-/// Training inputs assembled from a HER sample, reused across updates.
-struct TrainingBatch {
-    sample: TransitionSample,
-    inputs: Vec<f32>,
-    next_inputs: Vec<f32>,
-}
-
-impl TrainingBatch {
-    fn new() -> Self {
-        Self {
-            sample: TransitionSample::default(),
-            inputs: Vec::new(),
-            next_inputs: Vec::new(),
-        }
-    }
-
-    /// Samples from `source` and normalises `[observation, goal]` rows with the policy's stats.
-    fn sample(
-        &mut self,
-        source: &impl EpisodeSource,
-        config: &ResolvedConfig,
-        spec: &EnvSpec,
-        policy: &Policy,
-        rng: &mut ChaCha8Rng,
-    ) -> Result<TransitionBatch<'_>, TrainError> {
-        let batch_size = config.config.agent.batch_size;
-        source.sample_transitions(
-            batch_size,
-            config.config.replay.relabel,
-            &spec.reward,
-            rng,
-            &mut self.sample,
-        )?;
-        let (observation_dim, goal_dim) = (spec.observation_dim, spec.goal_dim);
-        let width = observation_dim + goal_dim;
-        self.inputs.resize(batch_size * width, 0.0);
-        self.next_inputs.resize(batch_size * width, 0.0);
-        let normalize =
-            |normalizer: &crate::normalizer::Normalizer, raw: &[f32], out: &mut [f32], column| {
-                normalizer
-                    .normalize_into_columns(raw, out, width, column)
-                    .expect("widths match the spec");
-            };
-        normalize(
-            &policy.observation_normalizer,
-            &self.sample.observations,
-            &mut self.inputs,
-            0,
-        );
-        normalize(
-            &policy.goal_normalizer,
-            &self.sample.goals,
-            &mut self.inputs,
-            observation_dim,
-        );
-        normalize(
-            &policy.observation_normalizer,
-            &self.sample.next_observations,
-            &mut self.next_inputs,
-            0,
-        );
-        normalize(
-            &policy.goal_normalizer,
-            &self.sample.goals,
-            &mut self.next_inputs,
-            observation_dim,
-        );
-        Ok(TransitionBatch {
-            inputs: &self.inputs,
-            actions: &self.sample.actions,
-            rewards: &self.sample.rewards,
-            next_inputs: &self.next_inputs,
-            bootstrap_mask: &self.sample.bootstrap_mask,
-        })
-    }
-}
-
 /// baselines' `_update_normalizer`: HER-sample `T x n_episodes` transitions from just the new
 /// episodes and feed their observations and (relabelled) goals to the normalisers.
 fn update_normalizers(
@@ -284,25 +114,6 @@ fn update_normalizers(
     policy.observation_normalizer.recompute_stats();
     policy.goal_normalizer.recompute_stats();
     Ok(())
-}
-
-/// One training episode, planned in episode order before it runs: where it starts, the goal the
-/// proposer gave it, its exploration stream, and the goal distances the diagnostics record.
-struct EpisodePlan {
-    reset_seed: u64,
-    goal: Option<Vec<f64>>,
-    exploration: ChaCha8Rng,
-    record: GoalRecord,
-}
-
-/// What the goal diagnostics record of an episode's goal.
-#[derive(Clone, Copy, Debug)]
-struct GoalRecord {
-    proposed: bool,
-    /// From the initial achieved goal.
-    distance: f64,
-    /// The distance of the env goal a proposal replaced.
-    replaced_distance: Option<f64>,
 }
 
 /// Plans the next `count` episodes in episode order: resets `worker` to each one's start and asks
@@ -350,38 +161,6 @@ fn plan_episodes(
         state.progress.episode_index += 1;
     }
     Ok(plans)
-}
-
-/// Runs the planned episodes with the exploring `policy`, in waves of one episode per worker,
-/// recording episode `i` into `episodes[i]`. Returns each outcome with its plan's record, in
-/// episode order.
-fn collect(
-    workers: &mut [Worker],
-    policy: &Policy,
-    exploration: &Exploration,
-    plans: Vec<EpisodePlan>,
-    episodes: &mut [Episode],
-) -> Result<Vec<(EpisodeOutcome, GoalRecord)>, TrainError> {
-    let mut outcomes = Vec::with_capacity(plans.len());
-    let mut plans = plans.into_iter();
-    for wave in episodes.chunks_mut(workers.len()) {
-        let jobs: Vec<_> = wave.iter_mut().zip(plans.by_ref()).collect();
-        let records: Vec<_> = jobs.iter().map(|(_, plan)| plan.record).collect();
-        let wave_outcomes = run_wave(workers, jobs, |worker, (episode, mut plan)| {
-            worker.reset(plan.reset_seed)?;
-            if let Some(goal) = &plan.goal {
-                worker.env.set_goal(goal, &mut worker.observation)?;
-            }
-            run_episode(
-                worker,
-                policy,
-                Some((exploration, &mut plan.exploration)),
-                Some(episode),
-            )
-        })?;
-        outcomes.extend(wave_outcomes.into_iter().zip(records));
-    }
-    Ok(outcomes)
 }
 
 /// Adds collected episodes' outcomes to the epoch's statistics and tells the proposer, in
@@ -616,75 +395,6 @@ fn curriculum_context<'a>(
     }
 }
 
-/// The result of an evaluation.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Evaluation {
-    /// Share of episodes that ended in success (`is_success` at the last step).
-    pub success: f64,
-    /// MuJoCo warnings seen.
-    pub sim_warnings: u64,
-    /// Every episode's result, in episode order.
-    pub episodes: Vec<EpisodeResult>,
-}
-
-/// The one evaluation: `episodes` episodes of the deterministic `policy` on the env's own goals,
-/// episode `i` reset with `reset_seed(i)` and run by worker `i % workers` (all in parallel).
-/// Episodes are reset by seed and the runner keeps no state between them, so the results do not
-/// depend on the number of workers.
-fn evaluate_on(
-    workers: &mut [Worker],
-    policy: &Policy,
-    episodes: usize,
-    reset_seed: impl Fn(usize) -> u64 + Sync,
-) -> Result<Evaluation, TrainError> {
-    let lanes = workers.len().min(episodes);
-    let run = |lane: usize, worker: &mut Worker| {
-        let indices = (lane..episodes).step_by(lanes);
-        evaluate_episodes(policy, worker.env.as_mut(), indices, &reset_seed, |_, _| {})
-    };
-    let per_lane: Vec<Vec<EpisodeResult>> = match lanes {
-        0 => Vec::new(),
-        1 => vec![run(0, &mut workers[0])?],
-        _ => std::thread::scope(|scope| {
-            let handles: Vec<_> = workers[..lanes]
-                .iter_mut()
-                .enumerate()
-                .map(|(lane, worker)| {
-                    let run = &run;
-                    scope.spawn(move || run(lane, worker))
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|handle| handle.join().expect("evaluation thread panicked"))
-                .collect::<Result<_, _>>()
-        })?,
-    };
-    let results: Vec<EpisodeResult> = (0..episodes)
-        .map(|index| per_lane[index % lanes][index / lanes])
-        .collect();
-    let mut success = Mean::default();
-    for result in &results {
-        success.add(f64::from(u8::from(result.success)));
-    }
-    Ok(Evaluation {
-        success: success.get(),
-        sim_warnings: results.iter().map(|result| result.sim_warnings).sum(),
-        episodes: results,
-    })
-}
-
-fn workers_for(envs: Vec<Box<dyn GoalEnv>>, policy: &Policy) -> Vec<Worker> {
-    envs.into_iter()
-        .map(|env| Worker {
-            observation: GoalObservation::for_spec(env.spec()),
-            action: vec![0.0; env.spec().action_dim],
-            scratch: policy.scratch(),
-            env,
-        })
-        .collect()
-}
-
 /// Trains on `envs` (one per rollout thread, all the same task) and writes the policy,
 /// checkpoints and metrics into `run_dir`.
 pub fn train(
@@ -907,19 +617,4 @@ pub fn train(
         final_test_success: state.progress.test_success.unwrap_or(f64::NAN),
         wall_time_s: session_wall_offset + session_start.elapsed().as_secs_f64(),
     })
-}
-
-/// A saved policy on the env's own goals: the loop's evaluation over `episodes` episodes (one
-/// per env at a time), reset seeds derived from `seed` ([`crate::evaluation::reset_seeds`]).
-pub fn evaluate(
-    policy: &Policy,
-    envs: Vec<Box<dyn GoalEnv>>,
-    episodes: usize,
-    seed: u64,
-) -> Result<Evaluation, TrainError> {
-    if envs.is_empty() {
-        return Err(TrainError::Envs("no environments".into()));
-    }
-    let mut workers = workers_for(envs, policy);
-    evaluate_on(&mut workers, policy, episodes, reset_seeds(seed))
 }
