@@ -6,7 +6,7 @@
 
 use anyhow::{Context, bail};
 use dynagoal_core::EnvKwargs;
-use dynagoal_learn::agent::Algorithm;
+use dynagoal_learn::config::Algorithm;
 use dynagoal_learn::config::TrainConfig;
 use dynagoal_learn::nn::KernelChoice;
 use std::path::Path;

@@ -11,43 +11,16 @@
 //! - the per-cycle hook ([`Agent::end_cycle`]: DDPG's polyak step; SAC and TQC average their
 //!   targets after every gradient step, as stable-baselines3 does, and do nothing here);
 //! - the batched, read-only critic view curricula use ([`GoalValues`]);
-//! - its whole state as named tensors plus JSON ([`AgentState`]), for checkpoints.
+//! - its whole state as named tensors plus JSON ([`ComponentState`]), for checkpoints.
 //!
-//! [`crate::registry::build_agent`] is the one place an [`Algorithm`] becomes an agent: adding a backbone is one
-//! module implementing [`Agent`] and one [`Algorithm`] variant (with its arm there).
+//! This seam names no backbone: [`crate::registry::build_agent`] is the one place an algorithm
+//! becomes an agent, and backbones' errors reach the loop boxed in [`AgentError`].
 
-use crate::ddpg::DdpgError;
 use crate::nn::{Kernel, Mlp, MlpWorkspace};
 pub use crate::policy::ActorView;
 use crate::policy::{ActorHead, Exploration, Policy};
-use crate::sac::SacError;
+use crate::state::{ComponentState, StateError};
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
-
-/// The off-policy backbones (`--algo`, `agent.algo`), named as rl-zoo names them.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Algorithm {
-    /// DDPG + HER as in OpenAI baselines (the paper's backbone).
-    #[default]
-    Ddpg,
-    /// Soft actor-critic (Haarnoja et al. 2018) with twin critics and a tuned temperature.
-    Sac,
-    /// Truncated quantile critics (Kuznetsov et al. 2020) on SAC's actor and temperature.
-    Tqc,
-}
-
-impl Algorithm {
-    pub const ALL: [Algorithm; 3] = [Algorithm::Ddpg, Algorithm::Sac, Algorithm::Tqc];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Algorithm::Ddpg => "ddpg",
-            Algorithm::Sac => "sac",
-            Algorithm::Tqc => "tqc",
-        }
-    }
-}
 
 /// One training batch: row `i` of every field is one transition. All inputs are already
 /// normalised `[observation, goal]` rows (see [`crate::normalizer`]).
@@ -69,59 +42,92 @@ pub struct TransitionBatch<'a> {
 /// Named values of one update, in [`Agent::statistic_names`] order.
 pub type Statistics = Vec<(&'static str, f32)>;
 
-/// Errors of any agent.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+/// Errors of any agent: its backbone's own (boxed, so this seam names no backbone), a batch
+/// that does not fit, or a checkpoint part that does not fit.
+#[derive(Debug, Clone, thiserror::Error)]
 pub enum AgentError {
     #[error(transparent)]
-    Ddpg(#[from] DdpgError),
-    #[error(transparent)]
-    Sac(#[from] SacError),
+    Backbone(std::sync::Arc<dyn std::error::Error + Send + Sync>),
     /// A checkpoint's agent part does not fit this agent.
     #[error("agent state: {0}")]
-    State(String),
+    State(#[from] StateError),
 }
 
-/// An agent's checkpoint part: named f32 tensors and a JSON value for the small rest (optimiser
-/// step counts, the temperature). Tensor names are global in the checkpoint, so each agent
-/// prefixes its own (`ddpg.`, `sac.`, `tqc.`).
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct AgentState {
-    pub meta: serde_json::Value,
-    pub tensors: Vec<(String, Vec<f32>)>,
+impl AgentError {
+    /// `error`, from the backbone that raised it.
+    pub fn backbone(error: impl std::error::Error + Send + Sync + 'static) -> Self {
+        Self::Backbone(std::sync::Arc::new(error))
+    }
+
+    /// The backbone's error, if it is an `E`.
+    pub fn downcast_ref<E: std::error::Error + 'static>(&self) -> Option<&E> {
+        match self {
+            Self::Backbone(error) => error.downcast_ref(),
+            Self::State(_) => None,
+        }
+    }
 }
 
-impl AgentState {
-    /// The tensor called `name`; an error names it when it is missing.
-    pub fn tensor(&self, name: &str) -> Result<&[f32], AgentError> {
-        self.tensors
-            .iter()
-            .find(|(candidate, _)| candidate == name)
-            .map(|(_, values)| values.as_slice())
-            .ok_or_else(|| AgentError::State(format!("no tensor {name}")))
-    }
+/// A [`TransitionBatch`] whose fields do not have the same number of rows.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BatchError {
+    #[error("update on an empty batch")]
+    Empty,
+    /// A row-major buffer that is not a whole number of rows.
+    #[error("{what} has {length} values, not a whole number of rows of {width}")]
+    Rows {
+        what: &'static str,
+        length: usize,
+        width: usize,
+    },
+    /// A buffer whose length does not fit the others.
+    #[error("{what} has {actual} values, expected {expected}")]
+    Length {
+        what: &'static str,
+        expected: usize,
+        actual: usize,
+    },
+}
 
-    /// The JSON number at `key`, as u64.
-    pub fn count(&self, key: &str) -> Result<u64, AgentError> {
-        self.meta
-            .get(key)
-            .and_then(serde_json::Value::as_u64)
-            .ok_or_else(|| AgentError::State(format!("no count {key}")))
-    }
-
-    /// The JSON number at `key`, as f32.
-    pub fn number(&self, key: &str) -> Result<f32, AgentError> {
-        self.meta
-            .get(key)
-            .and_then(serde_json::Value::as_f64)
-            .map(|value| value as f32)
-            .ok_or_else(|| AgentError::State(format!("no number {key}")))
+impl TransitionBatch<'_> {
+    /// The number of transitions, after checking that every field holds that many rows
+    /// (`input_dim` wide for the inputs, `action_dim` for the actions, one value otherwise).
+    pub fn rows(&self, input_dim: usize, action_dim: usize) -> Result<usize, BatchError> {
+        if !self.inputs.len().is_multiple_of(input_dim) {
+            return Err(BatchError::Rows {
+                what: "batch.inputs",
+                length: self.inputs.len(),
+                width: input_dim,
+            });
+        }
+        let size = self.inputs.len() / input_dim;
+        if size == 0 {
+            return Err(BatchError::Empty);
+        }
+        for (what, expected, actual) in [
+            ("batch.actions", size * action_dim, self.actions.len()),
+            ("batch.rewards", size, self.rewards.len()),
+            (
+                "batch.next_inputs",
+                size * input_dim,
+                self.next_inputs.len(),
+            ),
+            ("batch.bootstrap_mask", size, self.bootstrap_mask.len()),
+        ] {
+            if expected != actual {
+                return Err(BatchError::Length {
+                    what,
+                    expected,
+                    actual,
+                });
+            }
+        }
+        Ok(size)
     }
 }
 
 /// An off-policy goal-conditioned learner; see the module docs.
 pub trait Agent: Send {
-    fn algorithm(&self) -> Algorithm;
-
     /// The online actor, which [`Policy::new`] and [`Policy::sync_actor`] copy.
     fn actor(&self) -> ActorView<'_>;
 
@@ -149,10 +155,10 @@ pub trait Agent: Send {
     fn set_kernel(&mut self, kernel: Kernel) -> Result<(), AgentError>;
 
     /// Everything needed to continue training exactly.
-    fn save_state(&self) -> AgentState;
+    fn save_state(&self) -> ComponentState;
 
     /// Restores [`Agent::save_state`]; every length is checked before anything changes.
-    fn load_state(&mut self, state: &AgentState) -> Result<(), AgentError>;
+    fn load_state(&mut self, state: &ComponentState) -> Result<(), AgentError>;
 }
 
 /// Writes critic input rows `[inputs_i, actions_i / action_scale]` into `destination`

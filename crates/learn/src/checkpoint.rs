@@ -14,12 +14,12 @@
 //! it was written for) is JSON in the header metadata. The format carries a version; a file of
 //! another version, another env or another config is refused with a message saying so.
 
-use crate::agent::AgentState;
 use crate::ddpg::DDPG_TENSORS;
 use crate::fs::sync_directory;
 use crate::normalizer::NormalizerState;
 use crate::progress::Progress;
 use crate::replay::{EpisodeDims, ReplayBufferState};
+use crate::state::ComponentState;
 use crate::tensor_file::{Integrity, TensorReader, TensorWriter};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -104,36 +104,6 @@ pub struct Resumed {
     pub warnings: Vec<String>,
 }
 
-/// A proposer's state: JSON for small values, named f32 tensors for large ones.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct ProposerState {
-    pub meta: serde_json::Value,
-    pub tensors: Vec<(String, Vec<f32>)>,
-}
-
-impl ProposerState {
-    /// `meta` as JSON beside `tensors`.
-    pub fn new(meta: &impl serde::Serialize, tensors: Vec<(String, Vec<f32>)>) -> Self {
-        Self {
-            meta: serde_json::to_value(meta).expect("plain data"),
-            tensors,
-        }
-    }
-
-    /// The JSON part as `T`; errors name `owner` (e.g. "DDF state").
-    pub fn meta<T: serde::de::DeserializeOwned>(&self, owner: &str) -> Result<T, String> {
-        serde_json::from_value(self.meta.clone()).map_err(|e| format!("{owner}: {e}"))
-    }
-
-    /// The tensor called `name`, if the state has one.
-    pub fn tensor(&self, name: &str) -> Option<Vec<f32>> {
-        self.tensors
-            .iter()
-            .find(|(candidate, _)| candidate == name)
-            .map(|(_, values)| values.clone())
-    }
-}
-
 /// Everything a checkpoint holds. The replay buffer, by far the largest part, is borrowed when
 /// saving (the training loop's own buffer, written straight to the file) and owned when loaded.
 #[derive(Clone, Debug, PartialEq)]
@@ -142,13 +112,13 @@ pub struct TrainState<'a> {
     /// The resolved config (TOML) the run was started with.
     pub config_toml: String,
     pub progress: Progress,
-    pub agent: AgentState,
+    pub agent: ComponentState,
     pub observation_normalizer: NormalizerState,
     pub goal_normalizer: NormalizerState,
     pub replay: Cow<'a, ReplayBufferState>,
     pub replay_rng: ChaCha8Rng,
     pub curriculum_rng: ChaCha8Rng,
-    pub proposer: ProposerState,
+    pub proposer: ComponentState,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -475,7 +445,7 @@ impl TrainState<'_> {
             episodes_stored_total: replay_meta.episodes_stored_total,
             env_steps_stored_total: replay_meta.env_steps_stored_total,
         };
-        let agent = AgentState {
+        let agent = ComponentState {
             meta: meta.agent,
             tensors: meta
                 .agent_tensors
@@ -506,7 +476,7 @@ impl TrainState<'_> {
             replay: Cow::Owned(replay),
             replay_rng: meta.replay_rng,
             curriculum_rng: meta.curriculum_rng,
-            proposer: ProposerState {
+            proposer: ComponentState {
                 meta: meta.proposer,
                 tensors: proposer_tensors,
             },

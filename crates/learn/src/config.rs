@@ -2,7 +2,6 @@
 //! with one worker), `deny_unknown_fields` everywhere, validated once into a [`ResolvedConfig`]
 //! that is saved in every run directory.
 
-use crate::agent::Algorithm;
 use crate::curriculum::SnapshotConfig;
 use crate::curriculum::ddf::{DdfConfig, DistanceBins};
 use crate::curriculum::mega::MegaConfig;
@@ -12,6 +11,31 @@ use crate::replay::Relabel;
 use crate::sac::{SacConfig, TqcConfig};
 use dynagoal_core::{EnvKwargs, EnvSpec};
 use serde::{Deserialize, Serialize};
+
+/// The off-policy backbones (`--algo`, `agent.algo`), named as rl-zoo names them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Algorithm {
+    /// DDPG + HER as in OpenAI baselines (the paper's backbone).
+    #[default]
+    Ddpg,
+    /// Soft actor-critic (Haarnoja et al. 2018) with twin critics and a tuned temperature.
+    Sac,
+    /// Truncated quantile critics (Kuznetsov et al. 2020) on SAC's actor and temperature.
+    Tqc,
+}
+
+impl Algorithm {
+    pub const ALL: [Algorithm; 3] = [Algorithm::Ddpg, Algorithm::Sac, Algorithm::Tqc];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Algorithm::Ddpg => "ddpg",
+            Algorithm::Sac => "sac",
+            Algorithm::Tqc => "tqc",
+        }
+    }
+}
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

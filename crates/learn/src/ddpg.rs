@@ -20,12 +20,13 @@ use serde::{Deserialize, Serialize};
 
 pub use crate::agent::TransitionBatch;
 use crate::agent::{
-    ActorView, Agent, AgentError, AgentState, Algorithm, GoalValues, Statistics, write_critic_input,
+    ActorView, Agent, AgentError, BatchError, GoalValues, Statistics, write_critic_input,
 };
 use crate::nn::{
     self, Adam, AdamState, InputGradient, Kernel, Mlp, MlpWorkspace, NnError, OutputActivation,
 };
 use crate::policy::{ActorHead, Exploration, Policy};
+use crate::state::ComponentState;
 use rand_chacha::ChaCha8Rng;
 
 /// Hyperparameters of the networks and optimisers. Defaults are baselines' HER values
@@ -207,9 +208,9 @@ pub enum DdpgError {
         /// The row width the dimensions imply.
         width: usize,
     },
-    /// An update batch with no rows.
-    #[error("DDPG update on an empty batch")]
-    EmptyBatch,
+    /// An update batch whose fields do not fit each other or the dimensions.
+    #[error("DDPG {0}")]
+    Batch(#[from] BatchError),
     /// A discount outside [0, 1].
     #[error("discount must lie in [0, 1], got {0}")]
     Discount(f32),
@@ -792,27 +793,7 @@ impl Ddpg {
     }
 
     fn check_batch(&self, batch: &TransitionBatch<'_>) -> Result<usize, DdpgError> {
-        let batch_size = self.rows("batch.inputs", batch.inputs, self.input_dim)?;
-        if batch_size == 0 {
-            return Err(DdpgError::EmptyBatch);
-        }
-        expect_length(
-            "batch.actions",
-            batch_size * self.action_dim,
-            batch.actions.len(),
-        )?;
-        expect_length("batch.rewards", batch_size, batch.rewards.len())?;
-        expect_length(
-            "batch.next_inputs",
-            batch_size * self.input_dim,
-            batch.next_inputs.len(),
-        )?;
-        expect_length(
-            "batch.bootstrap_mask",
-            batch_size,
-            batch.bootstrap_mask.len(),
-        )?;
-        Ok(batch_size)
+        Ok(batch.rows(self.input_dim, self.action_dim)?)
     }
 }
 
@@ -874,49 +855,45 @@ pub const DDPG_TENSORS: [&str; 8] = [
 
 impl DdpgSnapshot {
     /// As named tensors (in [`DDPG_TENSORS`] order) and the two Adam step counts.
-    pub fn to_state(&self) -> AgentState {
-        let arrays = [
-            &self.actor,
-            &self.critic,
-            &self.target_actor,
-            &self.target_critic,
-            &self.actor_optimizer.first_moment,
-            &self.actor_optimizer.second_moment,
-            &self.critic_optimizer.first_moment,
-            &self.critic_optimizer.second_moment,
-        ];
-        AgentState {
-            meta: serde_json::json!({
+    pub fn to_state(&self) -> ComponentState {
+        let mut state = ComponentState::new(
+            &serde_json::json!({
                 "actor_adam_step": self.actor_optimizer.step,
                 "critic_adam_step": self.critic_optimizer.step,
             }),
-            tensors: DDPG_TENSORS
-                .iter()
-                .zip(arrays)
-                .map(|(name, values)| (name.to_string(), values.clone()))
-                .collect(),
-        }
+            Vec::new(),
+        );
+        let [actor, critic, target_actor, target_critic, ..] = DDPG_TENSORS;
+        state.push(actor, &self.actor);
+        state.push(critic, &self.critic);
+        state.push(target_actor, &self.target_actor);
+        state.push(target_critic, &self.target_critic);
+        state.push_adam(ACTOR_ADAM, &self.actor_optimizer);
+        state.push_adam(CRITIC_ADAM, &self.critic_optimizer);
+        state
     }
 
-    /// The inverse of [`DdpgSnapshot::to_state`].
-    pub fn from_state(state: &AgentState) -> Result<Self, AgentError> {
+    /// The inverse of [`DdpgSnapshot::to_state`]; [`Ddpg::restore`] checks the lengths.
+    pub fn from_state(state: &ComponentState) -> Result<Self, AgentError> {
         let tensor = |index: usize| state.tensor(DDPG_TENSORS[index]).map(<[f32]>::to_vec);
         Ok(Self {
             actor: tensor(0)?,
             critic: tensor(1)?,
             target_actor: tensor(2)?,
             target_critic: tensor(3)?,
-            actor_optimizer: AdamState {
-                step: state.count("actor_adam_step")?,
-                first_moment: tensor(4)?,
-                second_moment: tensor(5)?,
-            },
-            critic_optimizer: AdamState {
-                step: state.count("critic_adam_step")?,
-                first_moment: tensor(6)?,
-                second_moment: tensor(7)?,
-            },
+            actor_optimizer: state.adam(ACTOR_ADAM, state.count("actor_adam_step")?, None)?,
+            critic_optimizer: state.adam(CRITIC_ADAM, state.count("critic_adam_step")?, None)?,
         })
+    }
+}
+
+/// The prefixes of the optimisers' moments in [`DDPG_TENSORS`].
+const ACTOR_ADAM: &str = "ddpg.actor_adam";
+const CRITIC_ADAM: &str = "ddpg.critic_adam";
+
+impl From<DdpgError> for AgentError {
+    fn from(error: DdpgError) -> Self {
+        AgentError::backbone(error)
     }
 }
 
@@ -935,10 +912,6 @@ pub struct DdpgAgent {
 const DDPG_STATISTICS: [&str; 3] = ["critic_loss", "actor_loss", "mean_q"];
 
 impl Agent for DdpgAgent {
-    fn algorithm(&self) -> Algorithm {
-        Algorithm::Ddpg
-    }
-
     fn actor(&self) -> ActorView<'_> {
         self.ddpg.actor_view()
     }
@@ -975,11 +948,11 @@ impl Agent for DdpgAgent {
         Ok(self.ddpg.set_kernel(kernel)?)
     }
 
-    fn save_state(&self) -> AgentState {
+    fn save_state(&self) -> ComponentState {
         self.ddpg.snapshot().to_state()
     }
 
-    fn load_state(&mut self, state: &AgentState) -> Result<(), AgentError> {
+    fn load_state(&mut self, state: &ComponentState) -> Result<(), AgentError> {
         Ok(self.ddpg.restore(&DdpgSnapshot::from_state(state)?)?)
     }
 }

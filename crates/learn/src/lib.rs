@@ -23,6 +23,7 @@ pub mod progress;
 pub mod registry;
 pub mod replay;
 pub mod sac;
+pub mod state;
 pub mod tensor_file;
 pub mod tensorboard;
 #[cfg(test)]

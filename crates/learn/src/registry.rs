@@ -2,8 +2,8 @@
 //! a [`GoalSource`] a goal proposer ([`build_proposer`]). Above the components and the config,
 //! below the training loop.
 
-use crate::agent::{Agent, AgentError, Algorithm};
-use crate::config::{GoalSource, ResolvedConfig};
+use crate::agent::{Agent, AgentError};
+use crate::config::{Algorithm, GoalSource, ResolvedConfig};
 use crate::curriculum::ddf::DdfGoals;
 use crate::curriculum::{EnvGoals, GoalProposer, mega};
 use crate::ddpg::{Ddpg, DdpgAgent};

@@ -35,11 +35,12 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{
-    ActorView, Agent, AgentError, AgentState, Algorithm, GoalValues, Statistics, TransitionBatch,
+    ActorView, Agent, AgentError, BatchError, GoalValues, Statistics, TransitionBatch,
     write_critic_input,
 };
-use crate::nn::{self, Adam, AdamState, InputGradient, Kernel, Mlp, MlpWorkspace, NnError};
+use crate::nn::{self, Adam, InputGradient, Kernel, Mlp, MlpWorkspace, NnError};
 use crate::policy::{ActorHead, Exploration, LOG_STD_MAX, LOG_STD_MIN, Policy};
+use crate::state::{ComponentState, StateError};
 use crate::tqc;
 
 /// `TanhBijector`'s epsilon inside `ln(1 - tanh^2 + epsilon)`.
@@ -198,14 +199,15 @@ pub enum SacError {
         "the {what} became NaN or infinite; training diverged (see the update's docs for what was applied)"
     )]
     NonFinite { what: &'static str },
-    #[error("{what} has {actual} values, expected {expected}")]
-    Length {
-        what: &'static str,
-        expected: usize,
-        actual: usize,
-    },
-    #[error("SAC update on an empty batch")]
-    EmptyBatch,
+    /// An update batch whose fields do not fit each other or the dimensions.
+    #[error("SAC {0}")]
+    Batch(#[from] BatchError),
+}
+
+impl From<SacError> for AgentError {
+    fn from(error: SacError) -> Self {
+        AgentError::backbone(error)
+    }
 }
 
 /// What the critics are and how their targets combine.
@@ -267,7 +269,8 @@ struct Scratch {
 /// SAC or TQC; see the module docs.
 #[derive(Debug, Clone)]
 pub struct SoftActorCritic {
-    algorithm: Algorithm,
+    /// `sac` or `tqc`: the prefix of its checkpoint tensors.
+    name: &'static str,
     kind: Critics,
     config: SacConfig,
     input_dim: usize,
@@ -316,7 +319,7 @@ impl SoftActorCritic {
         rng: &mut impl Rng,
     ) -> Result<Self, SacError> {
         Self::new(
-            Algorithm::Sac,
+            "sac",
             Critics::Minimum,
             config,
             (input_dim, action_dim),
@@ -336,7 +339,7 @@ impl SoftActorCritic {
     ) -> Result<Self, SacError> {
         tqc.validate()?;
         Self::new(
-            Algorithm::Tqc,
+            "tqc",
             Critics::TruncatedQuantiles {
                 quantiles: tqc.quantiles,
                 drop_per_critic: tqc.top_quantiles_to_drop_per_critic,
@@ -349,7 +352,7 @@ impl SoftActorCritic {
     }
 
     fn new(
-        algorithm: Algorithm,
+        name: &'static str,
         kind: Critics,
         config: &SacConfig,
         (input_dim, action_dim): (usize, usize),
@@ -409,7 +412,7 @@ impl SoftActorCritic {
             actor_gradient: vec![0.0; actor.parameter_count()],
         };
         Ok(Self {
-            algorithm,
+            name,
             kind,
             config: config.clone(),
             input_dim,
@@ -446,29 +449,7 @@ impl SoftActorCritic {
     }
 
     fn check_batch(&self, batch: &TransitionBatch<'_>) -> Result<usize, SacError> {
-        let size = batch.rewards.len();
-        if size == 0 {
-            return Err(SacError::EmptyBatch);
-        }
-        for (what, expected, actual) in [
-            ("batch.inputs", size * self.input_dim, batch.inputs.len()),
-            ("batch.actions", size * self.action_dim, batch.actions.len()),
-            (
-                "batch.next_inputs",
-                size * self.input_dim,
-                batch.next_inputs.len(),
-            ),
-            ("batch.bootstrap_mask", size, batch.bootstrap_mask.len()),
-        ] {
-            if expected != actual {
-                return Err(SacError::Length {
-                    what,
-                    expected,
-                    actual,
-                });
-            }
-        }
-        Ok(size)
+        Ok(batch.rows(self.input_dim, self.action_dim)?)
     }
 
     /// One update with noise drawn from `rng` (current states first, then next states).
@@ -915,7 +896,7 @@ impl SoftActorCritic {
     }
 
     fn prefix(&self) -> &'static str {
-        self.algorithm.name()
+        self.name
     }
 }
 
@@ -967,10 +948,6 @@ fn for_each_critic<T: Send, R: Send>(
 }
 
 impl Agent for SoftActorCritic {
-    fn algorithm(&self) -> Algorithm {
-        self.algorithm
-    }
-
     fn actor(&self) -> ActorView<'_> {
         ActorView {
             network: &self.actor,
@@ -1028,49 +1005,11 @@ impl Agent for SoftActorCritic {
         Ok(())
     }
 
-    fn save_state(&self) -> AgentState {
+    fn save_state(&self) -> ComponentState {
         let prefix = self.prefix();
-        let mut tensors = Vec::new();
-        let mut add_network = |name: String, network: &Mlp, optimizer: Option<&Adam>| {
-            tensors.push((format!("{prefix}.{name}"), network.parameters().to_vec()));
-            if let Some(optimizer) = optimizer {
-                let state = optimizer.state();
-                tensors.push((
-                    format!("{prefix}.{name}_adam.first_moment"),
-                    state.first_moment.clone(),
-                ));
-                tensors.push((
-                    format!("{prefix}.{name}_adam.second_moment"),
-                    state.second_moment.clone(),
-                ));
-            }
-        };
-        add_network("actor".into(), &self.actor, Some(&self.actor_optimizer));
-        for (index, ((critic, target), optimizer)) in self
-            .critics
-            .iter()
-            .zip(&self.target_critics)
-            .zip(&self.critic_optimizers)
-            .enumerate()
-        {
-            add_network(format!("critic_{index}"), critic, Some(optimizer));
-            add_network(format!("target_critic_{index}"), target, None);
-        }
         let temperature = self.temperature_optimizer.state();
-        tensors.push((
-            format!("{prefix}.log_temperature"),
-            self.log_temperature.to_vec(),
-        ));
-        tensors.push((
-            format!("{prefix}.log_temperature_adam.first_moment"),
-            temperature.first_moment.clone(),
-        ));
-        tensors.push((
-            format!("{prefix}.log_temperature_adam.second_moment"),
-            temperature.second_moment.clone(),
-        ));
-        AgentState {
-            meta: serde_json::json!({
+        let mut state = ComponentState::new(
+            &serde_json::json!({
                 "actor_adam_step": self.actor_optimizer.state().step,
                 "critic_adam_steps": self
                     .critic_optimizers
@@ -1079,37 +1018,44 @@ impl Agent for SoftActorCritic {
                     .collect::<Vec<_>>(),
                 "log_temperature_adam_step": temperature.step,
             }),
-            tensors,
+            Vec::new(),
+        );
+        state.push(format!("{prefix}.actor"), self.actor.parameters());
+        state.push_adam(
+            &format!("{prefix}.actor_adam"),
+            self.actor_optimizer.state(),
+        );
+        for (index, ((critic, target), optimizer)) in self
+            .critics
+            .iter()
+            .zip(&self.target_critics)
+            .zip(&self.critic_optimizers)
+            .enumerate()
+        {
+            state.push(format!("{prefix}.critic_{index}"), critic.parameters());
+            state.push_adam(&format!("{prefix}.critic_{index}_adam"), optimizer.state());
+            state.push(
+                format!("{prefix}.target_critic_{index}"),
+                target.parameters(),
+            );
         }
+        state.push(format!("{prefix}.log_temperature"), &self.log_temperature);
+        state.push_adam(&format!("{prefix}.log_temperature_adam"), temperature);
+        state
     }
 
-    fn load_state(&mut self, state: &AgentState) -> Result<(), AgentError> {
+    fn load_state(&mut self, state: &ComponentState) -> Result<(), AgentError> {
         let prefix = self.prefix();
-        let tensor = |name: &str| state.tensor(&format!("{prefix}.{name}"));
-        let sized = |name: &str, expected: usize| -> Result<Vec<f32>, AgentError> {
-            let values = tensor(name)?;
-            if values.len() == expected {
-                Ok(values.to_vec())
-            } else {
-                Err(AgentError::State(format!(
-                    "{prefix}.{name} has {} values, expected {expected}",
-                    values.len()
-                )))
-            }
-        };
-        let adam = |name: &str, step: u64, count: usize| -> Result<AdamState, AgentError> {
-            Ok(AdamState {
-                step,
-                first_moment: sized(&format!("{name}_adam.first_moment"), count)?,
-                second_moment: sized(&format!("{name}_adam.second_moment"), count)?,
-            })
+        let sized = |name: &str, count: usize| state.sized(&format!("{prefix}.{name}"), count);
+        let adam = |name: &str, step: u64, count: usize| {
+            state.adam(&format!("{prefix}.{name}_adam"), step, Some(count))
         };
         let critic_steps: Vec<u64> = state
             .meta
             .get("critic_adam_steps")
             .and_then(|steps| serde_json::from_value(steps.clone()).ok())
             .filter(|steps: &Vec<u64>| steps.len() == self.critics.len())
-            .ok_or_else(|| AgentError::State("critic_adam_steps".into()))?;
+            .ok_or_else(|| StateError("critic_adam_steps".into()))?;
         // Read and check everything before changing anything.
         let actor_count = self.actor.parameter_count();
         let actor = sized("actor", actor_count)?;

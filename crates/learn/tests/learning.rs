@@ -4,15 +4,15 @@
 
 use dynagoal_core::GoalEnv;
 use dynagoal_core::point::PointReach;
-use dynagoal_learn::agent::Algorithm;
 use dynagoal_learn::checkpoint::{CHECKPOINT_FILE, TrainState};
+use dynagoal_learn::config::Algorithm;
 use dynagoal_learn::config::{GoalSource, RolloutSchedule, TrainConfig};
 use dynagoal_learn::curriculum::EnvGoals;
+use dynagoal_learn::evaluation::evaluate;
 use dynagoal_learn::evaluation::{evaluate_episodes, reset_seeds};
 use dynagoal_learn::metrics::{EpochMetrics, MetricSink};
 use dynagoal_learn::policy::Policy;
 use dynagoal_learn::replay::Relabel;
-use dynagoal_learn::evaluation::evaluate;
 use dynagoal_learn::train::{POLICY_FILE, RunControl, TrainError, train};
 use std::sync::atomic::{AtomicBool, Ordering};
 

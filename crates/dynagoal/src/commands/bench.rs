@@ -5,7 +5,7 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 use dynagoal_core::{EnvKwargs, GoalObservation, ResetOptions, SeedTree};
 use dynagoal_envs::AssetDir;
-use dynagoal_learn::agent::Algorithm;
+use dynagoal_learn::config::Algorithm;
 use rand::Rng;
 use std::path::PathBuf;
 use std::time::Instant;

@@ -15,9 +15,9 @@
 //! docs/implementation-notes.md says so.
 
 use crate::agent::GoalValueScratch;
-use crate::checkpoint::ProposerState;
 use crate::curriculum::{CurriculumContext, EpisodeReport, GoalProposer};
 use crate::replay::{EpisodeSource, ReplayBuffer, StateSample};
+use crate::state::ComponentState;
 use dynagoal_core::GoalObservation;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -714,7 +714,7 @@ impl GoalProposer for MegaGoals {
             .collect()
     }
 
-    fn save_state(&self) -> ProposerState {
+    fn save_state(&self) -> ComponentState {
         let saved = SavedState {
             cutoff: self.cutoff.clone(),
             alpha: self.alpha,
@@ -733,12 +733,12 @@ impl GoalProposer for MegaGoals {
                 self.env_goals.iter().flatten().copied().collect(),
             ));
         }
-        ProposerState::new(&saved, tensors)
+        ComponentState::new(&saved, tensors)
     }
 
-    fn load_state(&mut self, state: ProposerState) -> Result<(), String> {
-        let saved: SavedState = state.meta("MEGA state")?;
-        let tensor = |name: &str| state.tensor(name);
+    fn load_state(&mut self, state: ComponentState) -> Result<(), String> {
+        let saved: SavedState = state.meta("MEGA state").map_err(|e| e.to_string())?;
+        let tensor = |name: &str| state.find(name).map(<[f32]>::to_vec);
         let env_goals = tensor(ENV_GOALS).unwrap_or_default();
         if !env_goals.len().is_multiple_of(self.goal_dim) {
             return Err(format!(

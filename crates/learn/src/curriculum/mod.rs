@@ -5,8 +5,8 @@
 //! A proposer reads, never writes, what curricula in the literature use ([`CurriculumContext`]):
 //! the replay buffer, the actor, and the critic as `Q(s, g, pi(s, g))`. It owns its hooks (the
 //! per-cycle refit, the per-episode outcome, per-epoch metrics and snapshots) and its checkpoint
-//! state. [`crate::registry::build_proposer`] is the one place a goal source becomes a proposer: a new curriculum
-//! is one file and one [`GoalSource`] variant. This module never imports from the training loop.
+//! state. The seam names no goal source: [`crate::registry::build_proposer`] is the one place a
+//! goal source becomes a proposer. This module never imports from the training loop.
 
 pub mod ddf;
 pub mod diagnostics;
@@ -17,9 +17,9 @@ pub use diagnostics::GoalDiagnostics;
 pub use snapshots::{GOALS_FILE, GoalSnapshots, SnapshotConfig};
 
 use crate::agent::GoalValues;
-use crate::checkpoint::ProposerState;
 use crate::policy::Policy;
 use crate::replay::ReplayBuffer;
+use crate::state::ComponentState;
 use dynagoal_core::GoalObservation;
 use rand_chacha::ChaCha8Rng;
 
@@ -75,12 +75,12 @@ pub trait GoalProposer {
     }
 
     /// Everything needed to continue exactly after a checkpoint.
-    fn save_state(&self) -> ProposerState {
-        ProposerState::default()
+    fn save_state(&self) -> ComponentState {
+        ComponentState::default()
     }
 
     /// Restores what [`GoalProposer::save_state`] wrote.
-    fn load_state(&mut self, _state: ProposerState) -> Result<(), String> {
+    fn load_state(&mut self, _state: ComponentState) -> Result<(), String> {
         Ok(())
     }
 

@@ -5,7 +5,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::*;
-use crate::agent::GoalValueScratch;
+use crate::agent::{BatchError, GoalValueScratch};
 use crate::nn::reference::{ReferenceMlp, central_differences, max_relative_error, to_f64};
 use crate::test_batch::{BatchShape, OwnedBatch, fitted_goal_inputs, train_on_bandit};
 
@@ -357,25 +357,25 @@ fn bad_batches_and_arguments_are_typed_errors() {
     short.rewards = &batch.rewards[1..];
     assert!(matches!(
         agent.update(&short, DISCOUNT, CLIP),
-        Err(DdpgError::Length {
+        Err(DdpgError::Batch(BatchError::Length {
             what: "batch.rewards",
             ..
-        })
+        }))
     ));
     let mut ragged = batch.view();
     ragged.inputs = &batch.inputs[1..];
     assert!(matches!(
         agent.update(&ragged, DISCOUNT, CLIP),
-        Err(DdpgError::Rows {
+        Err(DdpgError::Batch(BatchError::Rows {
             what: "batch.inputs",
             ..
-        })
+        }))
     ));
     let mut empty = batch.view();
     empty.inputs = &[];
     assert_eq!(
         agent.update(&empty, DISCOUNT, CLIP),
-        Err(DdpgError::EmptyBatch)
+        Err(DdpgError::Batch(BatchError::Empty))
     );
     assert_eq!(
         agent.update(&batch.view(), 1.5, CLIP),

@@ -6,6 +6,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::*;
+use crate::config::Algorithm;
 use crate::nn::reference::{ReferenceMlp, central_differences, max_relative_error, to_f64};
 use crate::test_batch::{BatchShape, OwnedBatch, fitted_goal_inputs, train_on_bandit};
 
@@ -369,7 +370,7 @@ fn run_updates(
     algorithm: Algorithm,
     parallel_update: bool,
     updates: usize,
-) -> (Vec<SoftStats>, AgentState) {
+) -> (Vec<SoftStats>, ComponentState) {
     let mut rng = ChaCha8Rng::seed_from_u64(21);
     let config = SacConfig {
         parallel_update,

@@ -16,11 +16,11 @@ pub use model::{DistanceClassifier, StateNormalizer, softmax_cross_entropy};
 pub use pairs::{PairDistance, PairSampling};
 pub use selection::{Competence, CompetenceState, SoftScore, select_by_quantile};
 
-use crate::checkpoint::ProposerState;
 use crate::curriculum::{CurriculumContext, EpisodeReport, GoalProposer};
 use crate::nn::{Kernel, NnError};
 use crate::normalizer::{Normalizer, NormalizerState};
 use crate::replay::{EpisodeSource, StateSample};
+use crate::state::ComponentState;
 use dynagoal_core::GoalObservation;
 use rand::Rng;
 use rand::seq::SliceRandom;
@@ -337,8 +337,8 @@ struct SavedState {
 }
 
 const CLASSIFIER_PARAMETERS: &str = "classifier.parameters";
-const CLASSIFIER_FIRST_MOMENT: &str = "classifier.adam.first_moment";
-const CLASSIFIER_SECOND_MOMENT: &str = "classifier.adam.second_moment";
+/// Its moments are `classifier.adam.first_moment` and `classifier.adam.second_moment`.
+const CLASSIFIER_ADAM: &str = "classifier.adam";
 
 /// The DDF goal generator behind `--goals ddf`.
 pub struct DdfGoals {
@@ -820,7 +820,7 @@ impl GoalProposer for DdfGoals {
             .collect()
     }
 
-    fn save_state(&self) -> ProposerState {
+    fn save_state(&self) -> ComponentState {
         let saved = SavedState {
             next_retrain_at: self.next_retrain_at,
             report: self.report.clone(),
@@ -846,28 +846,16 @@ impl GoalProposer for DdfGoals {
                 .map(|normalizer| normalizer.state().clone()),
             competence: self.competence.clone(),
         };
-        let tensors = self
-            .classifier
-            .as_ref()
-            .map(|c| {
-                vec![
-                    (CLASSIFIER_PARAMETERS.to_string(), c.parameters().to_vec()),
-                    (
-                        CLASSIFIER_FIRST_MOMENT.to_string(),
-                        c.optimizer_state().first_moment.clone(),
-                    ),
-                    (
-                        CLASSIFIER_SECOND_MOMENT.to_string(),
-                        c.optimizer_state().second_moment.clone(),
-                    ),
-                ]
-            })
-            .unwrap_or_default();
-        ProposerState::new(&saved, tensors)
+        let mut state = ComponentState::new(&saved, Vec::new());
+        if let Some(classifier) = &self.classifier {
+            state.push(CLASSIFIER_PARAMETERS, classifier.parameters());
+            state.push_adam(CLASSIFIER_ADAM, classifier.optimizer_state());
+        }
+        state
     }
 
-    fn load_state(&mut self, state: ProposerState) -> Result<(), String> {
-        let saved: SavedState = state.meta("DDF state")?;
+    fn load_state(&mut self, state: ComponentState) -> Result<(), String> {
+        let saved: SavedState = state.meta("DDF state").map_err(|e| e.to_string())?;
         if saved.stats.chosen_bins.len() != self.bins.count() {
             return Err(format!(
                 "DDF state has {} bins, the config {}",
@@ -875,11 +863,7 @@ impl GoalProposer for DdfGoals {
                 self.bins.count()
             ));
         }
-        let tensor = |name: &str| {
-            state
-                .tensor(name)
-                .ok_or_else(|| format!("DDF state has no {name}"))
-        };
+        let missing = |error: crate::state::StateError| format!("DDF state: {error}");
         self.classifier = match saved.classifier {
             None => None,
             Some((step, observation_normalizer)) => {
@@ -901,13 +885,9 @@ impl GoalProposer for DdfGoals {
                 classifier
                     .set_kernel(self.kernel)
                     .expect("the kernel was checked in with_kernel");
-                let optimizer = crate::nn::AdamState {
-                    step,
-                    first_moment: tensor(CLASSIFIER_FIRST_MOMENT)?,
-                    second_moment: tensor(CLASSIFIER_SECOND_MOMENT)?,
-                };
+                let optimizer = state.adam(CLASSIFIER_ADAM, step, None).map_err(missing)?;
                 classifier.restore(
-                    &tensor(CLASSIFIER_PARAMETERS)?,
+                    state.tensor(CLASSIFIER_PARAMETERS).map_err(missing)?,
                     optimizer,
                     observation_normalizer,
                     saved.classifier_achieved_goal,
