@@ -287,14 +287,17 @@ impl ResolvedConfig {
     /// Settings a resumed run may change: how long it runs and how it uses the machine. None of
     /// them changes a run's results (`schedule.epochs` only bounds the training loop; thread
     /// counts are tested to give identical metrics), so a resumed run with other values
-    /// continues exactly as an uninterrupted run with them would have.
-    pub const RESUME_SETTINGS: [&'static str; 5] = [
-        "schedule.epochs",
-        "schedule.rollout_threads",
-        "schedule.checkpoint_every",
-        "ddpg.parallel_update",
-        "sac.parallel_update",
-    ];
+    /// continues exactly as an uninterrupted run with them would have. The names of the one
+    /// table that also says how [`Self::same_run_as`] ignores each.
+    pub const RESUME_SETTINGS: [&'static str; RESUME_TABLE.len()] = {
+        let mut names = [""; RESUME_TABLE.len()];
+        let mut index = 0;
+        while index < names.len() {
+            names[index] = RESUME_TABLE[index].0;
+            index += 1;
+        }
+        names
+    };
 
     /// Whether `other` is the same run up to the [`Self::RESUME_SETTINGS`] and the kernel the
     /// run moved to (see [`Self::kernel_on_resume`]): a checkpoint written before a move
@@ -303,14 +306,31 @@ impl ResolvedConfig {
         let mut other = other.clone();
         other.derived.nn_kernel = self.derived.nn_kernel;
         other.derived.nn_kernel_fallback = self.derived.nn_kernel_fallback.clone();
-        other.config.schedule.epochs = self.config.schedule.epochs;
-        other.config.schedule.rollout_threads = self.config.schedule.rollout_threads;
-        other.config.schedule.checkpoint_every = self.config.schedule.checkpoint_every;
-        other.config.ddpg.parallel_update = self.config.ddpg.parallel_update;
-        other.config.sac.parallel_update = self.config.sac.parallel_update;
+        for (_, copy) in RESUME_TABLE {
+            copy(&mut other, self);
+        }
         *self == other
     }
 }
+
+/// Each setting a resumed run may change, with how to copy it from one config into another.
+const RESUME_TABLE: [(&str, fn(&mut ResolvedConfig, &ResolvedConfig)); 5] = [
+    ("schedule.epochs", |to, from| {
+        to.config.schedule.epochs = from.config.schedule.epochs;
+    }),
+    ("schedule.rollout_threads", |to, from| {
+        to.config.schedule.rollout_threads = from.config.schedule.rollout_threads;
+    }),
+    ("schedule.checkpoint_every", |to, from| {
+        to.config.schedule.checkpoint_every = from.config.schedule.checkpoint_every;
+    }),
+    ("ddpg.parallel_update", |to, from| {
+        to.config.ddpg.parallel_update = from.config.ddpg.parallel_update;
+    }),
+    ("sac.parallel_update", |to, from| {
+        to.config.sac.parallel_update = from.config.sac.parallel_update;
+    }),
+];
 
 /// What resuming a run does with the kernel it recorded, on a machine where AMX is or is not
 /// `available`.
