@@ -2,17 +2,41 @@
 //! with one worker), `deny_unknown_fields` everywhere, validated once into a [`ResolvedConfig`]
 //! that is saved in every run directory.
 
-use crate::agent::Algorithm;
 use crate::coverage::CoverageConfig;
 use crate::curriculum::SnapshotConfig;
+use crate::curriculum::ddf::{DdfConfig, DistanceBins};
 use crate::curriculum::mega::MegaConfig;
-use crate::ddf::{DdfConfig, DistanceBins};
 use crate::ddpg::DdpgConfig;
 use crate::nn::{Kernel, KernelChoice};
 use crate::replay::Relabel;
 use crate::sac::{SacConfig, TqcConfig};
 use dynagoal_core::{EnvKwargs, EnvSpec};
 use serde::{Deserialize, Serialize};
+
+/// The off-policy backbones (`--algo`, `agent.algo`), named as rl-zoo names them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Algorithm {
+    /// DDPG + HER as in OpenAI baselines (the paper's backbone).
+    #[default]
+    Ddpg,
+    /// Soft actor-critic (Haarnoja et al. 2018) with twin critics and a tuned temperature.
+    Sac,
+    /// Truncated quantile critics (Kuznetsov et al. 2020) on SAC's actor and temperature.
+    Tqc,
+}
+
+impl Algorithm {
+    pub const ALL: [Algorithm; 3] = [Algorithm::Ddpg, Algorithm::Sac, Algorithm::Tqc];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Algorithm::Ddpg => "ddpg",
+            Algorithm::Sac => "sac",
+            Algorithm::Tqc => "tqc",
+        }
+    }
+}
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -212,7 +236,7 @@ pub enum ConfigError {
     #[error(transparent)]
     Sac(#[from] crate::sac::SacError),
     #[error(transparent)]
-    Ddf(#[from] crate::ddf::DdfConfigError),
+    Ddf(#[from] crate::curriculum::ddf::DdfConfigError),
     #[error(transparent)]
     Mega(#[from] crate::curriculum::mega::MegaConfigError),
     #[error(transparent)]
@@ -266,14 +290,17 @@ impl ResolvedConfig {
     /// Settings a resumed run may change: how long it runs and how it uses the machine. None of
     /// them changes a run's results (`schedule.epochs` only bounds the training loop; thread
     /// counts are tested to give identical metrics), so a resumed run with other values
-    /// continues exactly as an uninterrupted run with them would have.
-    pub const RESUME_SETTINGS: [&'static str; 5] = [
-        "schedule.epochs",
-        "schedule.rollout_threads",
-        "schedule.checkpoint_every",
-        "ddpg.parallel_update",
-        "sac.parallel_update",
-    ];
+    /// continues exactly as an uninterrupted run with them would have. The names of the one
+    /// table that also says how [`Self::same_run_as`] ignores each.
+    pub const RESUME_SETTINGS: [&'static str; RESUME_TABLE.len()] = {
+        let mut names = [""; RESUME_TABLE.len()];
+        let mut index = 0;
+        while index < names.len() {
+            names[index] = RESUME_TABLE[index].0;
+            index += 1;
+        }
+        names
+    };
 
     /// Whether `other` is the same run up to the [`Self::RESUME_SETTINGS`] and the kernel the
     /// run moved to (see [`Self::kernel_on_resume`]): a checkpoint written before a move
@@ -282,14 +309,31 @@ impl ResolvedConfig {
         let mut other = other.clone();
         other.derived.nn_kernel = self.derived.nn_kernel;
         other.derived.nn_kernel_fallback = self.derived.nn_kernel_fallback.clone();
-        other.config.schedule.epochs = self.config.schedule.epochs;
-        other.config.schedule.rollout_threads = self.config.schedule.rollout_threads;
-        other.config.schedule.checkpoint_every = self.config.schedule.checkpoint_every;
-        other.config.ddpg.parallel_update = self.config.ddpg.parallel_update;
-        other.config.sac.parallel_update = self.config.sac.parallel_update;
+        for (_, copy) in RESUME_TABLE {
+            copy(&mut other, self);
+        }
         *self == other
     }
 }
+
+/// Each setting a resumed run may change, with how to copy it from one config into another.
+const RESUME_TABLE: [(&str, fn(&mut ResolvedConfig, &ResolvedConfig)); 5] = [
+    ("schedule.epochs", |to, from| {
+        to.config.schedule.epochs = from.config.schedule.epochs;
+    }),
+    ("schedule.rollout_threads", |to, from| {
+        to.config.schedule.rollout_threads = from.config.schedule.rollout_threads;
+    }),
+    ("schedule.checkpoint_every", |to, from| {
+        to.config.schedule.checkpoint_every = from.config.schedule.checkpoint_every;
+    }),
+    ("ddpg.parallel_update", |to, from| {
+        to.config.ddpg.parallel_update = from.config.ddpg.parallel_update;
+    }),
+    ("sac.parallel_update", |to, from| {
+        to.config.sac.parallel_update = from.config.sac.parallel_update;
+    }),
+];
 
 /// What resuming a run does with the kernel it recorded, on a machine where that kernel is or
 /// is not `available`.

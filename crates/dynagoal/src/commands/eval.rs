@@ -12,10 +12,11 @@ use dynagoal_core::{CoveragePlan, EnvSpec, GoalEnv};
 use dynagoal_envs::AssetDir;
 use dynagoal_learn::config::ResolvedConfig;
 use dynagoal_learn::coverage::evaluate_coverage;
+use dynagoal_learn::evaluation::evaluate;
 use dynagoal_learn::evaluation::{EvaluationSummary, evaluate_episodes, reset_seeds};
 use dynagoal_learn::policy::Policy;
 use dynagoal_learn::tensor_file::Integrity;
-use dynagoal_learn::train::{POLICY_FILE, evaluate};
+use dynagoal_learn::train::POLICY_FILE;
 use serde::Serialize;
 use std::path::PathBuf;
 

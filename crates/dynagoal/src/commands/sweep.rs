@@ -14,8 +14,8 @@ use super::slurm::{Launcher, SlurmArgs};
 use super::train::{AlgoArg, CONFIG_FILE, GoalsArg, SUMMARY_FILE};
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
-use dynagoal_learn::agent::Algorithm;
 use dynagoal_learn::checkpoint::has_checkpoint;
+use dynagoal_learn::config::Algorithm;
 use dynagoal_learn::config::GoalSource;
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
@@ -333,7 +333,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
     });
     check_same_settings(&out, &manifest)?;
     let manifest = with_earlier_cells(&out, manifest);
-    dynagoal_learn::policy::write_atomically(
+    dynagoal_learn::fs::write_atomically(
         &out.join(MANIFEST_FILE),
         serde_json::to_string_pretty(&manifest)?.as_bytes(),
     )?;
