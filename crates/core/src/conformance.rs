@@ -175,9 +175,11 @@ fn check_rewards_flags_and_time_limit(env: &mut dyn GoalEnv) {
             spec.reward.is_success(achieved, desired),
             "{id} step {t}: is_success is not the pure goal success"
         );
-        assert!(
-            spec.can_terminate || !outcome.terminated,
-            "{id} step {t}: terminated, but the spec says it never terminates"
+        assert_eq!(
+            outcome.terminated,
+            spec.terminates(achieved, desired),
+            "{id} step {t}: terminated is not the spec's goal termination (can_terminate {})",
+            spec.can_terminate
         );
         assert_eq!(
             outcome.truncated,

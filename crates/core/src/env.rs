@@ -25,6 +25,16 @@ pub struct EnvSpec {
     pub effector_position: Option<std::ops::Range<usize>>,
 }
 
+impl EnvSpec {
+    /// Whether a step that ends with these goals terminates the episode: the task can terminate
+    /// and the goal is reached (Gymnasium-Robotics' `compute_terminated`). Every env's `step`
+    /// reports exactly this (the conformance kit checks it), so callers that only hold goals,
+    /// such as a batched `compute_terminated`, agree with the env.
+    pub fn terminates<T: Copy + Into<f64>>(&self, achieved_goal: &[T], desired_goal: &[T]) -> bool {
+        self.can_terminate && self.reward.is_success(achieved_goal, desired_goal)
+    }
+}
+
 /// One observation in Gymnasium's goal-dict layout, as flat f64 vectors.
 ///
 /// Environments write into a caller-owned value so that a step allocates nothing.

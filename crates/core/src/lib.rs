@@ -17,6 +17,7 @@ pub mod env_kwargs;
 pub mod point;
 pub mod reward;
 pub mod seed;
+pub mod vector;
 
 pub use env::{
     EnvError, EnvSpec, EpisodeClock, GoalEnv, GoalObservation, ResetOptions, SimWarning,
@@ -25,3 +26,4 @@ pub use env::{
 pub use env_kwargs::EnvKwargs;
 pub use reward::{GoalReward, RewardShape, SuccessBoundary};
 pub use seed::SeedTree;
+pub use vector::{AutoresetMode, VectorEnv, VectorError};

@@ -198,6 +198,25 @@ pub fn make_with(
     Ok(Box::new(make_fetch_with(id, kwargs, assets)?))
 }
 
+/// The time limit `id` is registered with (Gymnasium's `max_episode_steps`), without building
+/// the env; what [`make`] gives `spec().max_episode_steps`.
+pub fn registered_max_episode_steps(id: &str) -> Result<usize, MakeError> {
+    if id == POINT_REACH_ID {
+        return Ok(dynagoal_core::point::MAX_EPISODE_STEPS);
+    }
+    if is_maze_id(id) {
+        return maze_task(id, &EnvKwargs::default()).map(|task| task.max_episode_steps);
+    }
+    let is_fetch = fetch::TASKS.iter().any(|task| {
+        task.id(FetchRewardType::Sparse) == id || task.id(FetchRewardType::Dense) == id
+    });
+    if is_fetch {
+        Ok(fetch::MAX_EPISODE_STEPS)
+    } else {
+        Err(MakeError::UnknownId { id: id.to_string() })
+    }
+}
+
 /// `max_episode_steps` from the kwargs, else the registered one.
 fn episode_steps(kwargs: &EnvKwargs, registered: usize) -> Result<usize, EnvKwargsError> {
     match kwargs.max_episode_steps {

@@ -239,6 +239,14 @@ impl GlContext {
         Ok(gl)
     }
 
+    /// Makes this context the thread's current one again: another renderer made on this thread
+    /// since (two envs rendering in one Python process) left its own context current.
+    fn make_current(&self) -> Result<(), RenderError> {
+        self.egl
+            .make_current(self.display, self.surface, self.surface, Some(self.context))
+            .map_err(|error| RenderError::NoContext(format!("eglMakeCurrent: {error}")))
+    }
+
     /// MuJoCo needs OpenGL 1.5 and ends the process without it; ask first.
     fn check_version(&self) -> Result<(), RenderError> {
         const GL_VERSION: u32 = 0x1F02;
@@ -323,7 +331,7 @@ impl Drop for GlContext {
 pub struct Renderer {
     // Field order is drop order: MuJoCo's GL objects go before the context that owns them.
     mujoco: MujocoContext,
-    _gl: GlContext,
+    gl: GlContext,
     width: u32,
     height: u32,
     fovy_degrees: f64,
@@ -336,6 +344,14 @@ struct MujocoContext {
     context: Box<ffi::mjrContext>,
     option: ffi::mjvOption,
     perturb: ffi::mjvPerturb,
+}
+
+impl Drop for Renderer {
+    fn drop(&mut self) {
+        // Runs before the fields drop: MuJoCo's GL objects must be freed in their own context,
+        // whichever renderer drew last on this thread.
+        let _ = self.gl.make_current();
+    }
 }
 
 impl Drop for MujocoContext {
@@ -400,7 +416,7 @@ impl Renderer {
         }
         Ok(Self {
             mujoco,
-            _gl: gl,
+            gl: gl,
             width,
             height,
             fovy_degrees,
@@ -419,6 +435,8 @@ impl Renderer {
         env: &mut dyn Renderable,
         caption: &str,
     ) -> Result<Frame, RenderError> {
+        // MuJoCo's GL objects live in this renderer's context, which need not be current.
+        self.gl.make_current()?;
         let camera_view = env.camera();
         let scene = env.scene();
         if !std::ptr::eq(scene.sim.raw_model_mut().cast_const(), self.mujoco.model) {

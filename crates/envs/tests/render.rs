@@ -186,6 +186,37 @@ fn a_renderer_refuses_another_model() {
     );
 }
 
+/// Python users make several envs that render in one process (Gymnasium's `check_env` remakes
+/// an env per render mode while the first lives): each renderer draws its own model, whichever
+/// was made or dropped last on the thread.
+fn renderers_sharing_a_thread_each_draw_their_own_scene() {
+    let assets = AssetDir::locate();
+    let mut push = make_fetch("FetchPush-v4", &assets).unwrap();
+    let mut reach = make_fetch("FetchReach-v4", &assets).unwrap();
+    let mut observation = GoalObservation::for_spec(push.spec());
+    push.reset(&ResetOptions::seeded(1), &mut observation)
+        .unwrap();
+    let mut reach_observation = GoalObservation::for_spec(reach.spec());
+    reach
+        .reset(&ResetOptions::seeded(2), &mut reach_observation)
+        .unwrap();
+    let mut push_renderer = renderer(&mut push);
+    let push_alone = push_renderer.render(&mut push, "").unwrap();
+    let mut reach_renderer = renderer(&mut reach);
+    let reach_alone = reach_renderer.render(&mut reach, "").unwrap();
+    assert!(differing_pixels(&push_alone, &reach_alone) > 0);
+    for _ in 0..3 {
+        assert_eq!(push_renderer.render(&mut push, "").unwrap(), push_alone);
+        assert_eq!(reach_renderer.render(&mut reach, "").unwrap(), reach_alone);
+    }
+    drop(reach_renderer);
+    assert_eq!(push_renderer.render(&mut push, "").unwrap(), push_alone);
+    let mut again = renderer(&mut reach);
+    assert_eq!(again.render(&mut reach, "").unwrap(), reach_alone);
+    drop(push_renderer);
+    assert_eq!(again.render(&mut reach, "").unwrap(), reach_alone);
+}
+
 /// Each check runs in a process of its own (this binary again, `harness = false` in Cargo.toml):
 /// a second renderer in one process, after the first was dropped, crashed it with SIGSEGV in the
 /// GL stack (Mesa's software rasteriser) on the same thread and now and then on another thread.
@@ -193,7 +224,7 @@ fn a_renderer_refuses_another_model() {
 /// by name, as libtest's do.
 fn main() {
     const CHILD: &str = "DYNAGOAL_RENDER_CHECK";
-    let checks: [(&str, fn()); 6] = [
+    let checks: [(&str, fn()); 7] = [
         (
             "frames_follow_the_state_and_have_the_requested_size",
             frames_follow_the_state_and_have_the_requested_size,
@@ -217,6 +248,10 @@ fn main() {
         (
             "a_renderer_refuses_another_model",
             a_renderer_refuses_another_model,
+        ),
+        (
+            "renderers_sharing_a_thread_each_draw_their_own_scene",
+            renderers_sharing_a_thread_each_draw_their_own_scene,
         ),
     ];
     if let Ok(name) = std::env::var(CHILD) {
