@@ -66,6 +66,10 @@ pub enum VectorError {
         action_dim: usize,
         got: usize,
     },
+    #[error(
+        "env {index}'s episode ended and autoreset is disabled: reset it first (a reset with a mask that selects it)"
+    )]
+    EpisodeEnded { index: usize },
     #[error("env {index}: {source}")]
     Env { index: usize, source: EnvError },
 }
@@ -77,7 +81,7 @@ struct Slot {
     /// SameStep: the observation that ended the episode, before the reset replaced it.
     final_observation: GoalObservation,
     last: SlotStep,
-    /// NextStep: the episode ended, so the next step resets instead.
+    /// The episode ended: NextStep resets at the next step, Disabled refuses to step until a reset.
     needs_reset: bool,
     started: bool,
 }
@@ -200,6 +204,9 @@ impl VectorEnv {
             if !slot.started {
                 return Err(error(EnvError::NotReset(self.spec.id.clone())));
             }
+            if self.mode == AutoresetMode::Disabled && slot.needs_reset {
+                return Err(VectorError::EpisodeEnded { index });
+            }
         }
         let (spec, mode) = (&self.spec, self.mode);
         for_each_slot(&mut self.slots, self.threads, |index, slot| {
@@ -318,7 +325,7 @@ impl Slot {
             ..SlotStep::default()
         };
         match mode {
-            AutoresetMode::NextStep => self.needs_reset = ended,
+            AutoresetMode::NextStep | AutoresetMode::Disabled => self.needs_reset = ended,
             AutoresetMode::SameStep if ended => {
                 self.final_observation.clone_from(&self.observation);
                 let last = self.last;
@@ -331,7 +338,7 @@ impl Slot {
                     ..last
                 };
             }
-            AutoresetMode::SameStep | AutoresetMode::Disabled => {}
+            AutoresetMode::SameStep => {}
         }
         Ok(())
     }
@@ -420,11 +427,7 @@ mod tests {
     #[test]
     fn a_vector_equals_single_envs_under_each_mode_and_thread_count() {
         let n = 3;
-        for mode in [
-            AutoresetMode::NextStep,
-            AutoresetMode::SameStep,
-            AutoresetMode::Disabled,
-        ] {
+        for mode in [AutoresetMode::NextStep, AutoresetMode::SameStep] {
             let expected: Vec<Vec<f64>> = (0..n)
                 .map(|i| {
                     let actions: Vec<[f32; 2]> = (0..8)
@@ -500,6 +503,19 @@ mod tests {
             .reset(&ResetOptions::seeded(1), &mut observation)
             .unwrap();
         assert_eq!(*vector.observation(0), observation);
+        // Disabled: an ended episode is not stepped on until a masked reset restarts it.
+        for _ in 0..4 {
+            vector.step(&[0.1, 0.1, 0.1, 0.1]).unwrap();
+        }
+        assert!(vector.last(1).truncated && !vector.last(0).truncated);
+        assert_eq!(
+            vector.step(&[0.0; 4]),
+            Err(VectorError::EpisodeEnded { index: 1 })
+        );
+        vector.reset(None, Some(&[false, true])).unwrap();
+        vector.step(&[0.0; 4]).unwrap();
+        assert!(vector.last(0).truncated, "env 0 ran its fifth step");
+        assert!(!vector.last(1).truncated, "env 1 restarted");
         assert_eq!(
             AutoresetMode::from_name("SAME_STEP"),
             Some(AutoresetMode::SameStep)

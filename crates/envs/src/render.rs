@@ -239,6 +239,25 @@ impl GlContext {
         Ok(gl)
     }
 
+    /// The calling thread's context, made on first use and never destroyed. Every renderer on
+    /// a thread shares it (MuJoCo's per-model GL objects live in it side by side): making a
+    /// second EGL context after destroying the first crashed Mesa's software rasteriser with
+    /// SIGSEGV in the next `mjr_makeContext` / `mjr_render`, which Python users (one process,
+    /// envs made and dropped, Gymnasium's `check_env`) would hit.
+    fn for_this_thread(width: u32, height: u32) -> Result<&'static GlContext, RenderError> {
+        thread_local! {
+            static CONTEXT: std::cell::OnceCell<&'static GlContext> = const { std::cell::OnceCell::new() };
+        }
+        CONTEXT.with(|cell| {
+            if let Some(context) = cell.get() {
+                return Ok(*context);
+            }
+            let context: &'static GlContext = Box::leak(Box::new(GlContext::new(width, height)?));
+            let _ = cell.set(context);
+            Ok(context)
+        })
+    }
+
     /// Makes this context the thread's current one again: another renderer made on this thread
     /// since (two envs rendering in one Python process) left its own context current.
     fn make_current(&self) -> Result<(), RenderError> {
@@ -329,9 +348,9 @@ impl Drop for GlContext {
 
 /// Draws one model's scenes into RGB frames of a fixed size.
 pub struct Renderer {
-    // Field order is drop order: MuJoCo's GL objects go before the context that owns them.
+    // The thread's shared context (never destroyed); MuJoCo's GL objects are freed in it.
     mujoco: MujocoContext,
-    gl: GlContext,
+    gl: &'static GlContext,
     width: u32,
     height: u32,
     fovy_degrees: f64,
@@ -371,7 +390,8 @@ impl Renderer {
         if !(16..=4096).contains(&width) || !(16..=4096).contains(&height) {
             return Err(RenderError::BadSize { width, height });
         }
-        let gl = GlContext::new(width, height)?;
+        let gl = GlContext::for_this_thread(width, height)?;
+        gl.make_current()?;
         let scene = env.scene();
         let model = scene.sim.raw_model_mut();
         // SAFETY: `model` is the live model of `scene.sim`, borrowed mutably; only its visual
@@ -416,11 +436,20 @@ impl Renderer {
         }
         Ok(Self {
             mujoco,
-            gl: gl,
+            gl,
             width,
             height,
             fovy_degrees,
         })
+    }
+
+    /// The frame size this renderer draws.
+    pub fn width(&self) -> u32 {
+        self.width
+    }
+
+    pub fn height(&self) -> u32 {
+        self.height
     }
 
     /// The model's vertical field of view (`visual/global/fovy`), for [`FreeCamera::project`].
@@ -457,6 +486,11 @@ impl Renderer {
         // in `new`; the GL context is current on this thread (module invariant); `rgb` holds
         // 3 x width x height bytes, the viewport's size, which fits the offscreen buffer.
         unsafe {
+            // The shared GL context may have another renderer's framebuffer bound.
+            ffi::mjr_setBuffer(
+                ffi::mjtFramebuffer::mjFB_OFFSCREEN as i32,
+                &mut *mujoco.context,
+            );
             let mut camera: ffi::mjvCamera = std::mem::zeroed();
             ffi::mjv_defaultCamera(&mut camera);
             camera.type_ = ffi::mjtCamera::mjCAMERA_FREE as i32;

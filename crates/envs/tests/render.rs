@@ -215,6 +215,11 @@ fn renderers_sharing_a_thread_each_draw_their_own_scene() {
     assert_eq!(again.render(&mut reach, "").unwrap(), reach_alone);
     drop(push_renderer);
     assert_eq!(again.render(&mut reach, "").unwrap(), reach_alone);
+    // With every renderer gone, a new one still draws (each used to have its own EGL context,
+    // and one made after the last was destroyed crashed Mesa).
+    drop(again);
+    let mut last = renderer(&mut push);
+    assert_eq!(last.render(&mut push, "").unwrap(), push_alone);
 }
 
 /// Each check runs in a process of its own (this binary again, `harness = false` in Cargo.toml):
