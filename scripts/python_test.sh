@@ -10,4 +10,6 @@ python="$("$root/scripts/python_venv.sh")"
 echo "python tests: building and installing the dynagoal package into $root/.venv-python" >&2
 PYTHON="$python" "$root/scripts/python_install.sh" --no-build-isolation
 cd "$root"
-exec "$python" -m pytest -q -p no:cacheprovider crates/python/tests "$@"
+# Gymnasium warns about every -v4 id (out of date) and every unbounded Box; both are by design.
+exec "$python" -m pytest -q -p no:cacheprovider -W ignore::DeprecationWarning \
+  -W "ignore:.*infinity:UserWarning" crates/python/tests "$@"

@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import sys
+from pathlib import Path
 import time
 
 import gymnasium as gym
@@ -53,10 +55,12 @@ def main() -> None:
     args = parser.parse_args()
 
     import dynagoal
-    import gymnasium_robotics
 
     gym.register_envs(dynagoal)
-    gym.register_envs(gymnasium_robotics)
+    # gymnasium-robotics' envs with the mujoco enum workaround of the reference venv
+    # (scripts/reference_env.py; without it Fetch envs fail at construction with numpy 2).
+    sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "scripts"))
+    import reference_env  # noqa: F401
     n = args.num_envs
     print(f"{args.env}, N={n}, {os.cpu_count()} CPUs ({cpu_name()}), "
           f"{args.steps} vector steps x {args.repeats} repeats")

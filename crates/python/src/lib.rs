@@ -255,7 +255,11 @@ impl Env {
     }
 
     /// Replaces the episode's goal: `(observation, achieved_goal, desired_goal)`.
-    fn set_goal<'py>(&mut self, py: Python<'py>, goal: Vec<f64>) -> PyResult<ObservationArrays<'py>> {
+    fn set_goal<'py>(
+        &mut self,
+        py: Python<'py>,
+        goal: Vec<f64>,
+    ) -> PyResult<ObservationArrays<'py>> {
         let Self {
             inner, observation, ..
         } = self;
@@ -358,7 +362,9 @@ impl Batch {
             batch.final_success.push(last.final_success);
             let last_episode = vector.final_observation(index);
             batch.final_observation.extend(&last_episode.observation);
-            batch.final_achieved_goal.extend(&last_episode.achieved_goal);
+            batch
+                .final_achieved_goal
+                .extend(&last_episode.achieved_goal);
             batch.final_desired_goal.extend(&last_episode.desired_goal);
         }
         batch
@@ -403,8 +409,7 @@ impl VectorEnv {
     fn locked<T: Send>(
         &self,
         py: Python<'_>,
-        work: impl FnOnce(&mut dynagoal_core::VectorEnv) -> Result<T, dynagoal_core::VectorError>
-        + Send,
+        work: impl FnOnce(&mut dynagoal_core::VectorEnv) -> Result<T, dynagoal_core::VectorError> + Send,
     ) -> PyResult<T> {
         py.detach(|| {
             let mut vector = self.inner.lock().map_err(|_| {
@@ -447,8 +452,8 @@ impl VectorEnv {
         let threads = num_threads.unwrap_or_else(|| {
             std::thread::available_parallelism().map_or(1, std::num::NonZero::get)
         });
-        let vector =
-            dynagoal_core::VectorEnv::new(envs, mode, threads.min(num_envs)).map_err(value_error)?;
+        let vector = dynagoal_core::VectorEnv::new(envs, mode, threads.min(num_envs))
+            .map_err(value_error)?;
         Ok(Self {
             spec: vector.spec().clone(),
             inner: Mutex::new(vector),

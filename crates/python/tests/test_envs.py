@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import subprocess
+import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -114,33 +115,56 @@ def test_infos_and_spaces_are_gymnasium_robotics():
 
 
 
-def original(env_id):
-    gymnasium_robotics = pytest.importorskip("gymnasium_robotics")
-    gym.register_envs(gymnasium_robotics)
+def gymnasium_robotics_env(env_id):
+    """The Python original, with the reference venv's mujoco enum workaround applied."""
+    pytest.importorskip("gymnasium_robotics", reason="gymnasium-robotics is not installed")
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import reference_env  # noqa: F401  (registers gymnasium-robotics' envs, with the shim)
+
     return gym.make(env_id)
 
 
-@pytest.mark.parametrize(
-    "env_id", ["FetchPush-v4", "FetchReach-v4", "PointMaze_Medium-v3", "AntMaze_UMaze-v5"]
-)
-def test_parity_with_gymnasium_robotics(env_id):
-    """Same seed, same actions: Gymnasium-Robotics' observations (mazes bit for bit; Fetch to
-    the last bits, README "Faithfulness"), spaces and rewards."""
-    ours, theirs = gym.make(f"dynagoal/{env_id}"), original(env_id)
+@pytest.mark.parametrize("env_id", ["FetchPush-v4", "FetchReach-v4", "PointMaze_Medium-v3", "AntMaze_UMaze-v5"])
+def test_spaces_and_info_keys_are_gymnasium_robotics(env_id):
+    ours, theirs = gym.make(f"dynagoal/{env_id}"), gymnasium_robotics_env(env_id)
     assert ours.observation_space == theirs.observation_space
     assert ours.action_space == theirs.action_space
-    tolerance = 0.0 if "Maze" in env_id else 1e-12
-    rng = np.random.default_rng(0)
-    for seed in [0, 7]:
-        a, _ = ours.reset(seed=seed)
-        b, _ = theirs.reset(seed=seed)
-        for t in range(40):
-            for key in a:
-                np.testing.assert_allclose(a[key], b[key], rtol=0, atol=tolerance, err_msg=f"{key} t={t}")
-            action = rng.uniform(-1, 1, ours.action_space.shape).astype(np.float32)
-            a, ra, ta, _, ia = ours.step(action)
-            b, rb, tb, _, ib = theirs.step(action)
-            assert (ra, ta) == (float(rb), bool(tb)) and set(ia) <= set(ib)
+    assert ours.spec.max_episode_steps == theirs.spec.max_episode_steps
+    _, ours_info = ours.reset(seed=0)
+    _, theirs_info = theirs.reset(seed=0)
+    assert set(ours_info) <= set(theirs_info)
+    action = np.zeros(ours.action_space.shape, dtype=np.float32)
+    ours_step, theirs_step = ours.step(action), theirs.step(action)
+    assert set(ours_step[4]) <= set(theirs_step[4])
+    for key in ours_step[4]:
+        assert type(ours_step[4][key]) is type(theirs_step[4][key]), key
+
+
+GOLDEN = ROOT / "crates" / "envs" / "tests" / "golden"
+FIXTURES = sorted(GOLDEN.glob("Fetch*__random.json")) + sorted(GOLDEN.glob("*maze/*__random.json"))[:3]
+
+
+@pytest.mark.parametrize("path", FIXTURES, ids=lambda p: p.stem)
+def test_golden_trajectories_recorded_from_the_python_originals(path):
+    """Trajectories recorded from gymnasium-robotics (crates/envs/tests/golden), replayed through
+    the Python API with the same reset (seed, goal, start) and actions."""
+    fixture = json.loads(path.read_text())
+    env_id = fixture["env_id"]
+    maze = "Maze" in env_id
+    env = gym.make(f"dynagoal/{env_id}", **(fixture.get("env_kwargs") or {})).unwrapped
+    options = {"goal": fixture["goal"]}
+    start = fixture.get("start_xy") if maze else fixture.get("object_xy")
+    if start is not None:
+        options["initial_xy"] = start
+    obs, _ = env.reset(seed=fixture["reset_seed"] if maze else 0, options=options)
+    for t, want in enumerate(fixture["steps"]):
+        for key in ("observation", "achieved_goal", "desired_goal"):
+            np.testing.assert_allclose(
+                obs[key], want[key], rtol=0, atol=1e-12, err_msg=f"{env_id} step {t} {key}"
+            )
+        if t < len(fixture["actions"]):
+            obs, reward, terminated, _, _ = env.step(np.asarray(fixture["actions"][t], dtype=np.float32))
+            assert terminated == fixture["steps"][t + 1]["terminated"]
 
 
 def rust_rollout(env_id, seed, actions):

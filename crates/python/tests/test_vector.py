@@ -29,7 +29,11 @@ def test_make_vec_uses_the_rust_vector_env():
 
 
 def assert_same(ours, theirs, where):
-    if isinstance(theirs, dict):
+    if isinstance(theirs, tuple):
+        assert isinstance(ours, tuple) and len(ours) == len(theirs), where
+        for i, (a, b) in enumerate(zip(ours, theirs)):
+            assert_same(a, b, f"{where}[{i}]")
+    elif isinstance(theirs, dict):
         assert set(ours) == set(theirs), f"{where}: keys {sorted(ours)} vs {sorted(theirs)}"
         for key in theirs:
             assert_same(ours[key], theirs[key], f"{where}.{key}")
