@@ -153,6 +153,13 @@ struct Env {
     action: Vec<f32>,
 }
 
+type ResetResult<'py> = (
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    bool,
+);
+
 type StepResult<'py> = (
     Bound<'py, PyArray1<f64>>,
     Bound<'py, PyArray1<f64>>,
@@ -199,12 +206,7 @@ impl Env {
         seed: Option<u64>,
         goal: Option<Vec<f64>>,
         initial_xy: Option<[f64; 2]>,
-    ) -> PyResult<(
-        Bound<'py, PyArray1<f64>>,
-        Bound<'py, PyArray1<f64>>,
-        Bound<'py, PyArray1<f64>>,
-        bool,
-    )> {
+    ) -> PyResult<ResetResult<'py>> {
         let options = ResetOptions {
             seed,
             goal,
