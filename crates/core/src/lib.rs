@@ -18,6 +18,7 @@ pub mod env_kwargs;
 pub mod point;
 pub mod reward;
 pub mod seed;
+pub mod vector;
 
 pub use coverage::{CoveragePlan, CoveragePoint, CoverageResult};
 pub use env::{
@@ -27,3 +28,4 @@ pub use env::{
 pub use env_kwargs::EnvKwargs;
 pub use reward::{GoalReward, RewardShape, SuccessBoundary};
 pub use seed::SeedTree;
+pub use vector::{AutoresetMode, VectorEnv, VectorError};
