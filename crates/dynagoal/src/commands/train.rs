@@ -382,6 +382,10 @@ fn prepare_resume(
         .resolve(probe.spec(), resolved.goals, resolved.seed)
         .context("invalid config")?;
     changed.label = resolved.label.clone();
+    // A resumed run keeps the kernel it recorded (or moved to above): resolving `auto` again
+    // could pick another one on this machine and change the run's results.
+    changed.derived.nn_kernel = resolved.derived.nn_kernel;
+    changed.derived.nn_kernel_fallback = resolved.derived.nn_kernel_fallback.clone();
     debug_assert!(changed.same_run_as(&resolved));
     // A checkpoint inside an epoch needs that epoch finished too.
     let reached = state.progress.epoch + usize::from(state.progress.cycle > 0);
@@ -406,8 +410,6 @@ fn prepare_resume(
     Ok((resolved, text, state))
 }
 
-/// A label names a method in Markdown tables, legends and directory names: keep it to
-/// characters that are safe in all three.
 /// The maze coverage plan a run's `[coverage]` table asks for (`None` when it is off).
 pub fn coverage_plan(resolved: &ResolvedConfig) -> anyhow::Result<Option<CoveragePlan>> {
     let coverage = &resolved.config.coverage;
@@ -423,6 +425,8 @@ pub fn coverage_plan(resolved: &ResolvedConfig) -> anyhow::Result<Option<Coverag
     Ok(Some(plan))
 }
 
+/// A label names a method in Markdown tables, legends and directory names: keep it to
+/// characters that are safe in all three.
 fn check_label(label: &str) -> anyhow::Result<()> {
     let allowed = |c: char| c.is_ascii_alphanumeric() || "_-.+".contains(c);
     if label.is_empty() || !label.chars().all(allowed) {
