@@ -316,8 +316,11 @@ impl ResolvedConfig {
     }
 }
 
+/// Copies one resume-safe setting from the second config into the first.
+type CopySetting = fn(&mut ResolvedConfig, &ResolvedConfig);
+
 /// Each setting a resumed run may change, with how to copy it from one config into another.
-const RESUME_TABLE: [(&str, fn(&mut ResolvedConfig, &ResolvedConfig)); 5] = [
+const RESUME_TABLE: [(&str, CopySetting); 5] = [
     ("schedule.epochs", |to, from| {
         to.config.schedule.epochs = from.config.schedule.epochs;
     }),
