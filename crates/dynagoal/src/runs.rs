@@ -216,6 +216,21 @@ impl<'a> CsvTable<'a> {
 }
 
 /// A directory that `dynagoal train` wrote: it has both `metrics.csv` and `config.toml`.
+/// The walls of a run's maze (its id and env kwargs) as world rectangles, for drawing over;
+/// empty for other envs or a run without a readable config.
+pub fn maze_walls(config: Option<&RunConfig>) -> Vec<[f64; 4]> {
+    config
+        .and_then(|config| {
+            let kwargs = config
+                .config
+                .as_ref()
+                .map(|train| train.env.clone())
+                .unwrap_or_default();
+            dynagoal_envs::maze_walls(&config.env_id, &kwargs)
+        })
+        .unwrap_or_default()
+}
+
 pub fn is_run_dir(dir: &Path) -> bool {
     dir.join(METRICS_FILE).is_file() && dir.join(CONFIG_FILE).is_file()
 }

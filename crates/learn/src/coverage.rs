@@ -4,7 +4,8 @@
 //! builds it from the maze's map); this module only runs it, so the learner stays free of maze
 //! geometry and of MuJoCo.
 
-use crate::evaluation::{EpisodeResult, evaluate_episodes_reset_by};
+use crate::evaluation::evaluate_spread;
+use crate::metrics::EpochRowsFile;
 use crate::policy::Policy;
 use dynagoal_core::{CoveragePlan, CoverageResult, EnvError, GoalEnv, ResetOptions, SeedTree};
 use serde::{Deserialize, Serialize};
@@ -60,70 +61,41 @@ fn coverage_reset(plan: &CoveragePlan, seeds: &SeedTree, index: usize) -> ResetO
     }
 }
 
-/// Runs every episode of `plan` with the deterministic `policy`, spread over `envs` (point `i`
-/// on env `i % envs.len()`, all in parallel); the results depend on neither the number of envs
-/// nor their order. `seed` derives the episodes' reset seeds.
-pub fn evaluate_coverage<E: GoalEnv + ?Sized>(
+/// Runs every episode of `plan` with the deterministic `policy`, spread over `workers` (point
+/// `i` on env `i % workers.len()`, all in parallel); the results depend on neither the number of
+/// envs nor their order. `seed` derives the episodes' reset seeds.
+pub fn evaluate_coverage<W: AsMut<dyn GoalEnv> + Send>(
     policy: &Policy,
-    envs: &mut [&mut E],
+    workers: &mut [W],
     plan: &CoveragePlan,
     seed: u64,
 ) -> Result<CoverageResult, EnvError> {
-    let episodes = plan.points.len();
-    let lanes = envs.len().min(episodes);
     let seeds = SeedTree::new(seed);
-    let run = |lane: usize, env: &mut E| {
-        let indices = (lane..episodes).step_by(lanes);
-        let reset = |index| coverage_reset(plan, &seeds, index);
-        evaluate_episodes_reset_by(policy, env, indices, reset, |_, _| {})
-    };
-    let per_lane: Vec<Vec<EpisodeResult>> = match lanes {
-        0 => Vec::new(),
-        1 => vec![run(0, &mut *envs[0])?],
-        _ => std::thread::scope(|scope| {
-            let handles: Vec<_> = envs[..lanes]
-                .iter_mut()
-                .enumerate()
-                .map(|(lane, env)| {
-                    let run = &run;
-                    scope.spawn(move || run(lane, env))
-                })
-                .collect();
-            handles
-                .into_iter()
-                .map(|handle| handle.join().expect("coverage thread panicked"))
-                .collect::<Result<_, _>>()
-        })?,
-    };
-    let successes = (0..episodes)
-        .map(|index| per_lane[index % lanes][index / lanes].success)
-        .collect();
+    let reset = |index| coverage_reset(plan, &seeds, index);
+    let results = evaluate_spread(workers, policy, plan.points.len(), reset)?;
+    let successes = results.iter().map(|result| result.success).collect();
     Ok(CoverageResult::new(plan, successes))
 }
 
 /// `coverage.csv`: every evaluated point's result, appended each evaluated epoch.
 pub struct CoverageLog {
-    path: PathBuf,
-    file: Option<std::fs::File>,
+    rows: EpochRowsFile,
 }
+
+const HEADER: &str = "epoch,env_steps,point,start_x,start_y,goal_x,goal_y,row,col,far,success";
 
 impl CoverageLog {
     pub fn new(path: PathBuf) -> Self {
-        Self { path, file: None }
+        Self {
+            rows: EpochRowsFile::new(path, HEADER),
+        }
     }
 
     /// Continues a resumed run's log, dropping the rows of epochs from `next_epoch` on (they
     /// are evaluated again).
     pub fn resume(path: PathBuf, next_epoch: usize) -> std::io::Result<Self> {
-        let Ok(text) = std::fs::read_to_string(&path) else {
-            return Ok(Self::new(path));
-        };
-        let kept = crate::metrics::keep_rows_before_epoch(&text, next_epoch);
-        crate::fs::write_atomically(&path, kept.as_bytes())?;
-        let file = std::fs::OpenOptions::new().append(true).open(&path)?;
         Ok(Self {
-            path,
-            file: Some(file),
+            rows: EpochRowsFile::resume(path, HEADER, next_epoch)?,
         })
     }
 
@@ -133,15 +105,7 @@ impl CoverageLog {
         plan: &CoveragePlan,
         result: &CoverageResult,
     ) -> std::io::Result<()> {
-        if self.file.is_none() {
-            let mut file = std::fs::File::create(&self.path)?;
-            writeln!(
-                file,
-                "epoch,env_steps,point,start_x,start_y,goal_x,goal_y,row,col,far,success"
-            )?;
-            self.file = Some(file);
-        }
-        let file = self.file.as_mut().expect("opened above");
+        let file = self.rows.writer()?;
         let mut rows = String::new();
         for (index, (point, success)) in plan.points.iter().zip(&result.successes).enumerate() {
             use std::fmt::Write as _;
@@ -216,15 +180,14 @@ mod tests {
         // Reachable inside the square; unreachable outside it, where the point stops at the edge.
         let plan = plan(&[[0.5, 0.0], [-0.9, 0.9], [1.5, 0.0], [0.0, -1.6], [0.2, 0.3]]);
         let policy = go_to_goal_policy();
-        let (mut first, mut second) = (PointReach::new(), PointReach::new());
-        let mut envs: Vec<&mut dyn GoalEnv> = vec![&mut first, &mut second];
+        let mut envs: Vec<Box<dyn GoalEnv>> =
+            vec![Box::new(PointReach::new()), Box::new(PointReach::new())];
         let result = evaluate_coverage(&policy, &mut envs, &plan, 7).unwrap();
         assert_eq!(result.successes, vec![true, true, false, false, true]);
         assert_eq!(result.coverage, 0.6);
         assert!((result.far_coverage - 1.0 / 3.0).abs() < 1e-12);
         // The same on one env: the spread over envs changes nothing.
-        let mut alone = PointReach::new();
-        let mut one: Vec<&mut dyn GoalEnv> = vec![&mut alone];
+        let mut one: Vec<Box<dyn GoalEnv>> = vec![Box::new(PointReach::new())];
         assert_eq!(
             evaluate_coverage(&policy, &mut one, &plan, 7).unwrap(),
             result

@@ -183,20 +183,20 @@ pub struct Evaluation {
     pub episodes: Vec<EpisodeResult>,
 }
 
-/// The one evaluation: `episodes` episodes of the deterministic `policy` on the env's own goals,
-/// episode `i` reset with `reset_seed(i)` and run by env `i % envs` (all in parallel).
-/// Episodes are reset by seed and the runner keeps no state between them, so the results do not
-/// depend on the number of workers.
-pub fn evaluate_on<W: AsMut<dyn GoalEnv> + Send>(
+/// Episodes `0..episodes` of the deterministic `policy`, episode `i` reset with `reset(i)` and
+/// run by env `i % envs` (all in parallel), results in episode order. Each episode's reset says
+/// everything it depends on and the runner keeps no state between episodes, so the results do
+/// not depend on the number of envs. The loop's evaluation and coverage both run through it.
+pub fn evaluate_spread<W: AsMut<dyn GoalEnv> + Send>(
     workers: &mut [W],
     policy: &Policy,
     episodes: usize,
-    reset_seed: impl Fn(usize) -> u64 + Sync,
-) -> Result<Evaluation, EnvError> {
+    reset: impl Fn(usize) -> ResetOptions + Sync,
+) -> Result<Vec<EpisodeResult>, EnvError> {
     let lanes = workers.len().min(episodes);
     let run = |lane: usize, worker: &mut W| {
         let indices = (lane..episodes).step_by(lanes);
-        evaluate_episodes(policy, worker.as_mut(), indices, &reset_seed, |_, _| {})
+        evaluate_episodes_reset_by(policy, worker.as_mut(), indices, &reset, |_, _| {})
     };
     let per_lane: Vec<Vec<EpisodeResult>> = match lanes {
         0 => Vec::new(),
@@ -216,9 +216,23 @@ pub fn evaluate_on<W: AsMut<dyn GoalEnv> + Send>(
                 .collect::<Result<_, _>>()
         })?,
     };
-    let results: Vec<EpisodeResult> = (0..episodes)
+    Ok((0..episodes)
         .map(|index| per_lane[index % lanes][index / lanes])
-        .collect();
+        .collect())
+}
+
+/// The one evaluation: `episodes` episodes of the deterministic `policy` on the env's own goals,
+/// episode `i` reset with `reset_seed(i)` and run by env `i % envs` (all in parallel).
+/// Episodes are reset by seed and the runner keeps no state between them, so the results do not
+/// depend on the number of workers.
+pub fn evaluate_on<W: AsMut<dyn GoalEnv> + Send>(
+    workers: &mut [W],
+    policy: &Policy,
+    episodes: usize,
+    reset_seed: impl Fn(usize) -> u64 + Sync,
+) -> Result<Evaluation, EnvError> {
+    let reset = |episode| ResetOptions::seeded(reset_seed(episode));
+    let results = evaluate_spread(workers, policy, episodes, reset)?;
     let successes = results.iter().filter(|result| result.success).count();
     Ok(Evaluation {
         // NaN for no episodes, as the loop's other undefined means.

@@ -172,6 +172,54 @@ impl CsvSink {
     }
 }
 
+/// A CSV file of rows whose first column is the epoch, appended as a run goes (`goals.csv`,
+/// `coverage.csv`): created with its header at the first write, and for a resumed run cut back
+/// to the epochs before the one it resumes at (they are written again).
+pub struct EpochRowsFile {
+    path: std::path::PathBuf,
+    header: &'static str,
+    file: Option<std::fs::File>,
+}
+
+impl EpochRowsFile {
+    pub fn new(path: std::path::PathBuf, header: &'static str) -> Self {
+        Self {
+            path,
+            header,
+            file: None,
+        }
+    }
+
+    /// Continues a resumed run's file, dropping the rows from `next_epoch` on.
+    pub fn resume(
+        path: std::path::PathBuf,
+        header: &'static str,
+        next_epoch: usize,
+    ) -> std::io::Result<Self> {
+        let Ok(text) = std::fs::read_to_string(&path) else {
+            return Ok(Self::new(path, header));
+        };
+        let kept = keep_rows_before_epoch(&text, next_epoch);
+        crate::fs::write_atomically(&path, kept.as_bytes())?;
+        let file = std::fs::OpenOptions::new().append(true).open(&path)?;
+        Ok(Self {
+            path,
+            header,
+            file: Some(file),
+        })
+    }
+
+    /// The file to append rows to, created with its header if there is none yet.
+    pub fn writer(&mut self) -> std::io::Result<&mut std::fs::File> {
+        if self.file.is_none() {
+            let mut file = std::fs::File::create(&self.path)?;
+            writeln!(file, "{}", self.header)?;
+            self.file = Some(file);
+        }
+        Ok(self.file.as_mut().expect("opened above"))
+    }
+}
+
 /// The header and the rows whose first column (the epoch) is below `next_epoch`.
 pub fn keep_rows_before_epoch(text: &str, next_epoch: usize) -> String {
     let mut kept = String::new();

@@ -8,7 +8,7 @@ use crate::config_file;
 use crate::video::{FrameArgs, VideoRecorder, caption};
 use anyhow::bail;
 use clap::Args;
-use dynagoal_core::{CoveragePlan, EnvSpec, GoalEnv};
+use dynagoal_core::{CoveragePlan, EnvSpec};
 use dynagoal_envs::AssetDir;
 use dynagoal_learn::config::ResolvedConfig;
 use dynagoal_learn::coverage::evaluate_coverage;
@@ -99,9 +99,7 @@ fn run_coverage(
     let mut envs = (0..2)
         .map(|_| dynagoal_envs::make_with(env_id, kwargs, assets))
         .collect::<Result<Vec<_>, _>>()?;
-    let mut lanes: Vec<&mut (dyn GoalEnv + 'static)> =
-        envs.iter_mut().map(|env| env.as_mut()).collect();
-    let result = evaluate_coverage(policy, &mut lanes, &plan, args.seed)?;
+    let result = evaluate_coverage(policy, &mut envs, &plan, args.seed)?;
     let far_points = plan.points.iter().filter(|point| point.far).count();
     if args.json {
         let report = CoverageReport {

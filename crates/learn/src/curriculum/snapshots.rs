@@ -2,6 +2,7 @@
 //! `snapshots.every` epochs, from one fixed initial state, the goals the proposer would give and
 //! the env's own goals beside them.
 
+use crate::metrics::EpochRowsFile;
 use dynagoal_core::GoalObservation;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
@@ -42,26 +43,22 @@ impl SnapshotConfig {
 /// (when the env names one) and achieved goal, the env's goals (`env_goal`), then the proposed
 /// goals (`proposed_goal`); `z` is empty for 2-D goals.
 pub struct GoalSnapshots {
-    path: PathBuf,
-    file: Option<std::fs::File>,
+    rows: EpochRowsFile,
 }
+
+const HEADER: &str = "epoch,env_steps,kind,x,y,z";
 
 impl GoalSnapshots {
     pub fn new(path: PathBuf) -> Self {
-        Self { path, file: None }
+        Self {
+            rows: EpochRowsFile::new(path, HEADER),
+        }
     }
 
     /// Continues a resumed run's `goals.csv`, dropping snapshots from `next_epoch` on.
     pub fn resume(path: PathBuf, next_epoch: usize) -> std::io::Result<Self> {
-        let Ok(text) = std::fs::read_to_string(&path) else {
-            return Ok(Self::new(path));
-        };
-        let kept = crate::metrics::keep_rows_before_epoch(&text, next_epoch);
-        crate::fs::write_atomically(&path, kept.as_bytes())?;
-        let file = std::fs::OpenOptions::new().append(true).open(&path)?;
         Ok(Self {
-            path,
-            file: Some(file),
+            rows: EpochRowsFile::resume(path, HEADER, next_epoch)?,
         })
     }
 
@@ -73,12 +70,7 @@ impl GoalSnapshots {
         env_goals: &[Vec<f64>],
         proposed_goals: &[Vec<f64>],
     ) -> std::io::Result<()> {
-        if self.file.is_none() {
-            let mut file = std::fs::File::create(&self.path)?;
-            writeln!(file, "epoch,env_steps,kind,x,y,z")?;
-            self.file = Some(file);
-        }
-        let file = self.file.as_mut().expect("opened above");
+        let file = self.rows.writer()?;
         let mut row = |kind: &str, point: &[f64]| -> std::io::Result<()> {
             let z = point.get(2).map_or(String::new(), |z| z.to_string());
             writeln!(

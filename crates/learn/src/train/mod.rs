@@ -554,12 +554,8 @@ pub fn train(
         if let Some(plan) = coverage_plan {
             let (mut coverage, mut far_coverage) = (f64::NAN, f64::NAN);
             if config.config.coverage.due(epoch, schedule.epochs) {
-                let mut envs: Vec<&mut (dyn GoalEnv + 'static)> = workers
-                    .iter_mut()
-                    .map(|worker| worker.env.as_mut())
-                    .collect();
                 let seed = seeds.derive_seed(&format!("coverage/{epoch}"));
-                let result = evaluate_coverage(&state.policy, &mut envs, plan, seed)?;
+                let result = evaluate_coverage(&state.policy, &mut workers, plan, seed)?;
                 coverage_log
                     .append((epoch, state.progress.env_steps), plan, &result)
                     .map_err(TrainError::Coverage)?;

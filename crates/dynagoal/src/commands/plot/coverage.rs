@@ -5,7 +5,7 @@
 
 use super::raster::PngBackend;
 use super::style::{FONT, register_fonts};
-use crate::runs::{CsvTable, RunConfig};
+use crate::runs::{self, CsvTable, RunConfig};
 use anyhow::{Context, bail};
 use plotters::prelude::*;
 use std::collections::BTreeMap;
@@ -131,17 +131,7 @@ pub fn plot_coverage(run_dir: &Path, epochs: &[u64]) -> anyhow::Result<PathBuf> 
     let evaluated: Vec<u64> = by_epoch.keys().copied().collect();
     let chosen = chosen_epochs(&evaluated, epochs)?;
     let config = RunConfig::read(run_dir).ok();
-    let walls = config
-        .as_ref()
-        .and_then(|config| {
-            let kwargs = config
-                .config
-                .as_ref()
-                .map(|train| train.env.clone())
-                .unwrap_or_default();
-            dynagoal_envs::maze_walls(&config.env_id, &kwargs)
-        })
-        .unwrap_or_default();
+    let walls = runs::maze_walls(config.as_ref());
     let title = match &config {
         Some(config) => format!(
             "{}: coverage from a fixed start, {} run (seed {})",

@@ -205,16 +205,7 @@ pub fn plot_goals(run_dir: &Path) -> anyhow::Result<PathBuf> {
         (None, _) => format!("{}: goals", run_dir.display()),
     };
     // Mazes get their walls under the goals.
-    let walls = config
-        .and_then(|config| {
-            let kwargs = config
-                .config
-                .as_ref()
-                .map(|train| train.env.clone())
-                .unwrap_or_default();
-            dynagoal_envs::maze_walls(&config.env_id, &kwargs)
-        })
-        .unwrap_or_default();
+    let walls = runs::maze_walls(config.as_ref());
     let png = run_dir.join("goals.png");
     register_fonts()?;
     draw(
