@@ -38,20 +38,6 @@ pins=(
   websockets==17.4
   zipp==4.1.2
 )
-stamp="$venv/.python-stamp"
-want="$(printf '%s\n' "${pins[@]}")"
-
-if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -x "$venv/bin/python" ]; then
-  echo "$venv/bin/python"
-  exit 0
-fi
-
-command -v "$python" >/dev/null || { echo "python_venv: $python not found" >&2; exit 1; }
-if [ ! -x "$venv/bin/python" ]; then
-  echo "python_venv: creating $venv" >&2
-  "$python" -m venv "$venv" >&2
-fi
-echo "python_venv: installing ${pins[*]}" >&2
-"$venv/bin/python" -m pip install --quiet --disable-pip-version-check "${pins[@]}" >&2
-printf '%s\n' "$want" >"$stamp"
-echo "$venv/bin/python"
+# shellcheck source=scripts/pinned_venv.sh
+. "$root/scripts/pinned_venv.sh"
+pinned_venv python "$venv" "$python" "" "${pins[@]}"

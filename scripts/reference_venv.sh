@@ -38,21 +38,6 @@ pins=(
   websockets==17.4
   zipp==4.1.2
 )
-stamp="$venv/.reference-stamp"
-want="$(printf '%s\n' "${pins[@]}")"
-
-if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && [ -x "$venv/bin/python" ]; then
-  echo "$venv/bin/python"
-  exit 0
-fi
-
-command -v "$python" >/dev/null || { echo "reference_venv: $python not found" >&2; exit 1; }
-if [ ! -x "$venv/bin/python" ]; then
-  echo "reference_venv: creating $venv" >&2
-  "$python" -m venv "$venv" >&2
-fi
-echo "reference_venv: installing ${pins[*]}" >&2
-"$venv/bin/python" -m pip install --quiet --disable-pip-version-check "${pins[@]}" >&2
-"$venv/bin/python" -W ignore -c "import mujoco, gymnasium_robotics; assert mujoco.__version__ == '3.17.0', mujoco.__version__" >&2
-printf '%s\n' "$want" >"$stamp"
-echo "$venv/bin/python"
+# shellcheck source=scripts/pinned_venv.sh
+. "$root/scripts/pinned_venv.sh"
+pinned_venv reference "$venv" "$python" "import mujoco, gymnasium_robotics; assert mujoco.__version__ == '3.17.0', mujoco.__version__" "${pins[@]}"

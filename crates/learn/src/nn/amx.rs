@@ -16,7 +16,9 @@
 
 use std::sync::OnceLock;
 
-use super::bf16::{Bf16Packed, Bf16Rows, TILE_COLUMNS, TILE_DEPTH, TILE_ROWS, round_to_bf16};
+use super::bf16::{
+    Bf16Packed, Bf16Rows, Destination, TILE_COLUMNS, TILE_DEPTH, TILE_ROWS, round_to_bf16,
+};
 
 /// Linux `arch_prctl` codes (arch/x86/include/uapi/asm/prctl.h) and the tile-data feature bit.
 #[cfg(all(target_arch = "x86_64", target_os = "linux"))]
@@ -165,14 +167,6 @@ pub(crate) fn matmul_bf16_blocks(
         "AMX block buffer shorter than 32 rows of the product"
     );
     product(a, b, Destination::Blocks(block), finish_rows);
-}
-
-/// Where [`product`] stores its C tiles.
-enum Destination<'o> {
-    /// The whole `rows x columns` product.
-    Whole(&'o mut [f32]),
-    /// One block of 32 rows at a time (`32 * columns` values at least).
-    Blocks(&'o mut [f32]),
 }
 
 fn product(

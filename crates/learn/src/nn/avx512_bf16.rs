@@ -17,7 +17,7 @@
 use std::ops::Range;
 use std::sync::OnceLock;
 
-use super::bf16::{Bf16Packed, Bf16Rows, TILE_COLUMNS, TILE_DEPTH, TILE_ROWS};
+use super::bf16::{Bf16Packed, Bf16Rows, Destination, TILE_COLUMNS, TILE_DEPTH, TILE_ROWS};
 
 /// Rows of C one call of the micro-kernel computes.
 #[cfg(target_arch = "x86_64")]
@@ -126,14 +126,6 @@ pub(crate) fn matmul_bf16_blocks(
     finish_rows: impl FnMut(Range<usize>, &mut [f32]),
 ) {
     product(a, b, Destination::Blocks(block), finish_rows);
-}
-
-/// Where [`product`] stores C.
-enum Destination<'o> {
-    /// The whole `rows x columns` product.
-    Whole(&'o mut [f32]),
-    /// One block of 32 rows at a time (`32 * columns` values at least).
-    Blocks(&'o mut [f32]),
 }
 
 fn product(

@@ -41,6 +41,13 @@ pub(crate) fn through_bf16(x: f32) -> f32 {
     bf16_to_f32(round_to_bf16(x))
 }
 
+/// Where a bf16 kernel's product stores C: both kernels (AMX tiles, AVX512-BF16) take it.
+pub(crate) enum Destination<'o> {
+    /// The whole `rows x columns` product.
+    Whole(&'o mut [f32]),
+    /// One block of 32 rows at a time (`32 * columns` values at least).
+    Blocks(&'o mut [f32]),
+}
 /// A `rows x depth` matrix in bf16, row-major with padded row stride (the kernel's A operand).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub(crate) struct Bf16Rows {

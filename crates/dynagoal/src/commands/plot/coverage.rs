@@ -4,7 +4,7 @@
 //! the reachable region grow.
 
 use super::raster::PngBackend;
-use super::style::{FONT, register_fonts};
+use super::style::{FONT, draw_legend, register_fonts};
 use crate::runs::{self, CsvTable, RunConfig};
 use anyhow::{Context, bail};
 use plotters::prelude::*;
@@ -220,13 +220,7 @@ pub fn plot_coverage(run_dir: &Path, epochs: &[u64]) -> anyhow::Result<PathBuf> 
                 .draw_series(starts.iter().map(|&at| Cross::new(at, 7, start_style)))?
                 .label("start")
                 .legend(move |(x, y)| Cross::new((x + 8, y), 6, start_style));
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::LowerRight)
-                .label_font((FONT, 12))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK.mix(0.3))
-                .draw()?;
+            draw_legend(&mut chart, SeriesLabelPosition::LowerRight, 12)?;
         }
         root.present()
             .with_context(|| format!("cannot draw {}", png.display()))?;

@@ -9,7 +9,7 @@
 //! equal scales on both axes, the goals coloured from the first to the last snapshot's epoch.
 
 use super::raster::PngBackend;
-use super::style::{FONT, ramp, register_fonts};
+use super::style::{FONT, draw_legend, ramp, register_fonts};
 use crate::runs::{self, CsvTable, RunConfig};
 use anyhow::{Context, bail};
 use plotters::coord::Shift;
@@ -368,13 +368,7 @@ where
                 .label(agent_legend)
                 .legend(move |(x, y)| Cross::new((x + 10, y), 6, gripper_style));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .label_font((FONT, 14))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.3))
-            .draw()?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft, 14)?;
     }
 
     let distinct_epochs = {
