@@ -107,6 +107,10 @@ const OVERLAYS: &[(&str, &str)] = &[
         include_str!("../../../configs/presets/ddf_competence.toml"),
     ),
     (
+        "ddf_frontier",
+        include_str!("../../../configs/presets/ddf_frontier.toml"),
+    ),
+    (
         "rl_zoo_sac",
         include_str!("../../../configs/presets/rl_zoo_sac.toml"),
     ),

@@ -15,6 +15,8 @@
 //! docs/implementation-notes.md says so.
 
 use crate::agent::GoalValueScratch;
+use crate::curriculum::density::desired_goal_alpha;
+pub use crate::curriculum::density::{KernelDensity, omega_alpha};
 use crate::curriculum::{CurriculumContext, EpisodeReport, GoalProposer};
 use crate::replay::{EpisodeSource, ReplayBuffer, StateSample};
 use crate::state::ComponentState;
@@ -209,129 +211,6 @@ impl MegaConfig {
     }
 }
 
-/// Kernel terms this far (in log) below the nearest sample's are left out of a density.
-const NEGLIGIBLE_EXPONENT: f64 = -40.0;
-
-/// A Gaussian kernel density on standardised points, as scikit-learn's
-/// `KernelDensity(kernel="gaussian", bandwidth=h)` fitted on `(x - mean) / scale`:
-/// `log p(z) = log(1/n sum_i exp(-|z - z_i|^2 / (2 h^2))) - d/2 log(2 pi) - d log h`.
-///
-/// It keeps the raw (f32) samples it was fitted on, so a checkpoint stores exactly those and
-/// refitting them gives the same model bit for bit.
-#[derive(Clone, Debug, PartialEq)]
-pub struct KernelDensity {
-    dim: usize,
-    bandwidth: f64,
-    samples: Vec<f32>,
-    mean: Vec<f64>,
-    scale: Vec<f64>,
-    standardized: Vec<f64>,
-}
-
-impl KernelDensity {
-    /// Fits on `samples` (`n x dim`), standardised by their own mean and standard deviation
-    /// (plus `epsilon`), as mrl's `RawKernelDensity(normalize=True)`.
-    ///
-    /// # Panics
-    /// If there are no samples or they are not whole rows.
-    pub fn fit(samples: Vec<f32>, dim: usize, bandwidth: f64, epsilon: f64) -> Self {
-        assert!(
-            dim > 0 && !samples.is_empty() && samples.len().is_multiple_of(dim),
-            "whole rows"
-        );
-        let n = (samples.len() / dim) as f64;
-        let mut mean = vec![0.0; dim];
-        for row in samples.chunks_exact(dim) {
-            for (m, &v) in mean.iter_mut().zip(row) {
-                *m += f64::from(v);
-            }
-        }
-        mean.iter_mut().for_each(|m| *m /= n);
-        let mut variance = vec![0.0; dim];
-        for row in samples.chunks_exact(dim) {
-            for ((s, &v), &m) in variance.iter_mut().zip(row).zip(&mean) {
-                *s += (f64::from(v) - m).powi(2);
-            }
-        }
-        let scale = variance.iter().map(|s| (s / n).sqrt() + epsilon).collect();
-        Self::fit_scaled(samples, dim, bandwidth, mean, scale)
-    }
-
-    /// Fits on `samples` standardised with a given `mean` and `scale` (OMEGA's desired-goal
-    /// density uses the achieved-goal density's).
-    pub fn fit_scaled(
-        samples: Vec<f32>,
-        dim: usize,
-        bandwidth: f64,
-        mean: Vec<f64>,
-        scale: Vec<f64>,
-    ) -> Self {
-        let mut standardized = Vec::with_capacity(samples.len());
-        for row in samples.chunks_exact(dim) {
-            standardized.extend(
-                row.iter()
-                    .zip(mean.iter().zip(&scale))
-                    .map(|(&v, (m, s))| (f64::from(v) - m) / s),
-            );
-        }
-        Self {
-            dim,
-            bandwidth,
-            samples,
-            mean,
-            scale,
-            standardized,
-        }
-    }
-
-    pub fn samples(&self) -> &[f32] {
-        &self.samples
-    }
-    pub fn mean(&self) -> &[f64] {
-        &self.mean
-    }
-    pub fn scale(&self) -> &[f64] {
-        &self.scale
-    }
-
-    /// Standardises a raw point into `out`.
-    pub fn standardize(&self, point: &[f32], out: &mut Vec<f64>) {
-        out.clear();
-        out.extend(
-            point
-                .iter()
-                .zip(self.mean.iter().zip(&self.scale))
-                .map(|(&v, (m, s))| (f64::from(v) - m) / s),
-        );
-    }
-
-    /// The log density at a standardised point.
-    pub fn log_density_standardized(&self, z: &[f64]) -> f64 {
-        let squared_distance =
-            |row: &[f64]| -> f64 { row.iter().zip(z).map(|(a, b)| (a - b) * (a - b)).sum() };
-        let rows = self.standardized.chunks_exact(self.dim);
-        // log-sum-exp around the nearest sample, so that far points do not underflow to -inf.
-        let nearest = rows
-            .clone()
-            .map(squared_distance)
-            .fold(f64::INFINITY, f64::min);
-        let two_h2 = 2.0 * self.bandwidth * self.bandwidth;
-        // Terms below e^-40 of the nearest one's change the sum by under 1e-13 relative (even
-        // 10^5 of them): skipping their exp is most of the speed with a narrow kernel.
-        let sum: f64 = rows
-            .map(|row| (nearest - squared_distance(row)) / two_h2)
-            .filter(|&exponent| exponent > NEGLIGIBLE_EXPONENT)
-            .map(f64::exp)
-            .sum();
-        let n = (self.standardized.len() / self.dim) as f64;
-        let d = self.dim as f64;
-        -nearest / two_h2 + sum.ln()
-            - n.ln()
-            - 0.5 * d * (2.0 * std::f64::consts::PI).ln()
-            - d * self.bandwidth.ln()
-    }
-}
-
 /// mrl's self-adjusting Q cutoff (`AchievedGoalCuriosity`): candidates with `Q < value` are not
 /// viable goals. It starts at (and never rises above) `initial_cutoff`; a full window of recent
 /// intrinsic successes moves it down (mean >= `cutoff_lower_at`) or up (<= `cutoff_raise_at`) by
@@ -407,13 +286,6 @@ pub fn choose_candidate(q_values: &[f32], log_densities: &[f64], cutoff: f64) ->
             first_min(best, i, &|j| -f64::from(q_values[j]))
         })
     })
-}
-
-/// OMEGA's mixing weight: `1 / max(beta + mean log p_dg(x) - mean log p_ag(x), 1)` over desired
-/// goals `x`, where `p_dg` is a density of the desired goals and `p_ag` of the achieved goals.
-pub fn omega_alpha(log_p_desired: &[f64], log_p_achieved: &[f64], beta: f64) -> f64 {
-    let mean = |values: &[f64]| values.iter().sum::<f64>() / values.len() as f64;
-    1.0 / (beta + mean(log_p_desired) - mean(log_p_achieved)).max(1.0)
 }
 
 /// MEGA or OMEGA.
@@ -610,36 +482,22 @@ impl MegaGoals {
         ));
     }
 
-    /// OMEGA: fits a density of the env's desired goals (drawn from those of the episodes the
-    /// buffer holds, standardised as the achieved-goal density) and sets alpha from the two
-    /// densities on those goals.
+    /// OMEGA: sets alpha from a density of the env's desired goals (drawn from those of the
+    /// episodes the buffer holds, standardised as the achieved-goal density) and the
+    /// achieved-goal density, both at those goals.
     fn refit_alpha(&mut self, rng: &mut ChaCha8Rng) {
         let Some(achieved) = self.density.as_ref() else {
             return;
         };
-        if self.env_goals.is_empty() {
-            return;
+        if let Some(alpha) = desired_goal_alpha(
+            achieved,
+            &self.env_goals,
+            self.config.alpha_desired_goal_samples,
+            self.config.alpha_beta,
+            rng,
+        ) {
+            self.alpha = alpha;
         }
-        let mut desired =
-            Vec::with_capacity(self.config.alpha_desired_goal_samples * self.goal_dim);
-        for _ in 0..self.config.alpha_desired_goal_samples {
-            let index = rng.random_range(0..self.env_goals.len());
-            desired.extend_from_slice(&self.env_goals[index]);
-        }
-        let desired_density = KernelDensity::fit_scaled(
-            desired,
-            self.goal_dim,
-            self.config.bandwidth,
-            achieved.mean().to_vec(),
-            achieved.scale().to_vec(),
-        );
-        let (mut log_p_desired, mut log_p_achieved) = (Vec::new(), Vec::new());
-        for goal in desired_density.samples().chunks_exact(self.goal_dim) {
-            desired_density.standardize(goal, &mut self.standardized);
-            log_p_desired.push(desired_density.log_density_standardized(&self.standardized));
-            log_p_achieved.push(achieved.log_density_standardized(&self.standardized));
-        }
-        self.alpha = omega_alpha(&log_p_desired, &log_p_achieved, self.config.alpha_beta);
     }
 }
 

@@ -9,6 +9,7 @@
 //! goal source becomes a proposer. This module never imports from the training loop.
 
 pub mod ddf;
+pub mod density;
 mod diagnostics;
 pub mod mega;
 mod snapshots;

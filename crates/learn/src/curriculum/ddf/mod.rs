@@ -7,14 +7,18 @@
 //! it) as the default; docs/implementation-notes.md lists each.
 
 mod bins;
+mod mixing;
 mod model;
 mod pairs;
 mod selection;
 
 pub use bins::{BinsError, DistanceBins};
+pub use mixing::EnvGoalMix;
 pub use model::{DistanceClassifier, StateNormalizer, softmax_cross_entropy};
 pub use pairs::{PairDistance, PairSampling};
-pub use selection::{Competence, CompetenceState, SoftScore, select_by_quantile};
+pub use selection::{Competence, CompetenceState, Frontier, SoftScore, select_by_quantile};
+
+use mixing::{EnvGoalMixing, MixingSaved};
 
 use crate::curriculum::{CurriculumContext, EpisodeReport, GoalProposer};
 use crate::nn::{Kernel, NnError};
@@ -115,6 +119,13 @@ pub struct DdfConfig {
     /// Move the target out (in) while the success rate on proposed goals is high (low); a fixed
     /// target when absent (the paper). Needs a band or quantile target.
     pub competence: Option<Competence>,
+    /// Move a quantile target continuously towards the distance where the agent reaches
+    /// `target_success` of its proposed goals (the frontier variant); exclusive with
+    /// `competence`.
+    pub frontier: Option<Frontier>,
+    /// Keep the env's own goal with OMEGA's probability alpha (mrl); never when absent (the
+    /// paper).
+    pub env_goal_mix: Option<EnvGoalMix>,
     /// Env steps before the first retrain (then one every `retrain_every`), so that an early
     /// phase exists; `retrain_every` when absent (the paper).
     pub first_retrain_at: Option<usize>,
@@ -141,6 +152,8 @@ impl Default for DdfConfig {
             pairs: PairSampling::default(),
             target: TargetBin::Furthest,
             competence: None,
+            frontier: None,
+            env_goal_mix: None,
             first_retrain_at: None,
         }
     }
@@ -295,6 +308,43 @@ impl DdfConfig {
                 "must be > 0",
             )?;
         }
+        if let Some(rule) = &self.frontier {
+            check(
+                matches!(self.target, TargetBin::Quantile { .. }),
+                "frontier",
+                &"set",
+                "needs a quantile target: target = { quantile = { ... } }",
+            )?;
+            check(
+                self.competence.is_none(),
+                "frontier",
+                &"set",
+                "moves the target itself; leave competence out",
+            )?;
+            check(
+                rule.target_success > 0.0 && rule.target_success < 1.0,
+                "frontier.target_success",
+                &rule.target_success,
+                "must be in (0, 1)",
+            )?;
+            check(
+                rule.rate.is_finite() && rule.rate > 0.0,
+                "frontier.rate",
+                &rule.rate,
+                "must be > 0",
+            )?;
+        }
+        if let Some((field, value, reason)) = self
+            .env_goal_mix
+            .as_ref()
+            .and_then(EnvGoalMix::invalid_field)
+        {
+            return Err(DdfConfigError::Invalid {
+                field,
+                value,
+                reason,
+            });
+        }
         Ok(bins)
     }
 }
@@ -309,6 +359,9 @@ struct EpochStats {
     goal_distance_sum: f64,
     train_time_s: f64,
     propose_time_s: f64,
+    /// Episodes that kept the env's goal by the mixing's draw (absent in older checkpoints).
+    #[serde(default)]
+    kept_env_goal: u64,
 }
 
 /// The result of the last retrain (`None` before the first, or when undefined).
@@ -334,11 +387,16 @@ struct SavedState {
     /// Where the competence rule has moved the target (absent in older checkpoints: unmoved).
     #[serde(default)]
     competence: CompetenceState,
+    /// The env-goal mixing's scalars, when it is configured.
+    #[serde(default)]
+    env_goal_mix: Option<MixingSaved>,
 }
 
 const CLASSIFIER_PARAMETERS: &str = "classifier.parameters";
 /// Its moments are `classifier.adam.first_moment` and `classifier.adam.second_moment`.
 const CLASSIFIER_ADAM: &str = "classifier.adam";
+/// The env goals the mixing remembers, row-major.
+const ENV_GOALS: &str = "ddf.env_goals";
 
 /// The DDF goal generator behind `--goals ddf`.
 pub struct DdfGoals {
@@ -363,6 +421,7 @@ pub struct DdfGoals {
     eligible: Vec<usize>,
     chosen: Vec<usize>,
     competence: CompetenceState,
+    mixing: Option<EnvGoalMixing>,
     pair_firsts: Vec<f32>,
     pair_seconds: Vec<f32>,
     labels: Vec<usize>,
@@ -385,6 +444,7 @@ impl DdfGoals {
         };
         Self {
             next_retrain_at: config.first_retrain_at.unwrap_or(config.retrain_every) as u64,
+            mixing: config.env_goal_mix.as_ref().map(EnvGoalMixing::new),
             config,
             bins,
             observation_dim,
@@ -602,13 +662,13 @@ impl DdfGoals {
     }
 
     /// How far the competence rule may move the target, and one move.
-    fn shift_bounds_and_step(&self, rule: &Competence) -> ((f64, f64), f64) {
+    fn shift_bounds_and_step(&self, quantile_step: f64) -> ((f64, f64), f64) {
         match self.config.target {
             TargetBin::Furthest => ((0.0, 0.0), 0.0),
             TargetBin::Band { low, high } => {
                 ((-(low as f64), (self.bins.count() - 1 - high) as f64), 1.0)
             }
-            TargetBin::Quantile { quantile, .. } => ((-quantile, 1.0 - quantile), rule.step),
+            TargetBin::Quantile { quantile, .. } => ((-quantile, 1.0 - quantile), quantile_step),
         }
     }
 
@@ -777,6 +837,14 @@ impl GoalProposer for DdfGoals {
         rng: &mut ChaCha8Rng,
     ) -> Option<Vec<f64>> {
         let start = Instant::now();
+        if let Some(mixing) = self.mixing.as_mut() {
+            let capacity = context.buffer.capacity_episodes();
+            if mixing.keep_env_goal(&initial.desired_goal, capacity, rng) {
+                self.stats.kept_env_goal += 1;
+                self.stats.propose_time_s += start.elapsed().as_secs_f64();
+                return None;
+            }
+        }
         let choice = self.choose(initial, context, rng);
         self.stats.propose_time_s += start.elapsed().as_secs_f64();
         let (goal, bin) = choice?;
@@ -794,15 +862,27 @@ impl GoalProposer for DdfGoals {
                 self.next_retrain_at += self.config.retrain_every as u64;
             }
         }
+        if let (Some(mixing), Some(config)) =
+            (self.mixing.as_mut(), self.config.env_goal_mix.as_ref())
+        {
+            mixing.after_cycle(config, context.buffer, context.env_steps, rng);
+        }
     }
 
     fn record_outcome(&mut self, report: &EpisodeReport) {
         self.stats.episodes += 1;
         self.stats.proposed_successes += u64::from(report.proposed && report.final_success);
-        if let (true, Some(rule)) = (report.proposed, self.config.competence.as_ref()) {
-            let (bounds, step) = self.shift_bounds_and_step(rule);
+        if !report.proposed {
+            return;
+        }
+        if let Some(rule) = self.config.competence.as_ref() {
+            let (bounds, step) = self.shift_bounds_and_step(rule.step);
             self.competence
                 .record(rule, step, bounds, report.final_success);
+        } else if let Some(rule) = self.config.frontier.as_ref() {
+            let (bounds, _) = self.shift_bounds_and_step(0.0);
+            self.competence
+                .record_frontier(rule, bounds, report.final_success);
         }
     }
 
@@ -830,6 +910,7 @@ impl GoalProposer for DdfGoals {
                 goal_distance_sum: self.stats.goal_distance_sum,
                 train_time_s: self.stats.train_time_s,
                 propose_time_s: self.stats.propose_time_s,
+                kept_env_goal: self.stats.kept_env_goal,
             },
             classifier: self.classifier.as_ref().map(|c| {
                 (
@@ -843,8 +924,20 @@ impl GoalProposer for DdfGoals {
                 .and_then(|c| c.normalizer().achieved_goal.as_ref())
                 .map(|normalizer| normalizer.state().clone()),
             competence: self.competence.clone(),
+            env_goal_mix: self.mixing.as_ref().map(EnvGoalMixing::saved),
         };
         let mut state = ComponentState::new(&saved, Vec::new());
+        if let Some(mixing) = &self.mixing {
+            state.push(
+                ENV_GOALS,
+                &mixing
+                    .env_goals
+                    .iter()
+                    .flatten()
+                    .copied()
+                    .collect::<Vec<f32>>(),
+            );
+        }
         if let Some(classifier) = &self.classifier {
             state.push(CLASSIFIER_PARAMETERS, classifier.parameters());
             state.push_adam(CLASSIFIER_ADAM, classifier.optimizer_state());
@@ -893,6 +986,24 @@ impl GoalProposer for DdfGoals {
                 Some(classifier)
             }
         };
+        if let Some(mixing) = self.mixing.as_mut() {
+            let values = state
+                .find(ENV_GOALS)
+                .map(<[f32]>::to_vec)
+                .unwrap_or_default();
+            if !values.len().is_multiple_of(self.goal_dim) {
+                return Err(format!(
+                    "DDF state: {} env goal values for {}-D goals",
+                    values.len(),
+                    self.goal_dim
+                ));
+            }
+            let env_goals = values
+                .chunks_exact(self.goal_dim)
+                .map(<[f32]>::to_vec)
+                .collect();
+            mixing.restore(saved.env_goal_mix.clone().unwrap_or_default(), env_goals);
+        }
         self.next_retrain_at = saved.next_retrain_at;
         self.competence = saved.competence;
         self.report = saved.report;
@@ -947,8 +1058,15 @@ impl GoalProposer for DdfGoals {
         for (bin, &count) in stats.chosen_bins.iter().enumerate() {
             metrics.push((format!("ddf_bin_{bin}"), ratio(count, stats.proposals)));
         }
-        if self.config.competence.is_some() {
+        if self.config.competence.is_some() || self.config.frontier.is_some() {
             metrics.push(("ddf_target_shift".to_string(), self.competence.shift));
+        }
+        if let Some(mixing) = &self.mixing {
+            metrics.push(("ddf_env_goal_alpha".to_string(), mixing.alpha));
+            metrics.push((
+                "ddf_kept_env_goal".to_string(),
+                ratio(stats.kept_env_goal, stats.kept_env_goal + stats.proposals),
+            ));
         }
         metrics
     }

@@ -77,6 +77,28 @@ impl Default for Competence {
     }
 }
 
+/// The frontier rule: after every proposed episode the target quantile moves by
+/// `rate * (success - target_success)`, so it settles where the agent reaches about
+/// `target_success` of the goals it is given: further out while it reaches more, back in while it
+/// reaches fewer (a stochastic-approximation step; no window, no fixed step).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Frontier {
+    /// The success rate on proposed goals the target seeks.
+    pub target_success: f64,
+    /// Quantile units moved per proposed episode, per unit of `success - target_success`.
+    pub rate: f64,
+}
+
+impl Default for Frontier {
+    fn default() -> Self {
+        Self {
+            target_success: 0.5,
+            rate: 0.02,
+        }
+    }
+}
+
 /// What the competence rule remembers (checkpointed).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct CompetenceState {
@@ -107,6 +129,13 @@ impl CompetenceState {
         };
         self.shift = moved.clamp(bounds.0, bounds.1);
         self.outcomes.clear();
+    }
+
+    /// The frontier rule's step for one proposed episode: `shift` moves by
+    /// `rate * (success - target_success)`, kept within `bounds`. Outcomes are not kept.
+    pub fn record_frontier(&mut self, rule: &Frontier, bounds: (f64, f64), success: bool) {
+        let error = f64::from(u8::from(success)) - rule.target_success;
+        self.shift = (self.shift + rule.rate * error).clamp(bounds.0, bounds.1);
     }
 }
 
@@ -144,6 +173,36 @@ mod tests {
         assert_eq!(chosen, [index_of(0.0)]);
         select_by_quantile(&[], 0.5, 0.1, &mut chosen);
         assert!(chosen.is_empty());
+    }
+
+    #[test]
+    fn the_frontier_moves_with_the_distance_from_the_target_rate() {
+        let rule = Frontier {
+            target_success: 0.25,
+            rate: 0.1,
+        };
+        let mut state = CompetenceState::default();
+        state.record_frontier(&rule, (-0.5, 0.5), true);
+        assert!((state.shift - 0.075).abs() < 1e-12, "out by 0.1 * 0.75");
+        state.record_frontier(&rule, (-0.5, 0.5), false);
+        assert!((state.shift - 0.05).abs() < 1e-12, "in by 0.1 * 0.25");
+        assert!(state.outcomes.is_empty(), "nothing is kept");
+        // At the target rate (1 success in 4) the shift does not drift.
+        for _ in 0..100 {
+            for success in [true, false, false, false] {
+                state.record_frontier(&rule, (-0.5, 0.5), success);
+            }
+        }
+        assert!((state.shift - 0.05).abs() < 1e-9, "{}", state.shift);
+        // Always reached: out to the bound and no further; never reached: in to the other.
+        for _ in 0..100 {
+            state.record_frontier(&rule, (-0.5, 0.3), true);
+        }
+        assert_eq!(state.shift, 0.3);
+        for _ in 0..100 {
+            state.record_frontier(&rule, (-0.2, 0.3), false);
+        }
+        assert_eq!(state.shift, -0.2);
     }
 
     #[test]

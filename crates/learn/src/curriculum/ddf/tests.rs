@@ -538,3 +538,159 @@ fn variant_config_errors_name_the_field() {
     });
     assert!(message.contains("ddf.competence.low"), "{message}");
 }
+
+fn frontier_config() -> DdfConfig {
+    DdfConfig {
+        target: TargetBin::Quantile {
+            score: SoftScore::ExpectedBin,
+            quantile: 0.5,
+            width: 0.2,
+        },
+        frontier: Some(Frontier {
+            target_success: 0.5,
+            rate: 0.02,
+        }),
+        ..DdfConfig::default()
+    }
+}
+
+#[test]
+fn the_frontier_moves_the_quantile_continuously_and_survives_a_checkpoint() {
+    let (mut goals, ..) = untrained(frontier_config());
+    for _ in 0..10 {
+        goals.record_outcome(&outcome(true, true));
+    }
+    // Episodes with the env's goal do not count.
+    for _ in 0..10 {
+        goals.record_outcome(&outcome(false, false));
+    }
+    let quantile = |goals: &DdfGoals| match goals.effective_target() {
+        TargetBin::Quantile { quantile, .. } => quantile,
+        other => panic!("a quantile target, not {other:?}"),
+    };
+    // Ten successes at rate 0.02 and target 0.5: out by 10 * 0.02 * 0.5.
+    assert!(
+        (quantile(&goals) - 0.6).abs() < 1e-12,
+        "{}",
+        quantile(&goals)
+    );
+    goals.record_outcome(&outcome(true, false));
+    assert!(
+        (quantile(&goals) - 0.59).abs() < 1e-12,
+        "one failure: in by 0.01"
+    );
+    let metrics = goals.take_epoch_metrics();
+    assert!((metric(&metrics, "ddf_target_shift") - 0.09).abs() < 1e-12);
+    let saved = goals.save_state();
+    let (mut restored, ..) = untrained(frontier_config());
+    restored.load_state(saved).unwrap();
+    assert_eq!(restored.competence, goals.competence);
+    // Bounded by the ranking: never past the furthest candidates.
+    for _ in 0..200 {
+        restored.record_outcome(&outcome(true, true));
+    }
+    assert_eq!(quantile(&restored), 1.0);
+}
+
+#[test]
+fn mixing_keeps_the_env_goal_with_probability_alpha_and_fits_alpha_on_coverage() {
+    let config = DdfConfig {
+        env_goal_mix: Some(EnvGoalMix {
+            achieved_goal_samples: 400,
+            desired_goal_samples: 200,
+            ..EnvGoalMix::default()
+        }),
+        ..frontier_config()
+    };
+    let (mut goals, buffer, policy, mut rng) = untrained(config.clone());
+    let context = chain_context(&buffer, &policy);
+    // Alpha 0 before the first fit; untrained, the DDF proposes nothing either.
+    for _ in 0..20 {
+        assert_eq!(goals.propose(&chain_start(0.0), &context, &mut rng), None);
+    }
+    let metrics = goals.take_epoch_metrics();
+    assert_eq!(metric(&metrics, "ddf_env_goal_alpha"), 0.0);
+    assert!(
+        metric(&metrics, "ddf_kept_env_goal").is_nan(),
+        "no goal kept by the draw and none proposed"
+    );
+    let mixing = goals.mixing.as_mut().unwrap();
+    assert_eq!(
+        mixing.env_goals.len(),
+        8,
+        "as many env goals as the buffer holds episodes"
+    );
+    // Desired goals where the chain's states are: covered, so alpha is large.
+    mixing.env_goals = (0..8).map(|i| vec![-1.0 + 0.25 * i as f32]).collect();
+    goals.after_cycle(&context, &mut rng);
+    let covered_alpha = goals.mixing.as_ref().unwrap().alpha;
+    assert!(covered_alpha > 0.2, "{covered_alpha}");
+    // With alpha 1 every episode keeps its env goal.
+    goals.mixing.as_mut().unwrap().alpha = 1.0;
+    for _ in 0..20 {
+        assert_eq!(goals.propose(&chain_start(0.0), &context, &mut rng), None);
+    }
+    assert_eq!(
+        metric(&goals.take_epoch_metrics(), "ddf_kept_env_goal"),
+        1.0
+    );
+    // Desired goals far outside what was achieved: alpha small, refit on the next due cycle.
+    let mixing = goals.mixing.as_mut().unwrap();
+    mixing.env_goals = (0..8).map(|_| vec![50.0]).collect();
+    let later = CurriculumContext {
+        env_steps: context.env_steps + 100,
+        ..chain_context(&buffer, &policy)
+    };
+    goals.after_cycle(&later, &mut rng);
+    let alpha = goals.mixing.as_ref().unwrap().alpha;
+    assert!(
+        alpha > 0.0 && alpha < 0.01,
+        "{alpha} (covered: {covered_alpha})"
+    );
+    // The mixing's state survives a checkpoint.
+    let saved = goals.save_state();
+    let (mut restored, ..) = untrained(config);
+    restored.load_state(saved).unwrap();
+    let (a, b) = (restored.mixing.unwrap(), goals.mixing.unwrap());
+    assert_eq!(
+        (a.alpha, a.next_refit_at, a.env_goals),
+        (b.alpha, b.next_refit_at, b.env_goals)
+    );
+}
+
+#[test]
+fn frontier_and_mixing_config_errors_name_the_field() {
+    let error = |config: DdfConfig| config.validate(T).unwrap_err().to_string();
+    let message = error(DdfConfig {
+        target: TargetBin::Band { low: 0, high: 1 },
+        ..frontier_config()
+    });
+    assert!(
+        message.contains("ddf.frontier") && message.contains("quantile"),
+        "{message}"
+    );
+    let message = error(DdfConfig {
+        competence: Some(Competence::default()),
+        ..frontier_config()
+    });
+    assert!(
+        message.contains("ddf.frontier") && message.contains("competence"),
+        "{message}"
+    );
+    let message = error(DdfConfig {
+        frontier: Some(Frontier {
+            target_success: 1.0,
+            rate: 0.02,
+        }),
+        ..frontier_config()
+    });
+    assert!(message.contains("ddf.frontier.target_success"), "{message}");
+    let message = error(DdfConfig {
+        env_goal_mix: Some(EnvGoalMix {
+            bandwidth: 0.0,
+            ..EnvGoalMix::default()
+        }),
+        ..DdfConfig::default()
+    });
+    assert!(message.contains("ddf.env_goal_mix.bandwidth"), "{message}");
+}
