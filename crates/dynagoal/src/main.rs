@@ -7,6 +7,7 @@ mod commands;
 mod config_file;
 mod cpu;
 mod help;
+mod numbers;
 mod runs;
 mod stats;
 mod video;

@@ -90,7 +90,7 @@ fn run_coverage(
         .unwrap_or(resolved.config.coverage.points_per_cell_side);
     let start = match &args.start {
         Some(text) => {
-            let xy = crate::commands::env::parse_numbers::<f64>(text, Some(2), "--start")?;
+            let xy = crate::numbers::parse_numbers::<f64>(text, Some(2), "--start")?;
             Some([xy[0], xy[1]])
         }
         None => resolved.config.coverage.start,

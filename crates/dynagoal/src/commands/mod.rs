@@ -1,4 +1,5 @@
 pub mod bench;
+pub mod cells;
 pub mod env;
 pub mod eval;
 pub mod plot;

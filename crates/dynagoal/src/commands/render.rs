@@ -1,7 +1,7 @@
 //! `dynagoal env render`: one episode of an env without a policy (seeded random actions, or an
 //! action file) rendered headlessly into a video.
 
-use super::env::read_actions;
+use crate::numbers::read_actions;
 use crate::video::{FrameArgs, VideoRecorder, caption};
 use anyhow::{Context, bail};
 use clap::Args;

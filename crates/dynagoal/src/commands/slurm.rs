@@ -14,7 +14,7 @@
 //! Slurm tells the two apart by signal: USR1 only ever comes from `--signal`, so only then does
 //! the script requeue; after a SIGTERM it leaves the decision to Slurm.
 
-use super::sweep::Cell;
+use super::cells::Cell;
 use super::train::SUMMARY_FILE;
 use anyhow::{Context, bail};
 use clap::Args;

@@ -10,18 +10,16 @@
 //! `--launcher slurm` submits the cells that are neither finished nor already in the queue as
 //! one Slurm job array instead ([`super::slurm`]); `sweep status DIR` reports on either kind.
 
+use super::cells::{Cell, CellState, MANIFEST_FILE, cell_state};
 use super::slurm::{Launcher, SlurmArgs};
-use super::train::{AlgoArg, CONFIG_FILE, GoalsArg, SUMMARY_FILE};
+use super::train::{AlgoArg, GoalsArg};
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
-use dynagoal_learn::checkpoint::has_checkpoint;
 use dynagoal_learn::config::Algorithm;
 use dynagoal_learn::config::GoalSource;
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-
-pub const MANIFEST_FILE: &str = "manifest.json";
 
 #[derive(Args)]
 #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
@@ -104,51 +102,6 @@ pub fn parse_seeds(text: &str) -> anyhow::Result<Vec<u64>> {
     }
     seeds.dedup();
     Ok(seeds)
-}
-
-#[derive(Clone, Debug, PartialEq)]
-pub struct Cell {
-    pub env: String,
-    pub goals: GoalSource,
-    pub seed: u64,
-}
-
-impl Cell {
-    pub fn name(&self) -> String {
-        format!("{}__{}__seed{}", self.env, self.goals.name(), self.seed)
-    }
-}
-
-/// What to do with a cell's run directory.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum CellState {
-    /// Finished with this many epochs.
-    Finished {
-        epochs: usize,
-    },
-    /// Started earlier and stopped after writing a checkpoint.
-    Interrupted,
-    /// Started earlier and stopped before its first checkpoint.
-    Unfinished,
-    New,
-}
-
-pub fn cell_state(run_dir: &Path) -> CellState {
-    let summary = std::fs::read_to_string(run_dir.join(SUMMARY_FILE)).ok();
-    let finished_epochs = summary
-        .and_then(|text| serde_json::from_str::<serde_json::Value>(&text).ok())
-        .and_then(|summary| summary["epochs"].as_u64());
-    if let Some(epochs) = finished_epochs {
-        CellState::Finished {
-            epochs: epochs as usize,
-        }
-    } else if has_checkpoint(run_dir) {
-        CellState::Interrupted
-    } else if run_dir.join(CONFIG_FILE).exists() {
-        CellState::Unfinished
-    } else {
-        CellState::New
-    }
 }
 
 /// How a pending cell is started.
@@ -481,19 +434,5 @@ mod tests {
         assert!(parse_seeds("3-1").is_err());
         assert!(parse_seeds("a").is_err());
         assert!(parse_seeds("").is_err());
-    }
-
-    #[test]
-    fn cells_are_finished_interrupted_unfinished_or_new() {
-        let dir = std::env::temp_dir().join(format!("dynagoal-sweep-state-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        assert_eq!(cell_state(&dir.join("missing")), CellState::New);
-        std::fs::write(dir.join(CONFIG_FILE), "").unwrap();
-        assert_eq!(cell_state(&dir), CellState::Unfinished);
-        std::fs::write(dir.join(CHECKPOINT_FILE), "").unwrap();
-        assert_eq!(cell_state(&dir), CellState::Interrupted);
-        std::fs::write(dir.join(SUMMARY_FILE), r#"{"epochs":3}"#).unwrap();
-        assert_eq!(cell_state(&dir), CellState::Finished { epochs: 3 });
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

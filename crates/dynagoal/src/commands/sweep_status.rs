@@ -2,8 +2,8 @@
 //! running, resumable, failed with its last error line, ...), plus squeue's view of the sweep's
 //! Slurm tasks where squeue is available.
 
+use super::cells::{CellState, MANIFEST_FILE, cell_state};
 use super::slurm::{self, QueuedTask};
-use super::sweep::{CellState, MANIFEST_FILE, cell_state};
 use super::train::{CONFIG_FILE, RUNNING_FILE, read_running_marker};
 use anyhow::Context;
 use std::path::Path;
