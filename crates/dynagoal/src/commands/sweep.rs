@@ -424,7 +424,6 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use dynagoal_learn::checkpoint::CHECKPOINT_FILE;
 
     #[test]
     fn seeds_parse_ranges_and_lists() {
