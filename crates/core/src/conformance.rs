@@ -165,16 +165,20 @@ fn check_rewards_flags_and_time_limit(env: &mut dyn GoalEnv) {
         let action = random_action(env, &mut rng);
         let outcome = env.step(&action, &mut observation).unwrap();
         let (achieved, desired) = (&observation.achieved_goal, &observation.desired_goal);
-        assert_eq!(
-            outcome.reward,
-            spec.reward.reward(achieved, desired),
-            "{id} step {t}: reward is not the pure goal reward"
-        );
-        assert_eq!(
-            outcome.is_success,
-            spec.reward.is_success(achieved, desired),
-            "{id} step {t}: is_success is not the pure goal success"
-        );
+        // An env whose reward form is unknown to Rust (a Python GoalEnv's) has no pure
+        // reward to compare with.
+        if let Some(reward) = spec.reward {
+            assert_eq!(
+                outcome.reward,
+                reward.reward(achieved, desired),
+                "{id} step {t}: reward is not the pure goal reward"
+            );
+            assert_eq!(
+                outcome.is_success,
+                reward.is_success(achieved, desired),
+                "{id} step {t}: is_success is not the pure goal success"
+            );
+        }
         assert_eq!(
             outcome.terminated,
             spec.terminates(achieved, desired),
@@ -295,11 +299,13 @@ fn check_set_goal_changes_only_the_desired_goal(env: &mut dyn GoalEnv, twin: &mu
         observation.desired_goal, goal,
         "{id}: the set goal was lost"
     );
-    assert_eq!(
-        outcome.reward,
-        spec.reward.reward(&observation.achieved_goal, &goal),
-        "{id}: reward after set_goal"
-    );
+    if let Some(reward) = spec.reward {
+        assert_eq!(
+            outcome.reward,
+            reward.reward(&observation.achieved_goal, &goal),
+            "{id}: reward after set_goal"
+        );
+    }
     assert_eq!(
         (&observation.observation, &observation.achieved_goal),
         (

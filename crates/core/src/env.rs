@@ -18,7 +18,11 @@ pub struct EnvSpec {
     pub max_episode_steps: usize,
     /// Simulated seconds per step.
     pub dt: f64,
-    pub reward: GoalReward,
+    /// The pure reward and success function the env's steps follow: every native env's, and
+    /// the form a user declared for an env from outside Rust (a Python GoalEnv); `None` for
+    /// such an env whose form is not declared, which relabels with its own batched
+    /// `compute_reward` (a [`BatchReward`](crate::BatchReward)) and reports success itself.
+    pub reward: Option<GoalReward>,
     /// Whether the task can end an episode early (`terminated`); the Fetch tasks never do.
     pub can_terminate: bool,
     /// Observation indices holding the end effector's position (Fetch: `grip_pos`), for plots.
@@ -31,7 +35,10 @@ impl EnvSpec {
     /// reports exactly this (the conformance kit checks it), so callers that only hold goals,
     /// such as a batched `compute_terminated`, agree with the env.
     pub fn terminates<T: Copy + Into<f64>>(&self, achieved_goal: &[T], desired_goal: &[T]) -> bool {
-        self.can_terminate && self.reward.is_success(achieved_goal, desired_goal)
+        self.can_terminate
+            && self
+                .reward
+                .is_some_and(|reward| reward.is_success(achieved_goal, desired_goal))
     }
 }
 
@@ -128,6 +135,10 @@ pub enum EnvError {
     NonFiniteInitialPosition { value: [f64; 2] },
     #[error("{0}: call reset before step")]
     NotReset(String),
+    /// An env from outside Rust failed (a Python GoalEnv's `reset` or `step` raised, or returned
+    /// something that is not a goal observation).
+    #[error("{env_id}: {message}")]
+    External { env_id: String, message: String },
 }
 
 /// A goal-conditioned environment with Gymnasium's semantics.

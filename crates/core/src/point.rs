@@ -19,6 +19,12 @@ pub const MAX_EPISODE_STEPS: usize = 20;
 pub const DISTANCE_THRESHOLD: f64 = 0.15;
 /// Half-width of the square the initial position is drawn from.
 pub const INITIAL_RANGE: f64 = 0.1;
+/// Sparse -1/0 within [`DISTANCE_THRESHOLD`], Fetch's form.
+pub const REWARD: GoalReward = GoalReward {
+    shape: RewardShape::SparseNegative,
+    threshold: DISTANCE_THRESHOLD,
+    success_boundary: SuccessBoundary::Exclusive,
+};
 
 pub struct PointReach {
     spec: EnvSpec,
@@ -51,11 +57,7 @@ impl PointReach {
                 action_high: 1.0,
                 max_episode_steps,
                 dt: 1.0,
-                reward: GoalReward {
-                    shape: RewardShape::SparseNegative,
-                    threshold: DISTANCE_THRESHOLD,
-                    success_boundary: SuccessBoundary::Exclusive,
-                },
+                reward: Some(REWARD),
                 can_terminate: false,
                 effector_position: None,
             },
@@ -121,10 +123,10 @@ impl GoalEnv for PointReach {
         let truncated = self.clock.tick();
         self.write(out);
         Ok(StepOutcome {
-            reward: self.spec.reward.reward(&self.position, &self.goal),
+            reward: REWARD.reward(&self.position, &self.goal),
             terminated: false,
             truncated,
-            is_success: self.spec.reward.is_success(&self.position, &self.goal),
+            is_success: REWARD.is_success(&self.position, &self.goal),
             warning: None,
         })
     }
@@ -150,9 +152,7 @@ mod tests {
             let outcome = env.step(&[0.5, -0.25 * (t % 3) as f32], &mut obs).unwrap();
             assert_eq!(
                 outcome.reward,
-                env.spec()
-                    .reward
-                    .reward(&obs.achieved_goal, &obs.desired_goal)
+                REWARD.reward(&obs.achieved_goal, &obs.desired_goal)
             );
             assert_eq!(outcome.truncated, t + 1 == MAX_EPISODE_STEPS);
             trace.extend_from_slice(&obs.observation);

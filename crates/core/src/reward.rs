@@ -4,6 +4,10 @@
 //! tasks reward `-(d > threshold)` but report success for `d < threshold`, while the maze tasks use
 //! `d <= threshold` for both. [`SuccessBoundary`] keeps that difference explicit so the port stays
 //! exact at the boundary.
+//!
+//! Learners relabel goals through [`BatchReward`]: a batched function of goal pairs, never an
+//! env. Every native env's reward is a [`GoalReward`], which is one; an env from outside Rust (a
+//! Python GoalEnv) supplies its own batched function.
 
 use serde::{Deserialize, Serialize};
 
@@ -123,6 +127,48 @@ impl GoalReward {
             RewardShape::DenseNegativeDistance => (f64::NEG_INFINITY, 0.0),
             RewardShape::DenseExpNegativeDistance => (0.0, 1.0),
         }
+    }
+}
+
+/// Rewards of goal pairs, a batch at a time: what a learner relabels goals with. It must be a
+/// pure function of the pairs (the same pairs give the same rewards, whenever and wherever it is
+/// called), as Gymnasium-Robotics' `compute_reward` is; it may be called from any thread.
+pub trait BatchReward: Send + Sync {
+    /// Writes the rewards of `rewards.len()` goal pairs, laid out row-major, `goal_dim` values a
+    /// row.
+    fn rewards(
+        &self,
+        achieved_goals: &[f32],
+        desired_goals: &[f32],
+        goal_dim: usize,
+        rewards: &mut [f32],
+    ) -> Result<(), RewardError>;
+
+    /// The smallest and largest reward one step can give (infinite where unknown); the learner
+    /// clips TD targets with the finite ends.
+    fn reward_range(&self) -> (f64, f64);
+}
+
+/// A batched reward function that failed (a Python `compute_reward` that raised or returned
+/// the wrong shape): what went wrong, in words.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct RewardError(pub String);
+
+impl BatchReward for GoalReward {
+    fn rewards(
+        &self,
+        achieved_goals: &[f32],
+        desired_goals: &[f32],
+        goal_dim: usize,
+        rewards: &mut [f32],
+    ) -> Result<(), RewardError> {
+        self.reward_batch(achieved_goals, desired_goals, goal_dim, rewards);
+        Ok(())
+    }
+
+    fn reward_range(&self) -> (f64, f64) {
+        GoalReward::reward_range(self)
     }
 }
 

@@ -295,10 +295,12 @@ impl Slot {
         self.started = true;
         self.needs_reset = false;
         self.last = SlotStep {
-            is_success: spec.reward.is_success(
-                &self.observation.achieved_goal,
-                &self.observation.desired_goal,
-            ),
+            is_success: spec.reward.is_some_and(|reward| {
+                reward.is_success(
+                    &self.observation.achieved_goal,
+                    &self.observation.desired_goal,
+                )
+            }),
             was_reset: true,
             ..SlotStep::default()
         };

@@ -189,6 +189,8 @@ struct InitialState {
 pub struct FetchEnv {
     task: FetchTask,
     spec: EnvSpec,
+    /// The spec's reward, kept unwrapped for the step.
+    reward: GoalReward,
     sim: Sim,
     handles: Handles,
     initial: InitialState,
@@ -251,6 +253,14 @@ impl FetchEnv {
             height_offset,
         };
 
+        let reward = GoalReward {
+            shape: match reward_type {
+                FetchRewardType::Sparse => RewardShape::SparseNegative,
+                FetchRewardType::Dense => RewardShape::DenseNegativeDistance,
+            },
+            threshold: DISTANCE_THRESHOLD,
+            success_boundary: SuccessBoundary::Exclusive,
+        };
         let spec = EnvSpec {
             id: task.id(reward_type),
             observation_dim: task.observation_dim(),
@@ -260,20 +270,14 @@ impl FetchEnv {
             action_high: 1.0,
             max_episode_steps: MAX_EPISODE_STEPS,
             dt: SUBSTEPS as f64 * sim.timestep(),
-            reward: GoalReward {
-                shape: match reward_type {
-                    FetchRewardType::Sparse => RewardShape::SparseNegative,
-                    FetchRewardType::Dense => RewardShape::DenseNegativeDistance,
-                },
-                threshold: DISTANCE_THRESHOLD,
-                success_boundary: SuccessBoundary::Exclusive,
-            },
+            reward: Some(reward),
             can_terminate: false,
             effector_position: Some(layout::GRIP_POS),
         };
         Ok(Self {
             task: task.clone(),
             spec,
+            reward,
             sim,
             handles,
             initial,
@@ -563,10 +567,10 @@ impl GoalEnv for FetchEnv {
         self.write_observation(out);
         let distance = GoalReward::distance(&out.achieved_goal, &out.desired_goal);
         Ok(StepOutcome {
-            reward: self.spec.reward.reward_from_distance(distance),
+            reward: self.reward.reward_from_distance(distance),
             terminated: false,
             truncated,
-            is_success: self.spec.reward.success_from_distance(distance),
+            is_success: self.reward.success_from_distance(distance),
             warning,
         })
     }

@@ -212,6 +212,8 @@ pub struct MazeEnv {
     task: MazeTask,
     maze: Maze,
     spec: EnvSpec,
+    /// The spec's reward, kept unwrapped for the step.
+    reward: GoalReward,
     sim: Sim,
     /// `init_qpos` before the start xy is written: the model's `qpos0`.
     initial_qpos: Vec<f64>,
@@ -279,6 +281,14 @@ impl MazeEnv {
                 });
             }
         }
+        let reward = GoalReward {
+            shape: match task.reward_type {
+                MazeRewardType::Sparse => RewardShape::SparseZeroOne,
+                MazeRewardType::Dense => RewardShape::DenseExpNegativeDistance,
+            },
+            threshold: DISTANCE_THRESHOLD,
+            success_boundary: SuccessBoundary::Inclusive,
+        };
         let spec = EnvSpec {
             id: task.id(),
             observation_dim: task.observation_dim(),
@@ -288,14 +298,7 @@ impl MazeEnv {
             action_high: 1.0,
             max_episode_steps: task.max_episode_steps,
             dt: task.frame_skip as f64 * sim.timestep(),
-            reward: GoalReward {
-                shape: match task.reward_type {
-                    MazeRewardType::Sparse => RewardShape::SparseZeroOne,
-                    MazeRewardType::Dense => RewardShape::DenseExpNegativeDistance,
-                },
-                threshold: DISTANCE_THRESHOLD,
-                success_boundary: SuccessBoundary::Inclusive,
-            },
+            reward: Some(reward),
             can_terminate: !task.continuing_task,
             // The torso's xy is the achieved goal, not part of the Ant's observation; the ball's
             // observation starts with it.
@@ -309,6 +312,7 @@ impl MazeEnv {
             task,
             maze,
             spec,
+            reward,
             initial_qpos: sim.qpos().to_vec(),
             sim,
             goal: [0.0; 2],
@@ -492,9 +496,9 @@ impl GoalEnv for MazeEnv {
         let truncated = self.clock.tick();
         self.write_observation(out);
         let distance = GoalReward::distance(&out.achieved_goal, &out.desired_goal);
-        let reached = self.spec.reward.success_from_distance(distance);
+        let reached = self.reward.success_from_distance(distance);
         let outcome = StepOutcome {
-            reward: self.spec.reward.reward_from_distance(distance),
+            reward: self.reward.reward_from_distance(distance),
             terminated: !self.task.continuing_task && reached,
             truncated,
             is_success: reached,

@@ -135,7 +135,7 @@ fn mazes_match_the_python_reference_step_for_step() {
             path.file_name().unwrap().to_string_lossy()
         );
         let mut env = make_maze(&fixture.env_id, &fixture.env_kwargs, &assets).unwrap();
-        let dense = env.spec().reward.shape == RewardShape::DenseExpNegativeDistance;
+        let dense = env.spec().reward.unwrap().shape == RewardShape::DenseExpNegativeDistance;
         let mut observation = GoalObservation::for_spec(env.spec());
         let options = ResetOptions {
             seed: Some(fixture.reset_seed),

@@ -103,6 +103,7 @@ fn explicit_goal_and_object_replace_the_sampled_ones() {
         outcome.reward,
         env.spec()
             .reward
+            .unwrap()
             .reward(&observation.achieved_goal, &[1.35, 0.75, 0.43])
     );
     assert!(env.set_goal(&[1.0, 2.0], &mut observation).is_err());

@@ -57,7 +57,7 @@ fn ant_maze_ids_build_with_the_registered_specs() {
             "{id}"
         );
         assert!((spec.dt - 0.05).abs() < 1e-15, "{id}: dt {}", spec.dt);
-        assert_eq!(spec.reward.threshold, 0.45);
+        assert_eq!(spec.reward.unwrap().threshold, 0.45);
         assert!(!spec.can_terminate, "{id}: continuing by default");
         assert_eq!(spec.effector_position, None);
     }
@@ -89,7 +89,7 @@ fn point_maze_ids_build_with_the_registered_specs() {
         };
         assert_eq!(spec.max_episode_steps, steps, "{id}");
         assert!((spec.dt - 0.01).abs() < 1e-15, "{id}: dt {}", spec.dt);
-        assert_eq!(spec.reward.threshold, 0.45);
+        assert_eq!(spec.reward.unwrap().threshold, 0.45);
         assert!(!spec.can_terminate, "{id}: continuing by default");
         assert_eq!(spec.effector_position, Some(0..2));
     }
@@ -222,6 +222,7 @@ fn explicit_goal_and_start_replace_the_sampled_ones() {
         outcome.reward,
         env.spec()
             .reward
+            .unwrap()
             .reward(&observation.achieved_goal, &[-4.0, 8.0])
     );
     // A start but no goal: the goal is sampled; a goal but no start: the start is sampled away

@@ -488,7 +488,13 @@ impl TrainConfig {
             "must be at least 1",
         )?;
         // Returns of a never-ending episode lie in [r_min, r_max] / (1 - discount).
-        let (reward_low, reward_high) = spec.reward.reward_range();
+        // An env whose reward form Rust does not know (a Python env's undeclared
+        // `compute_reward`) has no known range: its targets go unclipped.
+        let (reward_low, reward_high) = spec
+            .reward
+            .map_or((f64::NEG_INFINITY, f64::INFINITY), |reward| {
+                reward.reward_range()
+            });
         let horizon = 1.0 / (1.0 - discount);
         let bound = |r: f64| (agent.clip_target && r.is_finite()).then_some(r * horizon);
         check(

@@ -4,7 +4,7 @@
 //! temp file and say what is true; files from before checksums load, flagged unverified.
 
 use dynagoal_core::GoalEnv;
-use dynagoal_core::point::{POINT_REACH_ID, PointReach};
+use dynagoal_core::point::{self, POINT_REACH_ID, PointReach};
 use dynagoal_learn::checkpoint::{
     CHECKPOINT_FILE, CheckpointError, DAMAGED_CHECKPOINT_FILE, PREVIOUS_CHECKPOINT_FILE, TrainState,
 };
@@ -53,6 +53,7 @@ fn trained_run() -> &'static Path {
         train(
             &resolved,
             envs,
+            &point::REWARD,
             &mut EnvGoals,
             &mut Discard,
             &run_dir,

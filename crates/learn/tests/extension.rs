@@ -4,7 +4,7 @@
 //! registry.rs, nothing else in this crate (tests/layering.rs checks that nothing else names a
 //! goal source); see ARCHITECTURE.md, "Extending".
 
-use dynagoal_core::point::PointReach;
+use dynagoal_core::point::{self, PointReach};
 use dynagoal_core::{GoalEnv, GoalObservation};
 use dynagoal_learn::config::{GoalSource, TrainConfig};
 use dynagoal_learn::curriculum::{CurriculumContext, EpisodeReport, GoalProposer};
@@ -63,7 +63,16 @@ fn a_goal_source_written_outside_the_crate_trains_through_the_seam() {
         coverage: None,
     };
     let envs: Vec<Box<dyn GoalEnv>> = vec![Box::new(env)];
-    train(&resolved, envs, &mut proposer, &mut sink, &run_dir, control).unwrap();
+    train(
+        &resolved,
+        envs,
+        &point::REWARD,
+        &mut proposer,
+        &mut sink,
+        &run_dir,
+        control,
+    )
+    .unwrap();
     let metrics = std::fs::read_to_string(&metrics_path).unwrap();
     std::fs::remove_dir_all(&run_dir).unwrap();
 

@@ -3,7 +3,7 @@
 //! and a saved policy evaluates the same however its episodes are spread over envs.
 
 use dynagoal_core::GoalEnv;
-use dynagoal_core::point::PointReach;
+use dynagoal_core::point::{self, PointReach};
 use dynagoal_learn::checkpoint::{CHECKPOINT_FILE, TrainState};
 use dynagoal_learn::config::Algorithm;
 use dynagoal_learn::config::{GoalSource, RolloutSchedule, TrainConfig};
@@ -51,7 +51,16 @@ fn run(config: TrainConfig, threads: usize, seed: u64, label: &str) -> Vec<Epoch
         stop: &stop,
         coverage: None,
     };
-    let summary = train(&resolved, envs, &mut EnvGoals, &mut rows, &run_dir, control).unwrap();
+    let summary = train(
+        &resolved,
+        envs,
+        &point::REWARD,
+        &mut EnvGoals,
+        &mut rows,
+        &run_dir,
+        control,
+    )
+    .unwrap();
     assert!(run_dir.join("policy.safetensors").is_file());
     std::fs::remove_dir_all(&run_dir).unwrap();
     assert_eq!(rows.0.len(), resolved.config.schedule.epochs);
@@ -122,6 +131,7 @@ fn a_saved_policy_evaluates_the_same_on_one_env_or_several_and_with_the_observer
     train(
         &resolved,
         envs,
+        &point::REWARD,
         &mut EnvGoals,
         &mut Rows::default(),
         &run_dir,
@@ -306,6 +316,7 @@ fn an_overlapped_run_stopped_mid_epoch_resumes_exactly() {
     let stopped = train(
         &resolved,
         envs(),
+        &point::REWARD,
         &mut EnvGoals,
         &mut sink,
         &run_dir,
@@ -332,6 +343,7 @@ fn an_overlapped_run_stopped_mid_epoch_resumes_exactly() {
     train(
         &resolved,
         envs(),
+        &point::REWARD,
         &mut EnvGoals,
         &mut rows,
         &run_dir,

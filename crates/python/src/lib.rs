@@ -61,8 +61,14 @@ fn spec_dict<'py>(py: Python<'py>, spec: &EnvSpec) -> PyResult<Bound<'py, PyDict
     dict.set_item("max_episode_steps", spec.max_episode_steps)?;
     dict.set_item("dt", spec.dt)?;
     dict.set_item("can_terminate", spec.can_terminate)?;
-    dict.set_item("reward_shape", shape_name(spec.reward.shape))?;
-    dict.set_item("distance_threshold", spec.reward.threshold)?;
+    dict.set_item(
+        "reward_shape",
+        spec.reward.map(|reward| shape_name(reward.shape)),
+    )?;
+    dict.set_item(
+        "distance_threshold",
+        spec.reward.map(|reward| reward.threshold),
+    )?;
     Ok(dict)
 }
 
@@ -98,14 +104,18 @@ fn goal_functions<'py>(
             .chunks_exact(spec.goal_dim)
             .zip(desired.chunks_exact(spec.goal_dim))
     };
+    // Registered envs always know their reward's form.
+    let reward = spec
+        .reward
+        .ok_or_else(|| value_error(format!("{} has no pure reward", spec.id)))?;
     let distances: Vec<f64> = pairs().map(|(a, d)| GoalReward::distance(a, d)).collect();
     let rewards: Vec<f64> = distances
         .iter()
-        .map(|&distance| spec.reward.reward_from_distance(distance))
+        .map(|&distance| reward.reward_from_distance(distance))
         .collect();
     let successes: Vec<bool> = distances
         .iter()
-        .map(|&distance| spec.reward.success_from_distance(distance))
+        .map(|&distance| reward.success_from_distance(distance))
         .collect();
     let terminated: Vec<bool> = pairs().map(|(a, d)| spec.terminates(a, d)).collect();
     Ok((
@@ -221,7 +231,7 @@ impl Env {
         let success = self
             .spec
             .reward
-            .is_success(&o.achieved_goal, &o.desired_goal);
+            .is_some_and(|reward| reward.is_success(&o.achieved_goal, &o.desired_goal));
         let (obs, achieved, desired) = observation_arrays(py, o);
         Ok((obs, achieved, desired, success))
     }

@@ -445,9 +445,14 @@ fn bench_train_schedule(
         stop: &stop,
         coverage: coverage.as_ref(),
     };
+    let reward = envs[0]
+        .spec()
+        .reward
+        .context("registered envs have a pure reward")?;
     let result = dynagoal_learn::train::train(
         &resolved,
         envs,
+        &reward,
         &mut dynagoal_learn::curriculum::EnvGoals,
         &mut rates,
         &run_dir,

@@ -566,9 +566,14 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
         coverage: coverage.as_ref(),
     };
     let marker = RunningMarker::create(&run_dir);
+    let reward = envs[0]
+        .spec()
+        .reward
+        .context("registered envs have a pure reward")?;
     let result = train(
         &resolved,
         envs,
+        &reward,
         proposer.as_mut(),
         &mut sinks,
         &run_dir,

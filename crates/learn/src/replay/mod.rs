@@ -27,8 +27,10 @@
 //! - `terminated` means the environment ended the episode; a time-limit ending is not terminal,
 //!   and such a last transition bootstraps like any other.
 //! - Rewards are never read from storage: every sample recomputes its reward with the caller's
-//!   pure [`GoalReward`](dynagoal_core::GoalReward) from the next achieved goal and the (possibly
-//!   relabelled) goal, as baselines does. The buffer never calls an environment.
+//!   pure, batched [`BatchReward`](dynagoal_core::BatchReward) (a native env's
+//!   [`GoalReward`](dynagoal_core::GoalReward), or a Python env's `compute_reward`, one call per
+//!   batch) from the next achieved goal and the (possibly relabelled) goal, as baselines does.
+//!   The buffer never calls an environment.
 //!
 //! # Sampling
 //! [`EpisodeSource`] is the read-only view the sampler needs. The buffer, a window of its most
@@ -163,4 +165,6 @@ pub enum ReplayError {
     NoEpisodes,
     #[error("replay buffer state is inconsistent: {0}")]
     InconsistentState(String),
+    #[error("the rewards of sampled goals: {0}")]
+    Reward(#[from] dynagoal_core::RewardError),
 }

@@ -6,7 +6,7 @@
 //! one vector for the whole batch; the distribution is the same, the stream order is not.
 
 use super::{Episode, EpisodeDims, EpisodeView, Relabel, ReplayError};
-use dynagoal_core::GoalReward;
+use dynagoal_core::BatchReward;
 use rand::Rng;
 
 /// Read-only access to a set of whole episodes, in insertion order (index 0 is the oldest).
@@ -40,7 +40,8 @@ pub trait EpisodeSource {
     /// As baselines: the episode is uniform over episodes and `t` uniform over its steps (so
     /// with equal-length episodes, uniform over transitions); a relabelled goal is the achieved
     /// goal `t + 1 + floor(U * (len - t))`, always in `t + 1..=len` of the same episode; every
-    /// reward, relabelled or not, is `reward(achieved_goal[t + 1], goal)`. The bootstrap mask is
+    /// reward, relabelled or not, is `reward(achieved_goal[t + 1], goal)`, all of a batch in one
+    /// call of `reward` (a Python `compute_reward` costs a call, not a row). The bootstrap mask is
     /// 0 only for the last step of a terminated episode. Termination is treated as independent of
     /// the goal (a fall, not a success), so it is kept for relabelled goals too.
     ///
@@ -49,7 +50,7 @@ pub trait EpisodeSource {
         &self,
         batch_size: usize,
         relabel: Relabel,
-        reward: &GoalReward,
+        reward: &dyn BatchReward,
         rng: &mut R,
         out: &mut TransitionSample,
     ) -> Result<(), ReplayError> {
@@ -89,10 +90,15 @@ pub trait EpisodeSource {
             copy_row(&mut out.actions, i, episode.action(t));
             copy_row(&mut out.goals, i, goal);
             copy_row(&mut out.next_achieved_goals, i, next_achieved_goal);
-            out.rewards[i] = reward.reward(next_achieved_goal, goal) as f32;
             let ends_for_real = episode.terminated() && t + 1 == episode.len();
             out.bootstrap_mask[i] = if ends_for_real { 0.0 } else { 1.0 };
         }
+        reward.rewards(
+            &out.next_achieved_goals,
+            &out.goals,
+            dims.goal_dim,
+            &mut out.rewards,
+        )?;
         Ok(())
     }
 

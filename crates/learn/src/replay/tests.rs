@@ -667,3 +667,65 @@ fn checkpoint_state_round_trips_and_corruption_is_caught() {
         Err(ReplayError::InconsistentState(_))
     ));
 }
+
+/// A batched reward from outside Rust (a Python `compute_reward`): counts its calls and fails
+/// on request.
+struct CountingReward {
+    calls: std::sync::atomic::AtomicUsize,
+    fail: bool,
+}
+
+impl dynagoal_core::BatchReward for CountingReward {
+    fn rewards(
+        &self,
+        achieved_goals: &[f32],
+        desired_goals: &[f32],
+        goal_dim: usize,
+        rewards: &mut [f32],
+    ) -> Result<(), dynagoal_core::RewardError> {
+        self.calls
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        if self.fail {
+            return Err(dynagoal_core::RewardError("compute_reward raised".into()));
+        }
+        SPARSE.reward_batch(achieved_goals, desired_goals, goal_dim, rewards);
+        Ok(())
+    }
+
+    fn reward_range(&self) -> (f64, f64) {
+        (f64::NEG_INFINITY, f64::INFINITY)
+    }
+}
+
+#[test]
+fn a_batched_reward_is_called_once_per_batch_and_its_error_is_the_samplers() {
+    let episodes: Vec<Episode> = (0..4).map(|id| episode(id, 5, false)).collect();
+    let buffer = buffer_of(5, 100, &episodes);
+    let (mut rng, mut pure_rng) = (ChaCha8Rng::seed_from_u64(9), ChaCha8Rng::seed_from_u64(9));
+    let (mut sample, mut pure) = (TransitionSample::default(), TransitionSample::default());
+    let batched = CountingReward {
+        calls: Default::default(),
+        fail: false,
+    };
+    for _ in 0..3 {
+        buffer
+            .sample_transitions(64, Relabel::default(), &batched, &mut rng, &mut sample)
+            .unwrap();
+        buffer
+            .sample_transitions(64, Relabel::default(), &SPARSE, &mut pure_rng, &mut pure)
+            .unwrap();
+        assert_eq!(sample, pure, "the same rows and rewards as the pure reward");
+    }
+    assert_eq!(batched.calls.into_inner(), 3, "one call per batch");
+    let failing = CountingReward {
+        calls: Default::default(),
+        fail: true,
+    };
+    let error = buffer
+        .sample_transitions(8, Relabel::default(), &failing, &mut rng, &mut sample)
+        .unwrap_err();
+    assert_eq!(
+        error.to_string(),
+        "the rewards of sampled goals: compute_reward raised"
+    );
+}

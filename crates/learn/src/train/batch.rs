@@ -6,7 +6,7 @@ use crate::agent::TransitionBatch;
 use crate::config::ResolvedConfig;
 use crate::policy::Policy;
 use crate::replay::{EpisodeSource, TransitionSample};
-use dynagoal_core::EnvSpec;
+use dynagoal_core::{BatchReward, EnvSpec};
 use rand_chacha::ChaCha8Rng;
 
 /// Training inputs assembled from a HER sample, reused across updates.
@@ -31,6 +31,7 @@ impl TrainingBatch {
         source: &impl EpisodeSource,
         config: &ResolvedConfig,
         spec: &EnvSpec,
+        reward: &dyn BatchReward,
         policy: &Policy,
         rng: &mut ChaCha8Rng,
     ) -> Result<TransitionBatch<'_>, TrainError> {
@@ -38,7 +39,7 @@ impl TrainingBatch {
         source.sample_transitions(
             batch_size,
             config.config.replay.relabel,
-            &spec.reward,
+            reward,
             rng,
             &mut self.sample,
         )?;

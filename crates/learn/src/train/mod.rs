@@ -31,7 +31,7 @@ use crate::policy::{Policy, PolicyError};
 use crate::progress::{Mean, Progress, StatisticMeans};
 use crate::registry::build_agent;
 use crate::replay::{Episode, EpisodeSource, ReplayBuffer, ReplayError, TransitionSample};
-use dynagoal_core::{CoveragePlan, EnvError, EnvSpec, GoalEnv, GoalReward, SeedTree};
+use dynagoal_core::{BatchReward, CoveragePlan, EnvError, EnvSpec, GoalEnv, GoalReward, SeedTree};
 use rand_chacha::ChaCha8Rng;
 use std::borrow::Cow;
 use std::path::{Path, PathBuf};
@@ -94,18 +94,12 @@ fn update_normalizers(
     policy: &mut Policy,
     episodes: &[Episode],
     config: &ResolvedConfig,
-    spec: &EnvSpec,
+    reward: &dyn BatchReward,
     sample: &mut TransitionSample,
     rng: &mut ChaCha8Rng,
 ) -> Result<(), TrainError> {
     let count = episodes.iter().map(Episode::len).sum();
-    episodes.sample_transitions(
-        count,
-        config.config.replay.relabel,
-        &spec.reward,
-        rng,
-        sample,
-    )?;
+    episodes.sample_transitions(count, config.config.replay.relabel, reward, rng, sample)?;
     policy
         .observation_normalizer
         .update(&sample.observations)
@@ -198,6 +192,7 @@ fn store(
     episodes: &mut Vec<Episode>,
     config: &ResolvedConfig,
     spec: &EnvSpec,
+    reward: &dyn BatchReward,
     normalizer_sample: &mut TransitionSample,
 ) -> Result<(), TrainError> {
     let count = episodes.len();
@@ -211,7 +206,7 @@ fn store(
             &mut state.policy,
             episodes,
             config,
-            spec,
+            reward,
             normalizer_sample,
             &mut state.replay_rng,
         )?;
@@ -231,9 +226,10 @@ fn update(
     batch: &mut TrainingBatch,
     config: &ResolvedConfig,
     spec: &EnvSpec,
+    reward: &dyn BatchReward,
     epoch: usize,
 ) -> Result<(), TrainError> {
-    rayon::scope(|_| update_here(state, batch, config, spec, epoch))
+    rayon::scope(|_| update_here(state, batch, config, spec, reward, epoch))
 }
 
 fn update_here(
@@ -241,6 +237,7 @@ fn update_here(
     batch: &mut TrainingBatch,
     config: &ResolvedConfig,
     spec: &EnvSpec,
+    reward: &dyn BatchReward,
     epoch: usize,
 ) -> Result<(), TrainError> {
     for _ in 0..config.config.agent.updates_per_cycle {
@@ -248,6 +245,7 @@ fn update_here(
             &state.buffer,
             config,
             spec,
+            reward,
             &state.policy,
             &mut state.replay_rng,
         )?;
@@ -400,11 +398,13 @@ fn curriculum_context<'a>(
     }
 }
 
-/// Trains on `envs` (one per rollout thread, all the same task) and writes the policy,
-/// checkpoints and metrics into `run_dir`.
+/// Trains on `envs` (one per rollout thread, all the same task), relabelling with `reward`
+/// (the envs' own: a native env's `GoalReward`, a Python env's `compute_reward`), and writes the
+/// policy, checkpoints and metrics into `run_dir`.
 pub fn train(
     config: &ResolvedConfig,
     envs: Vec<Box<dyn GoalEnv>>,
+    reward: &dyn BatchReward,
     proposer: &mut dyn GoalProposer,
     sink: &mut dyn MetricSink,
     run_dir: &Path,
@@ -454,7 +454,7 @@ pub fn train(
     };
     let store_new =
         |state: &mut LoopState, episodes: &mut Vec<Episode>, sample: &mut TransitionSample| {
-            store(state, episodes, config, &spec, sample)
+            store(state, episodes, config, &spec, reward, sample)
         };
 
     // Wall time is the only state that is not restored exactly: it restarts from here.
@@ -514,13 +514,13 @@ pub fn train(
                     let collector = scope.spawn(move || {
                         collect(workers, rollout_policy, exploration, plans, episodes)
                     });
-                    let updated = update(&mut state, &mut batch, config, &spec, epoch);
+                    let updated = update(&mut state, &mut batch, config, &spec, reward, epoch);
                     (collector.join().expect("rollout thread panicked"), updated)
                 });
                 updated?;
                 record_outcomes(&mut state.progress, proposer, outcomes?);
             } else {
-                update(&mut state, &mut batch, config, &spec, epoch)?;
+                update(&mut state, &mut batch, config, &spec, reward, epoch)?;
             }
             phase_times.update_s += update_start.elapsed().as_secs_f64();
             // The agent's end-of-cycle step (DDPG's target networks).
