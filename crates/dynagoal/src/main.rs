@@ -4,7 +4,6 @@
 #![forbid(unsafe_code)]
 
 mod commands;
-mod config_file;
 mod cpu;
 mod help;
 mod runs;
@@ -79,18 +78,9 @@ fn main() -> ExitCode {
     }
 }
 
-/// The error and its causes, each said once: library errors often already show their source
-/// in their own message (`"env kwargs for {id}: {source}"`), which anyhow's chain would repeat.
+/// The error and its causes, each said once (as the Python package says them).
 fn error_message(error: &anyhow::Error) -> String {
-    let mut message = error.to_string();
-    for cause in error.chain().skip(1) {
-        let text = cause.to_string();
-        if !message.contains(&text) {
-            message.push_str(": ");
-            message.push_str(&text);
-        }
-    }
-    message
+    dynagoal_run::error_message(error.as_ref())
 }
 
 fn try_main() -> anyhow::Result<()> {

@@ -36,6 +36,52 @@ impl Algorithm {
             Algorithm::Tqc => "tqc",
         }
     }
+
+    /// One line, without a final stop, for a user choosing one (`--algo`'s help).
+    pub fn description(self) -> &'static str {
+        match self {
+            Algorithm::Ddpg => "DDPG + HER as in OpenAI baselines (the paper's backbone)",
+            Algorithm::Sac => "Soft actor-critic with twin critics and a tuned temperature",
+            Algorithm::Tqc => "Truncated quantile critics on SAC's actor (rl-zoo's Fetch backbone)",
+        }
+    }
+}
+
+/// The backbone a name names (`--algo`, `dynagoal.train(algo=...)`): one list, [`Algorithm::ALL`].
+impl std::str::FromStr for Algorithm {
+    type Err = UnknownName;
+
+    fn from_str(name: &str) -> Result<Self, UnknownName> {
+        UnknownName::find("algorithm", name, &Self::ALL, |algo| algo.name())
+    }
+}
+
+/// A name that names nothing in its list (`--goals omegaa`, `goals="omegaa"`), with the list.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("unknown {what} {name:?}; {what}s: {}", known.join(", "))]
+pub struct UnknownName {
+    pub what: &'static str,
+    pub name: String,
+    pub known: Vec<&'static str>,
+}
+
+impl UnknownName {
+    /// The item of `all` called `name`, or the error listing their names.
+    fn find<T: Copy>(
+        what: &'static str,
+        name: &str,
+        all: &[T],
+        name_of: impl Fn(T) -> &'static str,
+    ) -> Result<T, UnknownName> {
+        all.iter()
+            .copied()
+            .find(|item| name_of(*item) == name)
+            .ok_or_else(|| UnknownName {
+                what,
+                name: name.to_string(),
+                known: all.iter().map(|item| name_of(*item)).collect(),
+            })
+    }
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -220,6 +266,30 @@ impl GoalSource {
             GoalSource::Mega => "mega",
             GoalSource::Omega => "omega",
         }
+    }
+
+    /// One line, without a final stop, for a user choosing one (`--goals`' help).
+    pub fn description(self) -> &'static str {
+        match self {
+            GoalSource::Env => "The env's own random goals (the HER baseline)",
+            GoalSource::Ddf => {
+                "Goals from the dynamical-distance goal generator (the paper's method)"
+            }
+            GoalSource::Mega => {
+                "MEGA: the least dense achieved goal the critic deems reachable (Pitis et al. 2020)"
+            }
+            GoalSource::Omega => "OMEGA: MEGA mixed with the env's goals (Pitis et al. 2020)",
+        }
+    }
+}
+
+/// The goal source a name names (`--goals`, `dynagoal.train(goals=...)`): one list,
+/// [`GoalSource::ALL`].
+impl std::str::FromStr for GoalSource {
+    type Err = UnknownName;
+
+    fn from_str(name: &str) -> Result<Self, UnknownName> {
+        UnknownName::find("goal source", name, &Self::ALL, |goals| goals.name())
     }
 }
 
@@ -557,6 +627,27 @@ impl TrainConfig {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn every_goal_source_and_backbone_parses_from_its_name_and_others_are_named() {
+        use super::{Algorithm, GoalSource};
+        for goals in GoalSource::ALL {
+            assert_eq!(goals.name().parse::<GoalSource>(), Ok(goals));
+        }
+        for algo in Algorithm::ALL {
+            assert_eq!(algo.name().parse::<Algorithm>(), Ok(algo));
+        }
+        let error = "omegaa".parse::<GoalSource>().unwrap_err().to_string();
+        assert_eq!(
+            error,
+            "unknown goal source \"omegaa\"; goal sources: env, ddf, mega, omega"
+        );
+        let error = "ppo".parse::<Algorithm>().unwrap_err().to_string();
+        assert_eq!(
+            error,
+            "unknown algorithm \"ppo\"; algorithms: ddpg, sac, tqc"
+        );
+    }
+
     use super::*;
     use dynagoal_core::GoalEnv;
     use dynagoal_core::point::PointReach;

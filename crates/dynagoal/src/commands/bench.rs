@@ -175,7 +175,7 @@ fn bench_env(args: EnvBenchArgs) -> anyhow::Result<()> {
     } else {
         args.env
     };
-    let kwargs = crate::config_file::env_kwargs_arg(args.env_kwargs.as_deref())?;
+    let kwargs = dynagoal_run::config_file::env_kwargs_arg(args.env_kwargs.as_deref())?;
     let default_python =
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../.venv-reference/bin/python");
     let python = match args.python.as_deref() {
@@ -277,8 +277,13 @@ fn bench_config(
 ) -> anyhow::Result<dynagoal_learn::config::ResolvedConfig> {
     let mut overrides = args.overrides.clone();
     overrides.push(format!("schedule.epochs={}", args.epochs + 1));
-    let mut config =
-        crate::config_file::load_with_presets(&args.env, None, &args.presets, &overrides, None)?;
+    let mut config = dynagoal_run::config_file::load_with_presets(
+        &args.env,
+        None,
+        &args.presets,
+        &overrides,
+        None,
+    )?;
     config.schedule.rollouts = schedule;
     let probe = dynagoal_envs::make_with(&args.env, &config.env, &AssetDir::locate())?;
     Ok(config.resolve(probe.spec(), dynagoal_learn::config::GoalSource::Env, 0)?)
@@ -438,7 +443,7 @@ fn bench_train_schedule(
     let stop = std::sync::atomic::AtomicBool::new(false);
     let config_toml = String::new();
     // A preset's coverage evaluation is part of its evaluation phase, so the bench runs it.
-    let coverage = crate::commands::train::coverage_plan(&resolved)?;
+    let coverage = dynagoal_run::coverage_plan(&resolved)?;
     let control = dynagoal_learn::train::RunControl {
         resume: None,
         config_toml: &config_toml,

@@ -125,7 +125,7 @@ pub fn read_actions(source: &str, action_dim: usize) -> anyhow::Result<Vec<Vec<f
 }
 
 fn rollout(args: RolloutArgs) -> anyhow::Result<()> {
-    let kwargs = crate::config_file::env_kwargs_arg(args.env_kwargs.as_deref())?;
+    let kwargs = dynagoal_run::config_file::env_kwargs_arg(args.env_kwargs.as_deref())?;
     let mut env = dynagoal_envs::make_with(&args.env, &kwargs, &AssetDir::locate())?;
     let spec = env.spec().clone();
     let options = ResetOptions {

@@ -3,8 +3,6 @@
 //! final goal distance; optionally a video of the episodes. Both paths run the training loop's
 //! episode runner ([`dynagoal_learn::evaluation`]) with the same reset seeds.
 
-use crate::commands::train::read_resolved;
-use crate::config_file;
 use crate::video::{FrameArgs, VideoRecorder, caption};
 use anyhow::bail;
 use clap::Args;
@@ -17,6 +15,7 @@ use dynagoal_learn::evaluation::{EvaluationSummary, evaluate_episodes, reset_see
 use dynagoal_learn::policy::Policy;
 use dynagoal_learn::tensor_file::Integrity;
 use dynagoal_learn::train::POLICY_FILE;
+use dynagoal_run::{config_file, read_resolved};
 use serde::Serialize;
 use std::path::PathBuf;
 

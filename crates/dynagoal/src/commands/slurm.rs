@@ -15,10 +15,10 @@
 //! the script requeue; after a SIGTERM it leaves the decision to Slurm.
 
 use super::sweep::Cell;
-use super::train::SUMMARY_FILE;
 use anyhow::{Context, bail};
 use clap::Args;
 use dynagoal_learn::checkpoint::{CHECKPOINT_FILE, PREVIOUS_CHECKPOINT_FILE};
+use dynagoal_run::SUMMARY_FILE;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::ffi::OsString;

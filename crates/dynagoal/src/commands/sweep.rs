@@ -11,12 +11,13 @@
 //! one Slurm job array instead ([`super::slurm`]); `sweep status DIR` reports on either kind.
 
 use super::slurm::{Launcher, SlurmArgs};
-use super::train::{AlgoArg, CONFIG_FILE, GoalsArg, SUMMARY_FILE};
+use super::train::{algorithm_parser, goal_source_parser};
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
 use dynagoal_learn::checkpoint::has_checkpoint;
 use dynagoal_learn::config::Algorithm;
 use dynagoal_learn::config::GoalSource;
+use dynagoal_run::{CONFIG_FILE, SUMMARY_FILE};
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -32,11 +33,11 @@ pub struct SweepArgs {
     #[arg(long, value_delimiter = ',', required = true)]
     envs: Vec<String>,
     /// Goal sources, comma-separated (env, ddf, mega, omega).
-    #[arg(long, value_enum, value_delimiter = ',', default_value = "env")]
-    goals: Vec<GoalsArg>,
+    #[arg(long, value_parser = goal_source_parser(), value_delimiter = ',', default_value = "env")]
+    goals: Vec<GoalSource>,
     /// Every cell's `train --algo` (ddpg, sac, tqc); default: the config's agent.algo.
-    #[arg(long, value_enum)]
-    algo: Option<AlgoArg>,
+    #[arg(long, value_parser = algorithm_parser())]
+    algo: Option<Algorithm>,
     /// Seeds: a range `0-3`, a list `0,2,5`, or both `0-2,7`.
     #[arg(long, default_value = "0", allow_hyphen_values = true)]
     seeds: String,
@@ -238,7 +239,7 @@ fn train_arguments(cell: &Cell, start: Start, args: &SweepArgs, run_dir: &Path) 
         arguments.extend(["--config".into(), config.into()]);
     }
     if let Some(algo) = args.algo {
-        arguments.extend(["--algo".into(), Algorithm::from(algo).name().into()]);
+        arguments.extend(["--algo".into(), algo.name().into()]);
     }
     for preset in &args.presets {
         arguments.extend(["--preset".into(), preset.into()]);
@@ -313,7 +314,7 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
             for &seed in &seeds {
                 cells.push(Cell {
                     env: env.clone(),
-                    goals: GoalSource::from(*goals),
+                    goals: *goals,
                     seed,
                 });
             }
@@ -324,9 +325,9 @@ pub fn run(args: SweepArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&logs)?;
     let manifest = serde_json::json!({
         "envs": args.envs,
-        "goals": args.goals.iter().map(|&goals| GoalSource::from(goals).name()).collect::<Vec<_>>(),
+        "goals": args.goals.iter().map(|goals| goals.name()).collect::<Vec<_>>(),
         "seeds": seeds, "epochs": args.epochs,
-        "config": args.config, "algo": args.algo.map(|algo| Algorithm::from(algo).name()), "presets": args.presets, "set": args.overrides,
+        "config": args.config, "algo": args.algo.map(Algorithm::name), "presets": args.presets, "set": args.overrides,
         "env_kwargs": args.env_kwargs,
         "label": args.label,
         "cells": cells.iter().map(Cell::name).collect::<Vec<_>>(),

@@ -4,8 +4,8 @@
 
 use super::slurm::{self, QueuedTask};
 use super::sweep::{CellState, MANIFEST_FILE, cell_state};
-use super::train::{CONFIG_FILE, RUNNING_FILE, read_running_marker};
 use anyhow::Context;
+use dynagoal_run::{CONFIG_FILE, METRICS_FILE, RUNNING_FILE, host_name, read_running_marker};
 use std::path::Path;
 
 /// What `status` says about one cell.
@@ -89,13 +89,13 @@ fn last_error(log: &Path) -> Option<String> {
 }
 
 fn epochs_logged(run_dir: &Path) -> usize {
-    std::fs::read_to_string(run_dir.join(super::train::METRICS_FILE))
+    std::fs::read_to_string(run_dir.join(METRICS_FILE))
         .map_or(0, |text| text.lines().count().saturating_sub(1))
 }
 
 /// Whether the process a running marker names is alive (only checkable on its own host).
 fn marker_alive(host: &str, pid: u32) -> Option<bool> {
-    (host == super::train::host_name()).then(|| Path::new(&format!("/proc/{pid}")).exists())
+    (host == host_name()).then(|| Path::new(&format!("/proc/{pid}")).exists())
 }
 
 pub fn cell_status(run_dir: &Path, log: &Path, queued: Option<&QueuedTask>) -> CellStatus {
@@ -208,8 +208,8 @@ fn earlier_cells(dir: &Path, cells: &[String]) -> Vec<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::commands::train::SUMMARY_FILE;
     use dynagoal_learn::checkpoint::CHECKPOINT_FILE;
+    use dynagoal_run::SUMMARY_FILE;
 
     #[test]
     fn cells_of_earlier_sweeps_into_the_directory_are_found() {
@@ -278,11 +278,7 @@ mod tests {
             CellStatus::Queued(task.clone())
         );
         // This process is alive on this host: running.
-        let marker = format!(
-            "{} {}",
-            crate::commands::train::host_name(),
-            std::process::id()
-        );
+        let marker = format!("{} {}", dynagoal_run::host_name(), std::process::id());
         std::fs::write(run_dir.join(RUNNING_FILE), marker).unwrap();
         assert!(matches!(
             cell_status(&run_dir, &log, None),

@@ -4,7 +4,7 @@
 //! `--set dotted.key=value` in order. Unknown keys are rejected by serde's
 //! `deny_unknown_fields`, whose message names the key and the valid ones.
 
-use anyhow::{Context, bail};
+use crate::RunError;
 use dynagoal_core::EnvKwargs;
 use dynagoal_learn::config::Algorithm;
 use dynagoal_learn::config::TrainConfig;
@@ -192,16 +192,14 @@ fn merge(base: &mut toml::Table, overlay: toml::Table) {
 /// Parses `--env-kwargs JSON` (Gymnasium's keyword arguments, e.g. `{"maze_map": [[1, 1, 1],
 /// [1, "r", 1], [1, "g", 1], [1, 1, 1]]}`); an unknown key or a bad cell is named.
 /// `--env-kwargs` when given, else no kwargs.
-pub fn env_kwargs_arg(json: Option<&str>) -> anyhow::Result<EnvKwargs> {
+pub fn env_kwargs_arg(json: Option<&str>) -> Result<EnvKwargs, RunError> {
     Ok(json.map(parse_env_kwargs).transpose()?.unwrap_or_default())
 }
 
-pub fn parse_env_kwargs(json: &str) -> anyhow::Result<EnvKwargs> {
-    serde_json::from_str(json).with_context(|| {
-        format!(
-            "--env-kwargs {json:?} is not a valid JSON object of env kwargs (maze_map, \
-             continuing_task, reset_target, reward_type, max_episode_steps)"
-        )
+pub fn parse_env_kwargs(json: &str) -> Result<EnvKwargs, RunError> {
+    serde_json::from_str(json).map_err(|source| RunError::EnvKwargs {
+        json: json.to_string(),
+        source,
     })
 }
 
@@ -215,7 +213,7 @@ pub fn load_with_presets(
     presets: &[String],
     overrides: &[String],
     env_kwargs: Option<&EnvKwargs>,
-) -> anyhow::Result<TrainConfig> {
+) -> Result<TrainConfig, RunError> {
     let mut all_overrides = Vec::new();
     for name in presets {
         let Some((_, text)) = OVERLAYS
@@ -228,7 +226,10 @@ pub fn load_with_presets(
                 .chain(PRESETS)
                 .map(|(preset, _)| *preset)
                 .collect();
-            bail!("unknown preset {name:?}; presets: {}", names.join(", "));
+            return Err(RunError::UnknownPreset {
+                name: name.clone(),
+                known: names.join(", "),
+            });
         };
         all_overrides.push(Layer::Table(
             toml::from_str(text).expect("bundled presets are valid TOML"),
@@ -255,11 +256,13 @@ fn load_layers(
     env_id: &str,
     file: Option<&Path>,
     layers: Vec<Layer>,
-) -> anyhow::Result<TrainConfig> {
+) -> Result<TrainConfig, RunError> {
     let (text, origin) = match file {
         Some(path) => (
-            std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read config {}", path.display()))?,
+            std::fs::read_to_string(path).map_err(|source| RunError::ReadConfig {
+                path: path.display().to_string(),
+                source,
+            })?,
             path.display().to_string(),
         ),
         None => match preset_text(env_id) {
@@ -270,17 +273,20 @@ fn load_layers(
             None => (String::new(), "the built-in defaults".to_string()),
         },
     };
-    let mut table: toml::Table =
-        toml::from_str(&text).with_context(|| format!("{origin} is not valid TOML"))?;
+    let mut table: toml::Table = match toml::from_str(&text) {
+        Ok(table) => table,
+        Err(source) => return Err(RunError::ConfigToml { origin, source }),
+    };
     for layer in layers {
         match layer {
             Layer::Table(overlay) => merge(&mut table, overlay),
             Layer::Assignment(assignment) => apply_override(&mut table, &assignment)?,
         }
     }
-    let mut config: TrainConfig = toml::Value::Table(table)
-        .try_into()
-        .with_context(|| format!("invalid config (from {origin} and --set)"))?;
+    let mut config: TrainConfig = match toml::Value::Table(table).try_into() {
+        Ok(config) => config,
+        Err(source) => return Err(RunError::ConfigValues { origin, source }),
+    };
     if let Some(kernel) = kernel_from_environment()? {
         config.nn.kernel = kernel;
     }
@@ -291,25 +297,34 @@ fn load_layers(
 pub const KERNEL_VARIABLE: &str = "DYNAGOAL_NN_KERNEL";
 
 /// `nn.kernel` from [`KERNEL_VARIABLE`], when it is set.
-pub fn kernel_from_environment() -> anyhow::Result<Option<KernelChoice>> {
+pub fn kernel_from_environment() -> Result<Option<KernelChoice>, RunError> {
     let Ok(value) = std::env::var(KERNEL_VARIABLE) else {
         return Ok(None);
     };
     toml::Value::String(value.clone())
         .try_into()
         .map(Some)
-        .map_err(|_| anyhow::anyhow!("{KERNEL_VARIABLE}={value:?}: expected auto, f32, amx_bf16, amx_bf16_f32_first_layer, avx512_bf16 or avx512_bf16_f32_first_layer"))
+        .map_err(|_| RunError::KernelVariable {
+            variable: KERNEL_VARIABLE,
+            value,
+        })
 }
 
 /// Applies `a.b.c=value` to a TOML table. The value is parsed as TOML (numbers, booleans,
 /// arrays, inline tables) and taken as a string when it does not parse.
-pub fn apply_override(table: &mut toml::Table, assignment: &str) -> anyhow::Result<()> {
+pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), RunError> {
+    let problem = |problem: String| RunError::Override {
+        assignment: assignment.to_string(),
+        problem,
+    };
     let Some((key, raw)) = assignment.split_once('=') else {
-        bail!("--set {assignment:?}: expected key=value, e.g. --set agent.batch_size=512");
+        return Err(problem(
+            "expected key=value, e.g. --set agent.batch_size=512".into(),
+        ));
     };
     let path: Vec<&str> = key.trim().split('.').collect();
     if path.iter().any(|part| part.is_empty()) {
-        bail!("--set {assignment:?}: empty key segment");
+        return Err(problem("empty key segment".into()));
     }
     let value = toml::from_str::<toml::Table>(&format!("value = {raw}"))
         .ok()
@@ -323,10 +338,12 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> anyhow::Resu
             .or_insert_with(|| toml::Value::Table(toml::Table::new()));
         current = match entry {
             toml::Value::Table(inner) => inner,
-            _ => bail!(
-                "--set {assignment:?}: {} is a value, not a section",
-                path[..=depth].join(".")
-            ),
+            _ => {
+                return Err(problem(format!(
+                    "{} is a value, not a section",
+                    path[..=depth].join(".")
+                )));
+            }
         };
     }
     current.insert(last.to_string(), value);
@@ -341,7 +358,7 @@ mod tests {
         env_id: &str,
         file: Option<&Path>,
         overrides: &[String],
-    ) -> anyhow::Result<TrainConfig> {
+    ) -> Result<TrainConfig, RunError> {
         load_with_presets(env_id, file, &[], overrides, None)
     }
 
@@ -473,12 +490,10 @@ mod tests {
         .unwrap();
         assert_eq!(config.env.max_episode_steps, Some(7));
         assert!(config.env.maze_map.is_some(), "the preset's map stays");
-        let error = format!(
-            "{:#}",
-            parse_env_kwargs(r#"{"maze_map": [[1, "x"]]}"#).unwrap_err()
-        );
+        let error =
+            crate::error_message(&parse_env_kwargs(r#"{"maze_map": [[1, "x"]]}"#).unwrap_err());
         assert!(error.contains("\"x\" is not a cell"), "{error}");
-        let error = format!("{:#}", parse_env_kwargs(r#"{"max_steps": 3}"#).unwrap_err());
+        let error = crate::error_message(&parse_env_kwargs(r#"{"max_steps": 3}"#).unwrap_err());
         assert!(
             error.contains("max_steps") && error.contains("max_episode_steps"),
             "{error}"
@@ -574,17 +589,15 @@ mod tests {
         .unwrap();
         assert_eq!(config.agent.batch_size, 512);
         assert_eq!(config.ddpg.hidden, vec![64, 64]);
-        let error = format!(
-            "{:#}",
-            load("FetchPush-v4", None, &["agent.batch_sise=512".into()]).unwrap_err()
+        let error = crate::error_message(
+            &load("FetchPush-v4", None, &["agent.batch_sise=512".into()]).unwrap_err(),
         );
         assert!(
             error.contains("batch_sise") && error.contains("batch_size"),
             "{error}"
         );
-        let error = format!(
-            "{:#}",
-            load("FetchPush-v4", None, &["agent.batch_size=many".into()]).unwrap_err()
+        let error = crate::error_message(
+            &load("FetchPush-v4", None, &["agent.batch_size=many".into()]).unwrap_err(),
         );
         assert!(error.contains("batch_size"), "{error}");
         assert!(load("FetchPush-v4", None, &["agent".into()]).is_err());
