@@ -24,6 +24,42 @@ pub enum RewardShape {
     DenseExpNegativeDistance,
 }
 
+impl RewardShape {
+    pub const ALL: [RewardShape; 4] = [
+        RewardShape::SparseNegative,
+        RewardShape::SparseZeroOne,
+        RewardShape::DenseNegativeDistance,
+        RewardShape::DenseExpNegativeDistance,
+    ];
+
+    /// The name users give it (Python's `dynagoal.RewardForm(shape=...)`, the env spec dict).
+    pub fn name(self) -> &'static str {
+        match self {
+            RewardShape::SparseNegative => "sparse_negative",
+            RewardShape::SparseZeroOne => "sparse_zero_one",
+            RewardShape::DenseNegativeDistance => "dense_negative_distance",
+            RewardShape::DenseExpNegativeDistance => "dense_exp_negative_distance",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|shape| shape.name() == name)
+    }
+
+    /// Gymnasium-Robotics' success comparison for the tasks with this shape: Fetch's
+    /// (negative rewards) is strict, the mazes' (0/1 and exp) is not.
+    pub fn gymnasium_success_boundary(self) -> SuccessBoundary {
+        match self {
+            RewardShape::SparseNegative | RewardShape::DenseNegativeDistance => {
+                SuccessBoundary::Exclusive
+            }
+            RewardShape::SparseZeroOne | RewardShape::DenseExpNegativeDistance => {
+                SuccessBoundary::Inclusive
+            }
+        }
+    }
+}
+
 /// Whether a goal exactly `threshold` away counts as reached for `is_success`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum SuccessBoundary {

@@ -335,12 +335,34 @@ impl Policy {
         Self::from_bytes(&bytes, &display, expected_env_id)
     }
 
+    /// Loads a policy saved by [`Policy::save`] for whichever env it names, checking its
+    /// checksums: the policy, that env's id, and the file's [`Integrity`].
+    pub fn load_any(path: &Path) -> Result<(Self, String, Integrity), PolicyError> {
+        let display = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|source| PolicyError::Read {
+            path: display.clone(),
+            source,
+        })?;
+        Self::parse(&bytes, &display, None)
+    }
+
     /// Parses policy bytes (`display` names them in errors). Never panics on bad input.
     pub fn from_bytes(
         bytes: &[u8],
         display: &str,
         expected_env_id: &str,
     ) -> Result<(Self, Integrity), PolicyError> {
+        let (policy, _, integrity) = Self::parse(bytes, display, Some(expected_env_id))?;
+        Ok((policy, integrity))
+    }
+
+    /// The policy in `bytes`, the env id it was saved for (which must be `expected_env_id` when
+    /// one is given), and its integrity.
+    fn parse(
+        bytes: &[u8],
+        display: &str,
+        expected_env_id: Option<&str>,
+    ) -> Result<(Self, String, Integrity), PolicyError> {
         let display = display.to_string();
         let corrupt = |reason: String| PolicyError::Corrupt {
             path: display.clone(),
@@ -360,12 +382,14 @@ impl Policy {
                 "format version {version}, this build reads {UNCHECKED_FORMAT_VERSION} and {POLICY_FORMAT_VERSION}"
             )));
         }
-        let env_id = file.meta("env_id").map_err(corrupt)?;
-        if env_id != expected_env_id {
+        let env_id = file.meta("env_id").map_err(corrupt)?.to_string();
+        if let Some(expected) = expected_env_id
+            && env_id != expected
+        {
             return Err(PolicyError::WrongEnv {
                 path: display,
-                found: env_id.to_string(),
-                expected: expected_env_id.to_string(),
+                found: env_id,
+                expected: expected.to_string(),
             });
         }
         let layers: Vec<usize> = serde_json::from_str(file.meta("actor_layers").map_err(corrupt)?)
@@ -423,6 +447,6 @@ impl Policy {
             goal_normalizer,
             max_action,
         };
-        Ok((policy, file.integrity()))
+        Ok((policy, env_id, file.integrity()))
     }
 }

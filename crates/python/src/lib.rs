@@ -1,14 +1,21 @@
-//! `dynagoal._dynagoal`: dynagoal's envs and its vector env for Python.
+//! `dynagoal._dynagoal`: dynagoal's envs, its vector env, its trainer and saved policies for
+//! Python.
 //!
-//! A thin layer over `dynagoal-envs` (building envs by id, rendering) and `dynagoal-core`
+//! A thin layer over `dynagoal-envs` (building envs by id, rendering), `dynagoal-core`
 //! (`GoalEnv`, the pure `GoalReward`, `EnvSpec::terminates`, the threaded `VectorEnv` and its
-//! autoreset modes): it converts arguments and results between Rust and NumPy, releases the GIL
-//! around every reset, step and render, and turns every error into a Python exception. The
-//! Gymnasium classes (spaces, info dicts, registration) are the Python part, `dynagoal/*.py`.
+//! autoreset modes), `dynagoal-run` (a training run, [`train`]) and `dynagoal-learn` (a saved
+//! `Policy`, [`policy`]): it converts arguments and results between Rust and NumPy, releases the
+//! GIL around every reset, step, render and training, and turns every error into a Python
+//! exception. A Python GoalEnv enters the trainer through [`external`]. The Gymnasium classes
+//! (spaces, info dicts, registration), the trainer's arguments and its progress bar are the
+//! Python part, `dynagoal/*.py`.
+
+mod external;
+mod policy;
+mod train;
 
 use dynagoal_core::{
     AutoresetMode, EnvKwargs, EnvSpec, GoalEnv, GoalObservation, GoalReward, ResetOptions,
-    RewardShape,
 };
 use dynagoal_envs::AssetDir;
 use dynagoal_envs::render::{RenderableEnv, Renderer};
@@ -41,15 +48,6 @@ fn registered_max_episode_steps(id: &str) -> PyResult<usize> {
     dynagoal_envs::registered_max_episode_steps(id).map_err(value_error)
 }
 
-fn shape_name(shape: RewardShape) -> &'static str {
-    match shape {
-        RewardShape::SparseNegative => "sparse_negative",
-        RewardShape::SparseZeroOne => "sparse_zero_one",
-        RewardShape::DenseNegativeDistance => "dense_negative_distance",
-        RewardShape::DenseExpNegativeDistance => "dense_exp_negative_distance",
-    }
-}
-
 fn spec_dict<'py>(py: Python<'py>, spec: &EnvSpec) -> PyResult<Bound<'py, PyDict>> {
     let dict = PyDict::new(py);
     dict.set_item("id", &spec.id)?;
@@ -63,7 +61,7 @@ fn spec_dict<'py>(py: Python<'py>, spec: &EnvSpec) -> PyResult<Bound<'py, PyDict
     dict.set_item("can_terminate", spec.can_terminate)?;
     dict.set_item(
         "reward_shape",
-        spec.reward.map(|reward| shape_name(reward.shape)),
+        spec.reward.map(|reward| reward.shape.name()),
     )?;
     dict.set_item(
         "distance_threshold",
@@ -531,5 +529,8 @@ fn _dynagoal(module: &Bound<'_, PyModule>) -> PyResult<()> {
     module.add_function(wrap_pyfunction!(registered_max_episode_steps, module)?)?;
     module.add_class::<Env>()?;
     module.add_class::<VectorEnv>()?;
+    module.add_function(wrap_pyfunction!(train::train, module)?)?;
+    module.add_class::<policy::Policy>()?;
+    module.add_function(wrap_pyfunction!(policy::evaluation_reset_seeds, module)?)?;
     Ok(())
 }

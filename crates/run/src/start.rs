@@ -106,13 +106,14 @@ impl Start {
     /// Resolves the config and prepares the run directory: a fresh run gets its `config.toml`,
     /// a resumed one its checkpoint (and, when its settings change, its new `config.toml`).
     /// Nothing trains yet; errors here leave no run directory behind for a fresh run.
-    /// `notify` hears each [`Notice`] when it arises (before any later error).
+    /// Registered envs load their models from `assets`. `notify` hears each [`Notice`] when it
+    /// arises (before any later error).
     pub fn prepare(
         self,
         front: &Front,
+        assets: AssetDir,
         notify: &mut dyn FnMut(Notice),
     ) -> Result<PreparedRun, RunError> {
-        let assets = AssetDir::locate();
         match self {
             Start::Fresh(fresh) => prepare_fresh(fresh, front, assets, notify),
             Start::Resume(resumption) => prepare_resume(resumption, assets, notify),

@@ -5,6 +5,7 @@
 use anyhow::Context;
 use clap::Args;
 use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
+use dynagoal_envs::AssetDir;
 use dynagoal_learn::config::{Algorithm, GoalSource};
 use dynagoal_learn::evaluation::{Z_95, wilson_interval};
 use dynagoal_learn::metrics::{EpochMetrics, MetricSink};
@@ -195,10 +196,11 @@ pub fn run_train(args: TrainArgs) -> anyhow::Result<()> {
     let front = Front::Cli {
         program: program.clone(),
     };
-    let prepared = start(args)?.prepare(&front, &mut |notice| match notice {
-        Notice::Warning(warning) => eprintln!("warning: {warning}"),
-        Notice::Note(note) => eprintln!("{note}"),
-    })?;
+    let prepared =
+        start(args)?.prepare(&front, AssetDir::locate(), &mut |notice| match notice {
+            Notice::Warning(warning) => eprintln!("warning: {warning}"),
+            Notice::Note(note) => eprintln!("{note}"),
+        })?;
     let resolved = &prepared.resolved;
     let run_dir = prepared.run_dir.clone();
     let schedule = resolved.config.schedule.clone();

@@ -47,3 +47,18 @@ class VectorEnv:
     def goal_functions(
         self, achieved: F64, desired: F64
     ) -> tuple[F64, npt.NDArray[np.bool_], npt.NDArray[np.bool_]]: ...
+
+def train(request: dict[str, Any], reporter: Any) -> dict[str, Any]: ...
+def evaluation_reset_seeds(seed: int, episodes: int) -> list[int]: ...
+
+class Policy:
+    env_id: str
+    path: str
+    verified: bool
+    observation_dim: int
+    goal_dim: int
+    action_dim: int
+    def __init__(self, path: str, seed: int = 0) -> None: ...
+    def act(
+        self, observations: F64, desired_goals: F64, deterministic: bool
+    ) -> npt.NDArray[np.float32]: ...
