@@ -50,6 +50,26 @@ fn describe(py: Python<'_>, error: &PyErr) -> String {
     format!("{name}: {}", error.value(py))
 }
 
+/// `object.name(*args)`. A Rust panic inside the call (PyO3 resumes one when the Python code
+/// raised a `PanicException`, e.g. from another extension) comes back as an exception: it must
+/// not unwind through the trainer's threads.
+fn call<'py>(
+    py: Python<'py>,
+    object: &Py<PyAny>,
+    name: &str,
+    args: impl pyo3::call::PyCallArgs<'py>,
+) -> PyResult<Py<PyAny>> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        object.call_method1(py, name, args)
+    }))
+    .unwrap_or_else(|panic| {
+        Err(pyo3::exceptions::PyRuntimeError::new_err(format!(
+            "{name} panicked: {}",
+            crate::train::panic_message(panic.as_ref())
+        )))
+    })
+}
+
 /// The spec the Python part reports for one env (`GoalEnvAdapter.spec()`).
 fn spec_from(
     py: Python<'_>,
@@ -57,7 +77,7 @@ fn spec_from(
     adapter: &Py<PyAny>,
     reward: Option<GoalReward>,
 ) -> PyResult<EnvSpec> {
-    let spec = adapter.call_method0(py, "spec")?;
+    let spec = call(py, adapter, "spec", ())?;
     let spec = spec.bind(py).cast::<PyDict>()?;
     let item = |key: &str| -> PyResult<Bound<'_, PyAny>> {
         spec.get_item(key)?
@@ -135,7 +155,7 @@ impl EnvFactory for PythonFactory {
 
     fn make(&self) -> Result<Box<dyn GoalEnv>, EnvError> {
         Python::attach(|py| {
-            let made = self.external.call_method0(py, "make").and_then(|adapter| {
+            let made = call(py, &self.external, "make", ()).and_then(|adapter| {
                 Ok((spec_from(py, &self.id, &adapter, self.declared)?, adapter))
             });
             match made {
@@ -250,13 +270,16 @@ impl GoalEnv for PythonEnv {
             });
         }
         Python::attach(|py| {
-            let result = self
-                .adapter
-                .call_method1(py, "reset", (options.seed, options.goal.clone()))
-                .and_then(|arrays| {
-                    let arrays: ObservationTuple<'_> = arrays.extract(py)?;
-                    write_observation(&self.spec, arrays, observation)
-                });
+            let result = call(
+                py,
+                &self.adapter,
+                "reset",
+                (options.seed, options.goal.clone()),
+            )
+            .and_then(|arrays| {
+                let arrays: ObservationTuple<'_> = arrays.extract(py)?;
+                write_observation(&self.spec, arrays, observation)
+            });
             result.map_err(|error| self.external(py, "reset", error))
         })?;
         self.clock.start();
@@ -270,13 +293,10 @@ impl GoalEnv for PythonEnv {
     ) -> Result<(), EnvError> {
         self.clock.check_set_goal(&self.spec, goal)?;
         Python::attach(|py| {
-            let result = self
-                .adapter
-                .call_method1(py, "set_goal", (goal.to_vec(),))
-                .and_then(|arrays| {
-                    let arrays: ObservationTuple<'_> = arrays.extract(py)?;
-                    write_observation(&self.spec, arrays, observation)
-                });
+            let result = call(py, &self.adapter, "set_goal", (goal.to_vec(),)).and_then(|arrays| {
+                let arrays: ObservationTuple<'_> = arrays.extract(py)?;
+                write_observation(&self.spec, arrays, observation)
+            });
             result.map_err(|error| self.external(py, "set_goal", error))
         })
     }
@@ -288,22 +308,25 @@ impl GoalEnv for PythonEnv {
     ) -> Result<StepOutcome, EnvError> {
         self.clock.check_step(&self.spec, action)?;
         let (reward, terminated, truncated, is_success) = Python::attach(|py| {
-            let result = self
-                .adapter
-                .call_method1(py, "step", (PyArray1::from_slice(py, action),))
-                .and_then(|out| {
-                    let (o, a, d, reward, terminated, truncated, success): (
-                        PyReadonlyArray1<'_, f64>,
-                        PyReadonlyArray1<'_, f64>,
-                        PyReadonlyArray1<'_, f64>,
-                        f64,
-                        bool,
-                        bool,
-                        bool,
-                    ) = out.extract(py)?;
-                    write_observation(&self.spec, (o, a, d), observation)?;
-                    Ok((reward, terminated, truncated, success))
-                });
+            let result = call(
+                py,
+                &self.adapter,
+                "step",
+                (PyArray1::from_slice(py, action),),
+            )
+            .and_then(|out| {
+                let (o, a, d, reward, terminated, truncated, success): (
+                    PyReadonlyArray1<'_, f64>,
+                    PyReadonlyArray1<'_, f64>,
+                    PyReadonlyArray1<'_, f64>,
+                    f64,
+                    bool,
+                    bool,
+                    bool,
+                ) = out.extract(py)?;
+                write_observation(&self.spec, (o, a, d), observation)?;
+                Ok((reward, terminated, truncated, success))
+            });
             result.map_err(|error| self.external(py, "step", error))
         })?;
         // The spec's time limit holds whatever wrappers the env has.
@@ -342,9 +365,7 @@ impl BatchReward for PythonReward {
             };
             let result = (|| -> PyResult<()> {
                 let (achieved, desired) = (matrix(achieved_goals)?, matrix(desired_goals)?);
-                let out = self
-                    .external
-                    .call_method1(py, "compute_reward", (achieved, desired))?;
+                let out = call(py, &self.external, "compute_reward", (achieved, desired))?;
                 let out: PyReadonlyArray1<'_, f64> = out.extract(py)?;
                 let values = out.as_slice()?;
                 if values.len() != rows {

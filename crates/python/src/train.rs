@@ -97,6 +97,15 @@ impl MetricSink for ChannelSink {
     }
 }
 
+/// What a panic said (its `&str` or `String` payload).
+pub(crate) fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<&str>()
+        .map(|text| text.to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "no message".to_string())
+}
+
 /// A name of `T`'s list, or the ValueError listing them.
 fn parse_name<T: std::str::FromStr<Err = dynagoal_learn::config::UnknownName>>(
     name: &str,
@@ -359,14 +368,19 @@ pub fn train(py: Python<'_>, request: TrainRequest, reporter: Py<PyAny>) -> PyRe
                 })
                 .expect("a thread for the run");
             let waited = wait(&received, reporter, stop);
-            let result = worker.join().expect("the run's thread panicked");
+            let result = worker.join().map_err(|panic| panic_message(panic.as_ref()));
             (result, waited)
         })
     });
     let run_dir = waited.run_dir.clone();
     let outcome = match result {
-        Ok(outcome) => outcome,
-        Err(error) => return Err(exception(py, error, &failure, run_dir.as_deref())),
+        Ok(Ok(outcome)) => outcome,
+        Ok(Err(error)) => return Err(exception(py, error, &failure, run_dir.as_deref())),
+        Err(panic) => {
+            return Err(PyRuntimeError::new_err(format!(
+                "the run's thread panicked (a bug: please report it): {panic}"
+            )));
+        }
     };
     if let Some(error) = waited.reporter_error {
         return Err(error);

@@ -265,6 +265,8 @@ def test_bad_envs_and_names_are_python_exceptions(tmp_path):
         dynagoal.train(env=point_env.PointReachEnv, run_dir=run_dir)
     with pytest.raises(TypeError, match="a callable returning"):
         dynagoal.train(env=point_env.make(), run_dir=run_dir)
+    with pytest.raises(TypeError, match="dynagoal's own env: pass its id, env='PointReach-v0'"):
+        dynagoal.train(env=lambda: gym.make("dynagoal/PointReach-v0"), run_dir=run_dir)
     with pytest.raises(ValueError, match='did you mean "FetchPush-v4"'):
         dynagoal.train(env="FetchPush-v5", run_dir=run_dir)
     with pytest.raises(ValueError, match='unknown goal source "omegaa"; goal sources: env, ddf'):

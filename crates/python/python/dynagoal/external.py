@@ -61,6 +61,13 @@ def check_spaces(env: Any) -> dict[str, Any]:
             "callable that returns a Gymnasium GoalEnv (e.g. env=lambda: MyGoalEnv())"
         )
     name = env_name(env)
+    from dynagoal.envs import DynagoalGoalEnv
+
+    if isinstance(env.unwrapped, DynagoalGoalEnv):
+        raise TypeError(
+            f"{name} is dynagoal's own env: pass its id, env={env.unwrapped.env_id!r}, and the "
+            "trainer steps it in Rust (no Python in the loop)"
+        )
     observation_space = env.observation_space
     if not isinstance(observation_space, spaces.Dict) or not set(GOAL_KEYS) <= set(
         observation_space.spaces
