@@ -1,5 +1,6 @@
 """Type stubs of the Rust extension (crates/python/src/lib.rs)."""
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -53,7 +54,7 @@ def evaluation_reset_seeds(seed: int, episodes: int) -> list[int]: ...
 
 class Policy:
     env_id: str
-    path: str
+    path: Path
     verified: bool
     observation_dim: int
     goal_dim: int

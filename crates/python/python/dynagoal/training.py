@@ -25,6 +25,7 @@ from dynagoal import _dynagoal
 from dynagoal._paths import assets_dir
 from dynagoal.envs import kwargs_json
 from dynagoal.external import ExternalEnv
+from dynagoal.policy import Policy, load_policy
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -76,10 +77,8 @@ class Run:
             config_toml=(run_dir / "config.toml").read_text(),
         )
 
-    def policy(self, seed: int = 0) -> "Any":
+    def policy(self, seed: int = 0) -> Policy:
         """The run's saved policy (``dynagoal.load_policy``)."""
-        from dynagoal.policy import load_policy
-
         return load_policy(self.run_dir, seed=seed)
 
 
