@@ -4,6 +4,10 @@
 //! tasks reward `-(d > threshold)` but report success for `d < threshold`, while the maze tasks use
 //! `d <= threshold` for both. [`SuccessBoundary`] keeps that difference explicit so the port stays
 //! exact at the boundary.
+//!
+//! Learners relabel goals through [`BatchReward`]: a batched function of goal pairs, never an
+//! env. Every native env's reward is a [`GoalReward`], which is one; an env from outside Rust (a
+//! Python GoalEnv) supplies its own batched function.
 
 use serde::{Deserialize, Serialize};
 
@@ -18,6 +22,42 @@ pub enum RewardShape {
     DenseNegativeDistance,
     /// `exp(-d)` (maze `reward_type="dense"`).
     DenseExpNegativeDistance,
+}
+
+impl RewardShape {
+    pub const ALL: [RewardShape; 4] = [
+        RewardShape::SparseNegative,
+        RewardShape::SparseZeroOne,
+        RewardShape::DenseNegativeDistance,
+        RewardShape::DenseExpNegativeDistance,
+    ];
+
+    /// The name users give it (Python's `dynagoal.RewardForm(shape=...)`, the env spec dict).
+    pub fn name(self) -> &'static str {
+        match self {
+            RewardShape::SparseNegative => "sparse_negative",
+            RewardShape::SparseZeroOne => "sparse_zero_one",
+            RewardShape::DenseNegativeDistance => "dense_negative_distance",
+            RewardShape::DenseExpNegativeDistance => "dense_exp_negative_distance",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|shape| shape.name() == name)
+    }
+
+    /// Gymnasium-Robotics' success comparison for the tasks with this shape: Fetch's
+    /// (negative rewards) is strict, the mazes' (0/1 and exp) is not.
+    pub fn gymnasium_success_boundary(self) -> SuccessBoundary {
+        match self {
+            RewardShape::SparseNegative | RewardShape::DenseNegativeDistance => {
+                SuccessBoundary::Exclusive
+            }
+            RewardShape::SparseZeroOne | RewardShape::DenseExpNegativeDistance => {
+                SuccessBoundary::Inclusive
+            }
+        }
+    }
 }
 
 /// Whether a goal exactly `threshold` away counts as reached for `is_success`.
@@ -123,6 +163,48 @@ impl GoalReward {
             RewardShape::DenseNegativeDistance => (f64::NEG_INFINITY, 0.0),
             RewardShape::DenseExpNegativeDistance => (0.0, 1.0),
         }
+    }
+}
+
+/// Rewards of goal pairs, a batch at a time: what a learner relabels goals with. It must be a
+/// pure function of the pairs (the same pairs give the same rewards, whenever and wherever it is
+/// called), as Gymnasium-Robotics' `compute_reward` is; it may be called from any thread.
+pub trait BatchReward: Send + Sync {
+    /// Writes the rewards of `rewards.len()` goal pairs, laid out row-major, `goal_dim` values a
+    /// row.
+    fn rewards(
+        &self,
+        achieved_goals: &[f32],
+        desired_goals: &[f32],
+        goal_dim: usize,
+        rewards: &mut [f32],
+    ) -> Result<(), RewardError>;
+
+    /// The smallest and largest reward one step can give (infinite where unknown); the learner
+    /// clips TD targets with the finite ends.
+    fn reward_range(&self) -> (f64, f64);
+}
+
+/// A batched reward function that failed (a Python `compute_reward` that raised or returned
+/// the wrong shape): what went wrong, in words.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct RewardError(pub String);
+
+impl BatchReward for GoalReward {
+    fn rewards(
+        &self,
+        achieved_goals: &[f32],
+        desired_goals: &[f32],
+        goal_dim: usize,
+        rewards: &mut [f32],
+    ) -> Result<(), RewardError> {
+        self.reward_batch(achieved_goals, desired_goals, goal_dim, rewards);
+        Ok(())
+    }
+
+    fn reward_range(&self) -> (f64, f64) {
+        GoalReward::reward_range(self)
     }
 }
 

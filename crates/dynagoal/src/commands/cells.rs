@@ -1,9 +1,9 @@
 //! A sweep's cells and their run directories' states: what `sweep`, its Slurm launcher and
 //! `sweep status` all read, kept below the three so that none imports another in a circle.
 
-use super::train::{CONFIG_FILE, SUMMARY_FILE};
 use dynagoal_learn::checkpoint::has_checkpoint;
 use dynagoal_learn::config::GoalSource;
+use dynagoal_run::{CONFIG_FILE, SUMMARY_FILE};
 use std::path::Path;
 
 pub const MANIFEST_FILE: &str = "manifest.json";
