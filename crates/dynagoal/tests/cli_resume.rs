@@ -49,6 +49,34 @@ fn resume_test_run(run_dir: &std::path::Path) -> std::process::Command {
     resume_test_run_with(run_dir, "ddf")
 }
 
+/// Starts `run` (training into `run_dir`), SIGKILLs it once the checkpoint after epoch 2 exists,
+/// resumes it and checks its metrics equal `expected` (the uninterrupted run's).
+fn kill_after_a_checkpoint_and_resume(
+    mut run: Command,
+    run_dir: &std::path::Path,
+    expected: &[String],
+    goals: &str,
+) {
+    let mut child = run.spawn().unwrap();
+    wait_for_epochs(run_dir, 3, true);
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(
+        !run_dir.join("summary.json").exists(),
+        "the {goals} run finished before it was killed; the test proves nothing"
+    );
+    let output = dynagoal(
+        &["train", "--resume", run_dir.to_str().unwrap(), "--quiet"],
+        None,
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert_eq!(
+        metrics_without_wall_clock(run_dir),
+        expected,
+        "resumed {goals} run differs from the uninterrupted one"
+    );
+}
+
 /// The resume test's run with another goal source.
 fn resume_test_run_with(run_dir: &std::path::Path, goals: &str) -> std::process::Command {
     let mut command = Command::new(env!("CARGO_BIN_EXE_dynagoal"));
@@ -87,25 +115,7 @@ fn same_seed_gives_the_same_metrics_and_a_killed_run_resumes_exactly() {
     );
 
     // SIGKILL once the checkpoint after epoch 2 exists, before the run finishes.
-    let mut child = resume_test_run(&killed).spawn().unwrap();
-    wait_for_epochs(&killed, 3, true);
-    child.kill().unwrap();
-    child.wait().unwrap();
-    assert!(
-        !killed.join("summary.json").exists(),
-        "the run finished before it was killed; the test proves nothing"
-    );
-
-    let output = dynagoal(
-        &["train", "--resume", killed.to_str().unwrap(), "--quiet"],
-        None,
-    );
-    assert!(output.status.success(), "{}", stderr(&output));
-    assert_eq!(
-        metrics_without_wall_clock(&killed),
-        expected,
-        "resumed run differs from the uninterrupted one"
-    );
+    kill_after_a_checkpoint_and_resume(resume_test_run(&killed), &killed, &expected, "ddf");
     let goals = |dir: &std::path::Path| std::fs::read_to_string(dir.join("goals.csv")).unwrap();
     assert_eq!(
         goals(&killed),
@@ -141,23 +151,11 @@ fn killed_mega_and_omega_runs_resume_exactly() {
         }
         assert_eq!(header.contains("omega_alpha"), goals == "omega");
 
-        let mut child = resume_test_run_with(&killed, goals).spawn().unwrap();
-        wait_for_epochs(&killed, 3, true);
-        child.kill().unwrap();
-        child.wait().unwrap();
-        assert!(
-            !killed.join("summary.json").exists(),
-            "the {goals} run finished before it was killed; the test proves nothing"
-        );
-        let output = dynagoal(
-            &["train", "--resume", killed.to_str().unwrap(), "--quiet"],
-            None,
-        );
-        assert!(output.status.success(), "{}", stderr(&output));
-        assert_eq!(
-            metrics_without_wall_clock(&killed),
-            expected,
-            "resumed {goals} run differs from the uninterrupted one"
+        kill_after_a_checkpoint_and_resume(
+            resume_test_run_with(&killed, goals),
+            &killed,
+            &expected,
+            goals,
         );
         let goals_csv =
             |dir: &std::path::Path| std::fs::read_to_string(dir.join("goals.csv")).unwrap();
