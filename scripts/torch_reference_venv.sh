@@ -3,7 +3,8 @@
 # the SAC/TQC update fixture (scripts/record_sac_reference.py ->
 # crates/learn/src/sac/torch_reference.json) and to time stable-baselines3 beside dynagoal
 # (`dynagoal bench train --sb3 "$(scripts/torch_reference_venv.sh)"`, scripts/bench_sb3.py).
-# Nothing here is needed to build or test the Rust crates. PyPI's Linux torch wheel pulls the
+# It is also the venv of the Python package's stable-baselines3 test tier (`scripts/python_test.sh
+# --sb3`, which CI runs), hence pytest and maturin. Nothing here is needed by the Rust crates. PyPI's Linux torch wheel pulls the
 # CUDA runtime packages (~3 GB); the recording itself runs on the CPU.
 #
 # Usage: "$(scripts/torch_reference_venv.sh)" scripts/record_sac_reference.py
@@ -14,7 +15,7 @@ venv="$root/.venv-torch"
 # mujoco, gymnasium and gymnasium-robotics as in scripts/reference_venv.sh (the versions the Rust
 # port targets).
 pins=(torch==2.15.0 numpy==2.4.6 stable-baselines3==2.9.2 sb3-contrib==2.9.2 gymnasium==1.4.0
-  gymnasium-robotics==1.4.2 mujoco==3.17.0)
+  gymnasium-robotics==1.4.2 mujoco==3.17.0 pytest==9.2.0 maturin==1.16.0)
 stamp="$venv/.dynagoal-pins"
 if [[ ! -f "$stamp" || "$(cat "$stamp")" != "${pins[*]}" ]]; then
   "${PYTHON:-python3}" -m venv "$venv" >&2

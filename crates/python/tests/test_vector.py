@@ -1,5 +1,6 @@
 """The Rust vector env through Gymnasium: make_vec, equality with SyncVectorEnv over N single
-envs under each autoreset mode, the GIL released while Rust steps, bad input, the SB3 adapter."""
+envs under each autoreset mode, the GIL released while Rust steps, bad input, and the SB3 adapter importable without SB3 (its SB3
+tests: test_sb3.py)."""
 
 from __future__ import annotations
 
@@ -133,30 +134,6 @@ def test_bad_vector_input_is_a_python_exception():
         DynagoalVectorEnv("FetchReach-v4", num_envs=1, autoreset_mode="soon")
     with pytest.raises(ValueError, match='did you mean "PointMaze_UMaze-v3"'):
         DynagoalVectorEnv("PointMaze_UMaze-v4", num_envs=1)
-
-
-def test_sb3_adapter():
-    sb3 = pytest.importorskip("stable_baselines3", reason="stable-baselines3 is not installed")
-    from stable_baselines3.common.env_checker import check_env as sb3_check_env
-
-    from dynagoal.sb3 import make_sb3_vec_env
-
-    for env_id in ["FetchPush-v4", "PointMaze_UMaze-v3"]:
-        sb3_check_env(gym.make(f"dynagoal/{env_id}"))
-    venv = make_sb3_vec_env("dynagoal/FetchReach-v4", num_envs=2)
-    assert isinstance(venv, sb3.common.vec_env.VecEnv)
-    obs = venv.reset()
-    for _ in range(50):
-        obs, rewards, dones, infos = venv.step(np.zeros((2, 4), dtype=np.float32))
-    assert dones.all() and all("terminal_observation" in info for info in infos)
-    model = sb3.SAC(
-        "MultiInputPolicy",
-        venv,
-        replay_buffer_class=sb3.HerReplayBuffer,
-        learning_starts=100,
-        buffer_size=1000,
-    )
-    model.learn(200)
 
 
 def test_the_sb3_module_imports_without_sb3():
