@@ -72,24 +72,29 @@ impl RunConfig {
             .with_context(|| format!("cannot read {}", path.display()))?;
         toml::from_str(&text).with_context(|| format!("{}: not a run config", path.display()))
     }
+
+    /// The run's method as reports and plots name it: its label, else its goal source with a
+    /// non-DDPG backbone appended (as `ResolvedConfig::method` names it, from the text alone).
+    pub fn method(&self) -> String {
+        let algo = self
+            .config
+            .as_ref()
+            .and_then(|config| config.agent.as_ref())
+            .and_then(|agent| agent.algo.as_deref())
+            .filter(|algo| *algo != "ddpg");
+        match (&self.label, algo) {
+            (Some(label), _) => label.clone(),
+            (None, None) => self.goals.clone(),
+            (None, Some(algo)) => format!("{}+{algo}", self.goals),
+        }
+    }
 }
 
 impl RunInfo {
     pub fn read(dir: &Path) -> anyhow::Result<Self> {
         let config = RunConfig::read(dir)?;
         let metrics = Metrics::read(&dir.join(METRICS_FILE))?;
-        // As ResolvedConfig::method names it, from the text alone.
-        let algo = config
-            .config
-            .as_ref()
-            .and_then(|config| config.agent.as_ref())
-            .and_then(|agent| agent.algo.clone())
-            .filter(|algo| algo != "ddpg");
-        let goals = match (config.label, algo) {
-            (Some(label), _) => label,
-            (None, None) => config.goals,
-            (None, Some(algo)) => format!("{}+{algo}", config.goals),
-        };
+        let goals = config.method();
         Ok(Self {
             dir: dir.to_path_buf(),
             env_id: config.env_id,

@@ -135,7 +135,9 @@ pub fn plot_coverage(run_dir: &Path, epochs: &[u64]) -> anyhow::Result<PathBuf> 
     let title = match &config {
         Some(config) => format!(
             "{}: coverage from a fixed start, {} run (seed {})",
-            config.env_id, config.goals, config.seed
+            config.env_id,
+            config.method(),
+            config.seed
         ),
         None => format!("{}: coverage", run_dir.display()),
     };
