@@ -16,20 +16,10 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import dynagoal
+from rendering import can_render
 
 ROOT = Path(__file__).resolve().parents[3]
 IDS = dynagoal.registered_ids()
-
-
-def can_render() -> bool:
-    try:
-        env = gym.make("dynagoal/FetchReach-v4", render_mode="rgb_array", width=32, height=32)
-        env.reset(seed=0)
-        env.render()
-        env.close()
-        return True
-    except RuntimeError:
-        return False
 
 
 RENDERS = can_render()

@@ -14,6 +14,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env  # n
 
 import dynagoal  # noqa: E402
 from dynagoal.sb3 import make_sb3_vec_env  # noqa: E402
+from rendering import can_render  # noqa: E402
 
 IDS = dynagoal.registered_ids()
 
@@ -22,17 +23,6 @@ IDS = dynagoal.registered_ids()
 # the first render, as a user combining rendering and SB3 in one process has to.
 torch = pytest.importorskip("torch")
 torch.optim.Adam([torch.zeros(1, requires_grad=True)])
-
-
-def can_render() -> bool:
-    try:
-        env = gym.make("dynagoal/FetchReach-v4", render_mode="rgb_array", width=32, height=32)
-        env.reset(seed=0)
-        env.render()
-        env.close()
-        return True
-    except RuntimeError:
-        return False
 
 
 RENDERS = can_render()
