@@ -92,9 +92,9 @@ pub fn render(inputs: &[PathBuf], thresholds: [f64; 2]) -> anyhow::Result<String
             )?;
             writeln!(
                 out,
-                "| method | seeds | final coverage | final far-region coverage | area under coverage curve |"
+                "| method | seeds | final coverage | final far-region coverage | area under coverage curve | env steps to {low} coverage |"
             )?;
-            writeln!(out, "|---|---|---|---|---|")?;
+            writeln!(out, "|---|---|---|---|---|---|")?;
             for (method, seeds) in with_coverage {
                 let (common, _) = runs::common_epochs(seeds);
                 let mut cells = Vec::new();
@@ -119,13 +119,20 @@ pub fn render(inputs: &[PathBuf], thresholds: [f64; 2]) -> anyhow::Result<String
                     .collect::<anyhow::Result<Vec<f64>>>()?;
                 stream += 1;
                 cells.push(stats::bootstrap_95(&areas, stats::mean, stream).format(3));
+                cells.push(steps_to_cell(
+                    seeds,
+                    "coverage",
+                    thresholds[0],
+                    &mut stream,
+                )?);
                 writeln!(
                     out,
-                    "| {method} | {} | {} | {} | {} |",
+                    "| {method} | {} | {} | {} | {} | {} |",
                     seeds.len(),
                     cells[0],
                     cells[1],
-                    cells[2]
+                    cells[2],
+                    cells[3]
                 )?;
             }
             writeln!(out, "\n{COVERAGE_DEFINITIONS}")?;
@@ -261,7 +268,40 @@ const COVERAGE_DEFINITIONS: &str = "*Coverage*: a run's success rate over its co
     (coverage.points_per_cell_side^2 goals in every free cell, from the fixed start; GoalGAN's \
     measure) at the last epoch all seeds reached that evaluated it, mean over seeds with a 95% \
     percentile-bootstrap interval; *far region*: the same over the cells at least two thirds of \
-    the longest path from the start. *Area*: a seed's mean coverage over its evaluated epochs.";
+    the longest path from the start. *Area*: a seed's mean coverage over its evaluated epochs. \
+    *Env steps to X coverage*: as *env steps to X* above, for coverage (`--threshold-low`).";
+
+/// `env_steps` of each seed's first epoch whose `column` reaches `threshold` (epochs that did not
+/// evaluate it are NaN and never reach), as the tables print it: the mean with its interval over
+/// the seeds that reached it and how many did, or — if none did.
+fn steps_to_cell(
+    seeds: &[RunInfo],
+    column: &str,
+    threshold: f64,
+    stream: &mut u64,
+) -> anyhow::Result<String> {
+    let mut reached = Vec::new();
+    for run in seeds {
+        if let Some(epoch) = stats::first_reaching(run.column(column)?, threshold) {
+            reached.push(run.column("env_steps")?[epoch]);
+        }
+    }
+    let of_seeds = format!("({}/{} seeds)", reached.len(), seeds.len());
+    Ok(match reached.len() {
+        0 => format!("— (0/{} seeds)", seeds.len()),
+        1 => format!("{} {of_seeds}", group_thousands(reached[0])),
+        _ => {
+            *stream += 1;
+            let steps = stats::bootstrap_95(&reached, stats::mean, *stream);
+            format!(
+                "{} [{}, {}] {of_seeds}",
+                group_thousands(steps.estimate),
+                group_thousands(steps.low),
+                group_thousands(steps.high)
+            )
+        }
+    })
+}
 
 /// The last evaluated (finite) value of a column that is NaN where nothing was evaluated.
 fn last_evaluated(values: &[f64]) -> f64 {
@@ -324,29 +364,10 @@ impl MethodRow {
             .collect::<anyhow::Result<Vec<f64>>>()?;
         let area = interval(&areas, stats::mean).format(3);
 
-        let mut steps_to = [String::new(), String::new()];
-        for (cell, threshold) in steps_to.iter_mut().zip(thresholds) {
-            let mut reached = Vec::new();
-            for run in seeds {
-                if let Some(epoch) = stats::first_reaching(run.column("test_success")?, threshold) {
-                    reached.push(run.column("env_steps")?[epoch]);
-                }
-            }
-            let of_seeds = format!("({}/{} seeds)", reached.len(), seeds.len());
-            *cell = match reached.len() {
-                0 => format!("— (0/{} seeds)", seeds.len()),
-                1 => format!("{} {of_seeds}", group_thousands(reached[0])),
-                _ => {
-                    let steps = interval(&reached, stats::mean);
-                    format!(
-                        "{} [{}, {}] {of_seeds}",
-                        group_thousands(steps.estimate),
-                        group_thousands(steps.low),
-                        group_thousands(steps.high)
-                    )
-                }
-            };
-        }
+        let steps_to = [
+            steps_to_cell(seeds, "test_success", thresholds[0], stream)?,
+            steps_to_cell(seeds, "test_success", thresholds[1], stream)?,
+        ];
 
         let wall_times = seeds
             .iter()
@@ -433,6 +454,49 @@ mod tests {
             (cli.args.threshold_low, cli.args.threshold_high),
             (0.2, 0.7)
         );
+    }
+
+    #[test]
+    fn the_coverage_table_has_final_area_and_steps_to_the_low_threshold() {
+        let root = fixture::temp_dir("unit-report-coverage");
+        // Epoch 0 did not evaluate coverage (NaN); seed 0 reaches 50% at 3,000 steps, seed 1 at
+        // 2,000.
+        for (seed, coverage, far) in [
+            (
+                0,
+                ["NaN", "0.25", "0.5", "0.75"],
+                ["NaN", "0", "0.5", "0.5"],
+            ),
+            (1, ["NaN", "0.5", "1", "1"], ["NaN", "0.25", "1", "1"]),
+        ] {
+            let dir = root.join(format!("PointMaze_UMaze-v3__env__seed{seed}"));
+            std::fs::create_dir_all(&dir).unwrap();
+            std::fs::write(
+                dir.join("config.toml"),
+                format!("env_id = \"PointMaze_UMaze-v3\"\ngoals = \"env\"\nseed = {seed}\n"),
+            )
+            .unwrap();
+            let mut metrics =
+                "epoch,env_steps,wall_time_s,test_success,coverage,coverage_far\n".to_string();
+            for epoch in 0..4 {
+                metrics += &format!(
+                    "{epoch},{},{}.0,0.5,{},{}\n",
+                    (epoch + 1) * 1000,
+                    (epoch + 1) * 60,
+                    coverage[epoch],
+                    far[epoch]
+                );
+            }
+            std::fs::write(dir.join("metrics.csv"), metrics).unwrap();
+        }
+        let report = render(std::slice::from_ref(&root), [0.5, 0.9]).unwrap();
+        let row = "| env | 2 | 0.875 [0.750, 1.000] | 0.750 [0.500, 1.000] | 0.667 [0.500, 0.833] | 2,500 [2,000, 3,000] (2/2 seeds) |";
+        assert!(
+            report.lines().any(|line| line == row),
+            "missing {row:?} in\n{report}"
+        );
+        assert!(report.contains("| env steps to 50% coverage |"), "{report}");
+        std::fs::remove_dir_all(root).unwrap();
     }
 
     #[test]
