@@ -1,4 +1,4 @@
-# Sourced by the venv scripts (python_venv.sh, reference_venv.sh): one way to keep a venv at a
+# Sourced by the venv scripts (python_venv.sh, reference_venv.sh, torch_reference_venv.sh): one way to keep a venv at a
 # pinned set of packages.
 #
 # pinned_venv NAME VENV PYTHON CHECK PIN...

@@ -16,10 +16,6 @@ venv="$root/.venv-torch"
 # port targets).
 pins=(torch==2.15.0 numpy==2.4.6 stable-baselines3==2.9.2 sb3-contrib==2.9.2 gymnasium==1.4.0
   gymnasium-robotics==1.4.2 mujoco==3.17.0 pytest==9.2.0 maturin==1.16.0)
-stamp="$venv/.dynagoal-pins"
-if [[ ! -f "$stamp" || "$(cat "$stamp")" != "${pins[*]}" ]]; then
-  "${PYTHON:-python3}" -m venv "$venv" >&2
-  "$venv/bin/pip" install --quiet "${pins[@]}" >&2
-  echo "${pins[*]}" > "$stamp"
-fi
-echo "$venv/bin/python"
+# shellcheck source=scripts/pinned_venv.sh
+. "$root/scripts/pinned_venv.sh"
+pinned_venv torch "$venv" "${PYTHON:-python3}" "import torch, stable_baselines3" "${pins[@]}"
