@@ -161,6 +161,9 @@ pub fn plot_coverage(run_dir: &Path, epochs: &[u64]) -> anyhow::Result<PathBuf> 
                 (x_low.min(x), x_high.max(x), y_low.min(y), y_high.max(y));
         }
         let pad = 0.05 * (x_high - x_low).max(y_high - y_low).max(1e-3);
+        // An empty band under the maze for the legend: mazes fill their panel, and a legend drawn
+        // over the bottom-right cell would hide that cell's goals.
+        let legend_band = 0.25 * (y_high - y_low).max(1e-3);
         let reached_style = RGBColor(44, 160, 44).filled();
         let missed_style = RGBColor(214, 39, 40).filled();
         let wall_style = RGBColor(179, 128, 77).mix(0.55).filled();
@@ -180,7 +183,10 @@ pub fn plot_coverage(run_dir: &Path, epochs: &[u64]) -> anyhow::Result<PathBuf> 
                 .margin(12)
                 .x_label_area_size(34)
                 .y_label_area_size(44)
-                .build_cartesian_2d(x_low - pad..x_high + pad, y_low - pad..y_high + pad)?;
+                .build_cartesian_2d(
+                    x_low - pad..x_high + pad,
+                    y_low - pad - legend_band..y_high + pad,
+                )?;
             chart
                 .configure_mesh()
                 .x_labels(5)
