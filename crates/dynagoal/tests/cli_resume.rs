@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{dynagoal, metrics_without_wall_clock, stderr, temp_dir};
+use common::{dynagoal, metrics_without_wall_clock, stderr, temp_dir, train_point_reach};
 use std::process::Command;
 
 const RESUME_ARGS: [&str; 10] = [
@@ -254,22 +254,9 @@ fn a_finished_run_extended_with_more_epochs_equals_a_longer_run() {
     let longer = temp_dir("extend-reference");
     let extended = temp_dir("extend-extended");
     let train = |run_dir: &std::path::Path, epochs: &str, threads: &str| {
-        dynagoal(
-            &[
-                "train",
-                "--env",
-                "PointReach-v0",
-                "--seed",
-                "2",
-                "--epochs",
-                epochs,
-                "--set",
-                threads,
-                "--run-dir",
-                run_dir.to_str().unwrap(),
-                "--quiet",
-            ],
-            None,
+        train_point_reach(
+            run_dir.to_str().unwrap(),
+            &["--seed", "2", "--epochs", epochs, "--set", threads],
         )
     };
     assert!(
@@ -335,19 +322,7 @@ fn a_finished_run_extended_with_more_epochs_equals_a_longer_run() {
 fn corrupt_or_mismatched_checkpoints_are_refused_with_a_clear_error() {
     let run_dir = temp_dir("corrupt");
     let run = run_dir.to_str().unwrap();
-    let output = dynagoal(
-        &[
-            "train",
-            "--env",
-            "PointReach-v0",
-            "--epochs",
-            "2",
-            "--run-dir",
-            run,
-            "--quiet",
-        ],
-        None,
-    );
+    let output = train_point_reach(run, &["--epochs", "2"]);
     assert!(output.status.success(), "{}", stderr(&output));
     let checkpoint = run_dir.join("checkpoint.safetensors");
     let previous = run_dir.join("checkpoint.previous.safetensors");

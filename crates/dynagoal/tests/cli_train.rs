@@ -3,28 +3,14 @@
 
 mod common;
 
-use common::{dynagoal, stderr, temp_dir};
+use common::{dynagoal, stderr, temp_dir, train_point_reach};
 use std::process::{Command, Output};
 
 #[test]
 fn train_writes_a_run_directory_that_eval_reads() {
     let run_dir = temp_dir("train");
     let run = run_dir.to_str().unwrap();
-    let output = dynagoal(
-        &[
-            "train",
-            "--env",
-            "PointReach-v0",
-            "--seed",
-            "1",
-            "--epochs",
-            "2",
-            "--run-dir",
-            run,
-            "--quiet",
-        ],
-        None,
-    );
+    let output = train_point_reach(run, &["--seed", "1", "--epochs", "2"]);
     assert!(output.status.success(), "{}", stderr(&output));
     assert!(
         output.stdout.is_empty(),
@@ -105,19 +91,7 @@ fn train_writes_a_run_directory_that_eval_reads() {
     );
 
     // A second run into the same directory must not overwrite the first.
-    let output = dynagoal(
-        &[
-            "train",
-            "--env",
-            "PointReach-v0",
-            "--epochs",
-            "1",
-            "--run-dir",
-            run,
-            "--quiet",
-        ],
-        None,
-    );
+    let output = train_point_reach(run, &["--epochs", "1"]);
     let message = stderr(&output);
     assert!(
         !output.status.success()
@@ -143,19 +117,7 @@ fn bad_configs_are_errors_that_name_the_key() {
         ("replay.relabel.strategy=sometimes", "sometimes"),
     ];
     for (assignment, expected) in cases {
-        let output = dynagoal(
-            &[
-                "train",
-                "--env",
-                "PointReach-v0",
-                "--set",
-                assignment,
-                "--run-dir",
-                run,
-                "--quiet",
-            ],
-            None,
-        );
+        let output = train_point_reach(run, &["--set", assignment]);
         assert!(!output.status.success(), "{assignment} accepted");
         assert!(
             stderr(&output).contains(expected),
@@ -423,21 +385,7 @@ fn ddf_run_on_fetch_reach_writes_diagnostics_and_goal_snapshots() {
 fn divergence_and_unwritable_run_dirs_stop_with_a_clear_message() {
     let run_dir = temp_dir("diverge");
     let run = run_dir.to_str().unwrap();
-    let output = dynagoal(
-        &[
-            "train",
-            "--env",
-            "PointReach-v0",
-            "--epochs",
-            "3",
-            "--run-dir",
-            run,
-            "--quiet",
-            "--set",
-            "ddpg.critic_lr=1e30",
-        ],
-        None,
-    );
+    let output = train_point_reach(run, &["--epochs", "3", "--set", "ddpg.critic_lr=1e30"]);
     assert!(
         !output.status.success(),
         "a 1e30 learning rate should diverge"
@@ -451,17 +399,7 @@ fn divergence_and_unwritable_run_dirs_stop_with_a_clear_message() {
     );
     std::fs::remove_dir_all(&run_dir).unwrap();
 
-    let output = dynagoal(
-        &[
-            "train",
-            "--env",
-            "PointReach-v0",
-            "--run-dir",
-            "/dev/null/run",
-            "--quiet",
-        ],
-        None,
-    );
+    let output = train_point_reach("/dev/null/run", &[]);
     assert!(!output.status.success());
     assert!(
         stderr(&output).contains("cannot create run directory /dev/null/run"),
@@ -475,23 +413,17 @@ fn a_label_is_recorded_in_the_run_config_and_checked() {
     let run_dir = temp_dir("label");
     let run = run_dir.to_str().unwrap();
     let train = |label: &str| {
-        dynagoal(
+        train_point_reach(
+            run,
             &[
-                "train",
-                "--env",
-                "PointReach-v0",
                 "--epochs",
                 "1",
                 "--set",
                 "schedule.cycles_per_epoch=1",
                 "--label",
                 label,
-                "--run-dir",
-                run,
-                "--quiet",
                 "--no-tensorboard",
             ],
-            None,
         )
     };
     let refused = train("ddf | balanced");

@@ -60,3 +60,18 @@ pub fn metrics_without_wall_clock(run_dir: &std::path::Path) -> Vec<String> {
         })
         .collect()
 }
+
+/// `dynagoal train --env PointReach-v0 --run-dir RUN_DIR --quiet` with `args` after it: the tiny
+/// env most CLI tests train on.
+pub fn train_point_reach(run_dir: &str, args: &[&str]) -> Output {
+    let mut all = vec![
+        "train",
+        "--env",
+        "PointReach-v0",
+        "--run-dir",
+        run_dir,
+        "--quiet",
+    ];
+    all.extend_from_slice(args);
+    dynagoal(&all, None)
+}
