@@ -179,12 +179,19 @@ fn check_rewards_flags_and_time_limit(env: &mut dyn GoalEnv) {
                 "{id} step {t}: is_success is not the pure goal success"
             );
         }
-        assert_eq!(
-            outcome.terminated,
-            spec.terminates(achieved, desired),
-            "{id} step {t}: terminated is not the spec's goal termination (can_terminate {})",
-            spec.can_terminate
-        );
+        let goal_termination = spec.terminates(achieved, desired);
+        if spec.can_terminate_without_success {
+            assert!(
+                outcome.terminated || !goal_termination,
+                "{id} step {t}: the goal is reached and can end the episode, but terminated is false"
+            );
+        } else {
+            assert_eq!(
+                outcome.terminated, goal_termination,
+                "{id} step {t}: terminated is not the spec's goal termination (can_terminate {})",
+                spec.can_terminate
+            );
+        }
         assert_eq!(
             outcome.truncated,
             t >= spec.max_episode_steps,

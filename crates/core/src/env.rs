@@ -23,8 +23,14 @@ pub struct EnvSpec {
     /// such an env whose form is not declared, which relabels with its own batched
     /// `compute_reward` (a [`BatchReward`](crate::BatchReward)) and reports success itself.
     pub reward: Option<GoalReward>,
-    /// Whether the task can end an episode early (`terminated`); the Fetch tasks never do.
+    /// Whether the task can end an episode early at its goal (`terminated`); the Fetch tasks
+    /// never do.
     pub can_terminate: bool,
+    /// Whether the env may also end an episode away from the goal, from its state alone (the
+    /// Ant's `terminate_when_flipped`, dynagoal's extension). Such a `terminated` cannot be
+    /// computed from goals, so [`EnvSpec::terminates`] never reports it.
+    #[serde(default)]
+    pub can_terminate_without_success: bool,
     /// Observation indices holding the end effector's position (Fetch: `grip_pos`), for plots.
     pub effector_position: Option<std::ops::Range<usize>>,
 }

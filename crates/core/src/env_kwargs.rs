@@ -39,6 +39,12 @@ pub struct EnvKwargs {
     /// env step, so `dt = frame_skip x 0.01 s`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub frame_skip: Option<usize>,
+    /// AntMaze only, and dynagoal's extension, not a Gymnasium kwarg (registered: false): end
+    /// the episode (`terminated`) once the Ant's torso is upside down. Gymnasium-Robotics'
+    /// AntMaze discards Ant-v5's own `terminate_when_unhealthy`, so a flipped Ant spends the rest
+    /// of its episode on its back; Gymnasium's `AntMaze` rejects this key.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub terminate_when_flipped: Option<bool>,
 }
 
 impl EnvKwargs {
@@ -71,6 +77,9 @@ impl EnvKwargs {
         if self.frame_skip.is_some() {
             keys.push("frame_skip");
         }
+        if self.terminate_when_flipped.is_some() {
+            keys.push("terminate_when_flipped");
+        }
         keys
     }
 
@@ -86,6 +95,9 @@ impl EnvKwargs {
                 .include_cfrc_ext_in_observation
                 .or(self.include_cfrc_ext_in_observation),
             frame_skip: overlay.frame_skip.or(self.frame_skip),
+            terminate_when_flipped: overlay
+                .terminate_when_flipped
+                .or(self.terminate_when_flipped),
         }
     }
 }

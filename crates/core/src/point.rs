@@ -59,6 +59,7 @@ impl PointReach {
                 dt: 1.0,
                 reward: Some(REWARD),
                 can_terminate: false,
+                can_terminate_without_success: false,
                 effector_position: None,
             },
             rng: ChaCha8Rng::seed_from_u64(0),

@@ -30,6 +30,16 @@ pub const LARGE_EPISODE_STEPS: usize = 1000;
 
 pub use crate::maze_env::{DISTANCE_THRESHOLD, POSITION_NOISE_RANGE};
 
+/// Whether the torso's own z axis points below the horizon, from the free joint's quaternion
+/// `qpos[3..7]` (w, x, y, z): the world-z component of the rotated z axis is
+/// `1 - 2 (x^2 + y^2)`. Ant-v5's health test (torso height in `healthy_z_range` = [0.2, 1.0])
+/// misses this case: an Ant on its back rests its torso at ~0.25 m, inside the range, and cannot
+/// right itself with its legs in the air.
+pub fn is_flipped(qpos: &[f64]) -> bool {
+    let (x, y) = (qpos[4], qpos[5]);
+    1.0 - 2.0 * (x * x + y * y) < 0.0
+}
+
 /// Named pieces of the observation, in Gymnasium's concatenation order.
 pub mod layout {
     use std::ops::Range;

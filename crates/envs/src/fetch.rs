@@ -272,6 +272,7 @@ impl FetchEnv {
             dt: SUBSTEPS as f64 * sim.timestep(),
             reward: Some(reward),
             can_terminate: false,
+            can_terminate_without_success: false,
             effector_position: Some(layout::GRIP_POS),
         };
         Ok(Self {

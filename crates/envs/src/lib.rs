@@ -70,8 +70,11 @@ pub enum EnvKwargsError {
 const FETCH_KWARGS: &str = "reward_type, max_episode_steps";
 const POINT_REACH_KWARGS: &str = "max_episode_steps";
 const MAZE_KWARGS: &str = "maze_map, continuing_task, reset_target, reward_type, max_episode_steps";
+const ANT_MAZE_V4_KWARGS: &str = "maze_map, continuing_task, reset_target, reward_type, \
+    max_episode_steps, terminate_when_flipped (dynagoal's)";
 const ANT_MAZE_V5_KWARGS: &str = "maze_map, continuing_task, reset_target, reward_type, \
-    max_episode_steps, include_cfrc_ext_in_observation, frame_skip";
+    max_episode_steps, include_cfrc_ext_in_observation, frame_skip, terminate_when_flipped \
+    (dynagoal's)";
 
 /// Every id [`make`] accepts.
 pub fn valid_ids() -> Vec<String> {
@@ -263,11 +266,19 @@ pub fn maze_task(id: &str, kwargs: &EnvKwargs) -> Result<MazeTask, MakeError> {
     // Gymnasium-Robotics forwards AntMaze-v5's extra kwargs to Ant-v5; v4 and PointMaze take
     // none of these.
     let ant_v5 = task.robot == MazeRobot::Ant(AntMazeVersion::V5);
-    let accepted = if ant_v5 {
-        ANT_MAZE_V5_KWARGS
-    } else {
-        MAZE_KWARGS
+    let ant = matches!(task.robot, MazeRobot::Ant(_));
+    let accepted = match task.robot {
+        MazeRobot::Ant(AntMazeVersion::V5) => ANT_MAZE_V5_KWARGS,
+        MazeRobot::Ant(AntMazeVersion::V4) => ANT_MAZE_V4_KWARGS,
+        MazeRobot::Point => MAZE_KWARGS,
     };
+    if kwargs.terminate_when_flipped.is_some() && !ant {
+        return Err(kwargs_error(EnvKwargsError::NotForEnv {
+            key: "terminate_when_flipped",
+            accepted,
+        }));
+    }
+    task.terminate_when_flipped = kwargs.terminate_when_flipped.unwrap_or(false);
     for (key, given) in [
         (
             "include_cfrc_ext_in_observation",

@@ -131,6 +131,9 @@ pub struct MazeTask {
     pub contact_forces_in_observation: bool,
     /// MuJoCo steps per env step (Ant-v5's `frame_skip`; registered: the robot's).
     pub frame_skip: usize,
+    /// dynagoal's extension for the Ant (registered: false): `terminated` once the torso is
+    /// upside down ([`ant_maze::is_flipped`]).
+    pub terminate_when_flipped: bool,
 }
 
 impl MazeTask {
@@ -146,6 +149,7 @@ impl MazeTask {
             max_episode_steps: robot.registered_episode_steps(map.size),
             contact_forces_in_observation: robot == MazeRobot::Ant(ant_maze::AntMazeVersion::V5),
             frame_skip: robot.frame_skip(),
+            terminate_when_flipped: false,
         }
     }
 
@@ -178,6 +182,11 @@ impl MazeTask {
 
 #[derive(Debug, thiserror::Error)]
 pub enum MazeError {
+    #[error("set_state takes (qpos, qvel) of lengths {expected:?}, got {given:?}")]
+    StateLength {
+        expected: (usize, usize),
+        given: (usize, usize),
+    },
     #[error(transparent)]
     Sim(#[from] SimError),
     #[error(transparent)]
@@ -300,6 +309,7 @@ impl MazeEnv {
             dt: task.frame_skip as f64 * sim.timestep(),
             reward: Some(reward),
             can_terminate: !task.continuing_task,
+            can_terminate_without_success: task.terminate_when_flipped,
             // The torso's xy is the achieved goal, not part of the Ant's observation; the ball's
             // observation starts with it.
             effector_position: match robot {
@@ -339,6 +349,23 @@ impl MazeEnv {
     }
     pub fn qvel(&self) -> &[f64] {
         self.sim.qvel()
+    }
+
+    /// Gymnasium's `MujocoEnv.set_state`: replaces the MuJoCo state and runs `mj_forward`, for
+    /// tests and debugging that need a state no reset draws (an Ant on its back). The episode's
+    /// clock and goal are kept.
+    pub fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<(), MazeError> {
+        let expected = (self.sim.qpos().len(), self.sim.qvel().len());
+        if (qpos.len(), qvel.len()) != expected {
+            return Err(MazeError::StateLength {
+                expected,
+                given: (qpos.len(), qvel.len()),
+            });
+        }
+        self.sim.qpos_mut().copy_from_slice(qpos);
+        self.sim.qvel_mut().copy_from_slice(qvel);
+        self.sim.forward();
+        Ok(())
     }
 
     /// `add_xy_position_noise`: x noise first, then y.
@@ -410,6 +437,14 @@ impl MazeEnv {
         }
         out.achieved_goal.copy_from_slice(&qpos[..2]);
         out.desired_goal.copy_from_slice(&self.goal);
+    }
+
+    /// Whether the episode ends because the Ant lies on its back (only with
+    /// `terminate_when_flipped`; the point mass cannot flip).
+    fn flipped(&self) -> bool {
+        self.task.terminate_when_flipped
+            && matches!(self.task.robot, MazeRobot::Ant(_))
+            && ant_maze::is_flipped(self.sim.qpos())
     }
 
     /// The robot's part of a step: controls, simulation, derived quantities.
@@ -499,7 +534,7 @@ impl GoalEnv for MazeEnv {
         let reached = self.reward.success_from_distance(distance);
         let outcome = StepOutcome {
             reward: self.reward.reward_from_distance(distance),
-            terminated: !self.task.continuing_task && reached,
+            terminated: (!self.task.continuing_task && reached) || self.flipped(),
             truncated,
             is_success: reached,
             warning,

@@ -62,6 +62,11 @@ fn envs_built_with_kwargs_conform() {
             r#"{"reward_type": "dense", "max_episode_steps": 7}"#.to_string(),
         ),
         ("PointReach-v0", r#"{"max_episode_steps": 3}"#.to_string()),
+        (
+            "AntMaze_Open-v5",
+            r#"{"terminate_when_flipped": true, "include_cfrc_ext_in_observation": false, "frame_skip": 10, "continuing_task": false}"#
+                .to_string(),
+        ),
     ] {
         let kwargs: dynagoal_core::EnvKwargs = serde_json::from_str(&json).unwrap();
         check_env(&mut || dynagoal_envs::make_with(id, &kwargs, &assets).unwrap());

@@ -498,6 +498,21 @@ fn kwargs_set_the_episode_and_reward_and_bad_ones_name_the_key_and_rule() {
             r#"{"frame_skip": 0}"#,
             "frame_skip must be at least 1",
         ),
+        (
+            "PointMaze_UMaze-v3",
+            r#"{"terminate_when_flipped": true}"#,
+            "terminate_when_flipped does not apply to this env (it takes: maze_map,",
+        ),
+        (
+            "FetchPush-v4",
+            r#"{"terminate_when_flipped": true}"#,
+            "terminate_when_flipped does not apply",
+        ),
+        (
+            "PointReach-v0",
+            r#"{"terminate_when_flipped": false}"#,
+            "terminate_when_flipped does not apply",
+        ),
     ];
     for (id, json, expected) in cases {
         let message = error(id, json);
@@ -517,4 +532,70 @@ fn ant_v5_options_set_the_observation_and_the_step_length() {
     assert_eq!(options.spec().observation_dim, 27, "v4's 27 values");
     assert_eq!(options.spec().id, "AntMaze_UMaze-v5", "the id is kept");
     assert!((options.spec().dt - 2.0 * registered.spec().dt).abs() < 1e-12);
+}
+
+#[test]
+fn is_flipped_reads_the_torso_orientation_not_its_height() {
+    use dynagoal_envs::ant_maze::is_flipped;
+    let qpos = |w: f64, x: f64, y: f64, z: f64| {
+        let mut qpos = vec![0.0; 15];
+        qpos[2] = 0.25;
+        qpos[3..7].copy_from_slice(&[w, x, y, z]);
+        qpos
+    };
+    let half = std::f64::consts::FRAC_1_SQRT_2;
+    assert!(!is_flipped(&qpos(1.0, 0.0, 0.0, 0.0)), "upright");
+    assert!(!is_flipped(&qpos(half, 0.0, 0.0, half)), "turned about z");
+    let tilted_60 = (30.0f64.to_radians().cos(), 30.0f64.to_radians().sin());
+    assert!(
+        !is_flipped(&qpos(tilted_60.0, tilted_60.1, 0.0, 0.0)),
+        "60 degrees on its side"
+    );
+    let tilted_120 = (60.0f64.to_radians().cos(), 60.0f64.to_radians().sin());
+    assert!(
+        is_flipped(&qpos(tilted_120.0, 0.0, tilted_120.1, 0.0)),
+        "120 degrees"
+    );
+    assert!(is_flipped(&qpos(0.0, 1.0, 0.0, 0.0)), "on its back");
+}
+
+#[test]
+fn terminate_when_flipped_ends_the_episode_of_an_ant_on_its_back_only_when_asked() {
+    let mut observation = GoalObservation::default();
+    let zero_action = [0.0f32; 8];
+    for (json, ends) in [
+        (r#"{"terminate_when_flipped": true}"#, true),
+        (r#"{"terminate_when_flipped": false}"#, false),
+        ("{}", false),
+    ] {
+        for id in ["AntMaze_UMaze-v5", "AntMaze_UMaze-v4"] {
+            let mut env = env_with(id, kwargs(json));
+            assert_eq!(
+                env.spec().can_terminate_without_success,
+                ends,
+                "{id} {json}"
+            );
+            env.reset(&seeded(3), &mut observation).unwrap();
+            let upright = env.step(&zero_action, &mut observation).unwrap();
+            assert!(!upright.terminated, "{id} {json}: an upright Ant goes on");
+            // On its back: the torso rotated half a turn about x, resting on the floor.
+            let mut qpos = env.qpos().to_vec();
+            qpos[2] = 0.3;
+            qpos[3..7].copy_from_slice(&[0.0, 1.0, 0.0, 0.0]);
+            let qvel = vec![0.0; env.qvel().len()];
+            env.set_state(&qpos, &qvel).unwrap();
+            let outcome = env.step(&zero_action, &mut observation).unwrap();
+            assert_eq!(outcome.terminated, ends, "{id} {json}");
+            assert!(!outcome.is_success && !outcome.truncated, "{id} {json}");
+        }
+    }
+    let mut env = env_with("AntMaze_UMaze-v5", EnvKwargs::default());
+    let message = env
+        .set_state(&[0.0; 3], &[0.0; 14])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        message.contains("lengths (15, 14), got (3, 14)"),
+        "{message}"
+    );
 }

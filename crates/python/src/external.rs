@@ -95,6 +95,7 @@ fn spec_from(
         reward,
         // Unknown for a Python env; the loop reads `terminated` from each step.
         can_terminate: true,
+        can_terminate_without_success: true,
         effector_position: None,
     })
 }

@@ -60,6 +60,10 @@ fn spec_dict<'py>(py: Python<'py>, spec: &EnvSpec) -> PyResult<Bound<'py, PyDict
     dict.set_item("dt", spec.dt)?;
     dict.set_item("can_terminate", spec.can_terminate)?;
     dict.set_item(
+        "can_terminate_without_success",
+        spec.can_terminate_without_success,
+    )?;
+    dict.set_item(
         "reward_shape",
         spec.reward.map(|reward| reward.shape.name()),
     )?;

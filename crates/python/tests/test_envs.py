@@ -60,6 +60,11 @@ def test_time_limit_and_kwargs_follow_gymnasium():
     assert dense.step(np.zeros(4))[1] < 0 and dense.unwrapped.dynagoal_spec["reward_shape"] == (
         "dense_negative_distance"
     )
+    flips = gym.make("dynagoal/AntMaze_UMaze-v5", terminate_when_flipped=True)
+    assert flips.unwrapped.dynagoal_spec["can_terminate_without_success"]
+    assert not gym.make("dynagoal/AntMaze_UMaze-v5").unwrapped.dynagoal_spec[
+        "can_terminate_without_success"
+    ]
 
 
 def test_batched_goal_functions_match_the_steps():
@@ -208,6 +213,8 @@ def test_bad_input_is_a_python_exception():
         gym.make("dynagoal/FetchPush-v4", maze_map=[[1]])
     with pytest.raises(ValueError, match="maze_mpa"):
         gym.make("dynagoal/PointMaze_UMaze-v3", maze_mpa=[[1]])
+    with pytest.raises(ValueError, match="terminate_when_flipped does not apply"):
+        gym.make("dynagoal/PointMaze_UMaze-v3", terminate_when_flipped=True)
     with pytest.raises(ValueError, match="call reset before step"):
         dynagoal.DynagoalGoalEnv("FetchReach-v4").step(np.zeros(4))
     with pytest.raises(ValueError, match="renders in modes"):
