@@ -130,6 +130,36 @@ pub enum Discount {
     Fixed(f64),
 }
 
+/// How many agent updates a cycle runs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum UpdateCount {
+    /// `updates_per_cycle` every cycle, however many env steps its episodes took (baselines'
+    /// `n_batches`).
+    #[default]
+    Fixed,
+    /// `updates_per_cycle` for a cycle of full-length episodes, scaled by the share of those env
+    /// steps that the cycle's episodes took (rounded, at least one): episodes that terminate
+    /// early keep the update-to-data ratio, as stable-baselines3's updates per env step do.
+    /// Without it, an Ant that flips after 30 steps would get 700 updates for 60 transitions.
+    PerEnvStep,
+}
+
+impl UpdateCount {
+    /// The updates for a cycle whose episodes took `env_steps` of a possible `full_steps`.
+    pub fn updates(self, updates_per_cycle: usize, env_steps: usize, full_steps: usize) -> usize {
+        match self {
+            UpdateCount::Fixed => updates_per_cycle,
+            UpdateCount::PerEnvStep => {
+                // Integer rounding, half up: exact, where floats put 700 x 701 / 1400 below 350.5.
+                let full_steps = full_steps.max(1);
+                let scaled = updates_per_cycle * env_steps.min(full_steps);
+                ((scaled + full_steps / 2) / full_steps).max(1)
+            }
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AgentConfig {
@@ -137,8 +167,10 @@ pub struct AgentConfig {
     pub algo: Algorithm,
     /// Transitions per gradient step.
     pub batch_size: usize,
-    /// Gradient steps per cycle (baselines' `n_batches`).
+    /// Gradient steps per cycle (baselines' `n_batches`); see `update_count`.
     pub updates_per_cycle: usize,
+    /// Whether a cycle of shorter, terminated episodes runs fewer updates.
+    pub update_count: UpdateCount,
     pub discount: Discount,
     /// Clip TD targets to the returns the env's reward range allows (baselines' `clip_return`;
     /// stable-baselines3 has no such clip, and the `rl_zoo_*` presets turn it off).
@@ -156,6 +188,7 @@ impl Default for AgentConfig {
             algo: Algorithm::Ddpg,
             batch_size: 256,
             updates_per_cycle: 40,
+            update_count: UpdateCount::Fixed,
             discount: Discount::FromHorizon,
             clip_target: true,
             gaussian_noise: 0.2,
@@ -627,6 +660,27 @@ impl TrainConfig {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn per_env_step_updates_keep_the_update_to_data_ratio_and_fixed_ones_do_not() {
+        // 700 updates for 2 x 700 steps: full episodes get them all, shorter ones their share.
+        assert_eq!(UpdateCount::PerEnvStep.updates(700, 1400, 1400), 700);
+        assert_eq!(UpdateCount::PerEnvStep.updates(700, 60, 1400), 30);
+        assert_eq!(
+            UpdateCount::PerEnvStep.updates(700, 701, 1400),
+            351,
+            "rounded"
+        );
+        assert_eq!(
+            UpdateCount::PerEnvStep.updates(700, 1, 1400),
+            1,
+            "at least one"
+        );
+        assert_eq!(UpdateCount::Fixed.updates(700, 60, 1400), 700);
+        let parsed: AgentConfig = toml::from_str(r#"update_count = "per_env_step""#).unwrap();
+        assert_eq!(parsed.update_count, UpdateCount::PerEnvStep);
+        assert_eq!(AgentConfig::default().update_count, UpdateCount::Fixed);
+    }
+
     #[test]
     fn every_goal_source_and_backbone_parses_from_its_name_and_others_are_named() {
         use super::{Algorithm, GoalSource};

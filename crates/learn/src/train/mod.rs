@@ -240,7 +240,20 @@ fn update_here(
     reward: &dyn BatchReward,
     epoch: usize,
 ) -> Result<(), TrainError> {
-    for _ in 0..config.config.agent.updates_per_cycle {
+    let agent_config = &config.config.agent;
+    let episodes = config.config.schedule.episodes_per_cycle;
+    // The cycle's episodes are the buffer's newest (stored before its updates, in either
+    // rollout schedule), which a resumed run reads back too.
+    let stored = state.buffer.episode_count();
+    let cycle_steps: usize = (stored.saturating_sub(episodes)..stored)
+        .map(|index| state.buffer.episode_len(index))
+        .sum();
+    let updates = agent_config.update_count.updates(
+        agent_config.updates_per_cycle,
+        cycle_steps,
+        episodes * spec.max_episode_steps,
+    );
+    for _ in 0..updates {
         let training_batch = batch.sample(
             &state.buffer,
             config,
