@@ -89,7 +89,8 @@ fn eval_states_its_interval_prints_json_and_films_the_episodes() {
         "Wilson",
         "over 4 episodes",
         "mean return",
-        "mean final goal distance",
+        "mean goal distance",
+        "at the start and",
     ] {
         assert!(text.contains(expected), "missing {expected:?} in {text}");
     }
@@ -114,6 +115,12 @@ fn eval_states_its_interval_prints_json_and_films_the_episodes() {
     assert!((-50.0..=0.0).contains(&mean_return), "{report}");
     let distance = report["mean_final_goal_distance"].as_f64().unwrap();
     assert!(distance > 0.0 && distance < 1.0, "{report}");
+    let initial = report["mean_initial_goal_distance"].as_f64().unwrap();
+    assert!(initial > 0.0 && initial < 0.4, "{report}");
+    assert_eq!(
+        report["terminated_without_success"], 0,
+        "FetchReach never terminates"
+    );
     // The same seed gives the same episodes; with the video the numbers are the same too.
     let video = root.join("reach.gif");
     let filmed = succeeded(&dynagoal(&[

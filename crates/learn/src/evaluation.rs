@@ -43,8 +43,14 @@ pub struct EpisodeResult {
     pub success: bool,
     /// Undiscounted sum of rewards.
     pub episode_return: f64,
+    /// Distance between the achieved and desired goal after the reset: beside the final one, it
+    /// says whether a failing policy moved towards its goals at all.
+    pub initial_goal_distance: f64,
     /// Distance between the achieved and desired goal after the last step.
     pub final_goal_distance: f64,
+    /// Whether the env ended the episode (`terminated`) away from the goal, e.g. an Ant that
+    /// flipped under `terminate_when_flipped`.
+    pub terminated_without_success: bool,
     pub steps: usize,
     /// MuJoCo warnings seen in the episode.
     pub sim_warnings: u64,
@@ -96,6 +102,8 @@ pub fn evaluate_episodes_reset_by<E: GoalEnv + ?Sized>(
     let mut results = Vec::with_capacity(episodes.size_hint().0);
     for episode in episodes {
         env.reset(&reset(episode), &mut observation)?;
+        let initial_goal_distance =
+            GoalReward::distance(&observation.achieved_goal, &observation.desired_goal);
         observe(
             env,
             EvaluationMoment {
@@ -127,10 +135,12 @@ pub fn evaluate_episodes_reset_by<E: GoalEnv + ?Sized>(
                 results.push(EpisodeResult {
                     success: outcome.is_success && !unstable,
                     episode_return,
+                    initial_goal_distance,
                     final_goal_distance: GoalReward::distance(
                         &observation.achieved_goal,
                         &observation.desired_goal,
                     ),
+                    terminated_without_success: outcome.terminated && !outcome.is_success,
                     steps: step,
                     sim_warnings,
                 });
@@ -150,7 +160,11 @@ pub struct EvaluationSummary {
     /// 95% Wilson interval of the success rate.
     pub success_interval_95: [f64; 2],
     pub mean_return: f64,
+    pub mean_initial_goal_distance: f64,
     pub mean_final_goal_distance: f64,
+    /// Episodes the env ended away from the goal (an Ant that flipped, with
+    /// `terminate_when_flipped`).
+    pub terminated_without_success: usize,
 }
 
 impl EvaluationSummary {
@@ -167,7 +181,12 @@ impl EvaluationSummary {
             success_rate: successes as f64 / episodes.max(1) as f64,
             success_interval_95: [low, high],
             mean_return: mean(|result| result.episode_return),
+            mean_initial_goal_distance: mean(|result| result.initial_goal_distance),
             mean_final_goal_distance: mean(|result| result.final_goal_distance),
+            terminated_without_success: results
+                .iter()
+                .filter(|result| result.terminated_without_success)
+                .count(),
         }
     }
 }
@@ -306,7 +325,9 @@ mod tests {
         let episode = |success, episode_return, final_goal_distance| EpisodeResult {
             success,
             episode_return,
+            initial_goal_distance: 0.1,
             final_goal_distance,
+            terminated_without_success: !success && episode_return < -40.0,
             steps: 50,
             sim_warnings: 0,
         };
@@ -320,6 +341,8 @@ mod tests {
         assert_eq!(summary.success_rate, 0.75);
         assert_eq!(summary.mean_return, -21.0);
         assert!((summary.mean_final_goal_distance - 0.065).abs() < 1e-12);
+        assert!((summary.mean_initial_goal_distance - 0.1).abs() < 1e-12);
+        assert_eq!(summary.terminated_without_success, 1);
         let (low, high) = wilson_interval(3, 4, Z_95);
         assert_eq!(summary.success_interval_95, [low, high]);
     }

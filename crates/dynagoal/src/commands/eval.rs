@@ -225,12 +225,21 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         let [low, high] = summary.success_interval_95;
         println!(
             "{env_id}: success rate {:.3} (95% CI {low:.3}-{high:.3}, Wilson) over {} episodes; \
-             mean return {:.2}, mean final goal distance {:.4} (env goals, deterministic policy)",
+             mean return {:.2}, mean goal distance {:.4} at the start and {:.4} at the end (env \
+             goals, deterministic policy)",
             summary.success_rate,
             summary.episodes,
             summary.mean_return,
+            summary.mean_initial_goal_distance,
             summary.mean_final_goal_distance
         );
+        if summary.terminated_without_success > 0 {
+            println!(
+                "{} of {} episodes were ended by the env away from the goal (terminated without \
+                 success, e.g. an Ant that flipped)",
+                summary.terminated_without_success, summary.episodes
+            );
+        }
     }
     Ok(())
 }
