@@ -132,8 +132,45 @@ pub enum Exploration {
         random_action_probability: f64,
         action_bound: f32,
     },
-    /// Sample the squashed Gaussian (SAC, TQC).
-    SamplePolicy,
+    /// Sample the squashed Gaussian (SAC, TQC), with the standard normal draws of consecutive
+    /// steps correlated by `noise_correlation` ([`ExplorationNoise`]; 0 draws them
+    /// independently, as stable-baselines3 does).
+    SamplePolicy { noise_correlation: f32 },
+}
+
+/// The standard normal draws of one episode's sampled actions: a stationary AR(1) sequence per
+/// action dimension, `e_0 ~ N(0, 1)`, `e_t = rho e_(t-1) + sqrt(1 - rho^2) xi_t`, so every step's
+/// draw is still N(0, 1) (the policy's marginal is unchanged) while consecutive draws are
+/// correlated by `rho`. A policy that samples white noise jitters a legged robot in place;
+/// correlated draws hold a push for ~1 / (1 - rho) steps (the Ornstein-Uhlenbeck noise of DDPG,
+/// applied inside SAC's Gaussian; Eberhard et al. 2023 measure its gains with coloured noise).
+/// With `rho = 0` the draws are exactly the independent ones, in the same order.
+#[derive(Clone, Debug, Default)]
+pub struct ExplorationNoise {
+    previous: Vec<f32>,
+}
+
+impl ExplorationNoise {
+    /// Forgets the last draws: the next one starts a new episode's sequence.
+    pub fn start_episode(&mut self) {
+        self.previous.clear();
+    }
+
+    /// The next draws, one per action dimension, into `out`.
+    fn draw(&mut self, correlation: f32, rng: &mut ChaCha8Rng, out: &mut [f32]) {
+        let fresh = (1.0 - correlation * correlation).sqrt();
+        let first = self.previous.len() != out.len();
+        for (index, draw) in out.iter_mut().enumerate() {
+            let xi: f32 = StandardNormal.sample(rng);
+            *draw = if first {
+                xi
+            } else {
+                correlation * self.previous[index] + fresh * xi
+            };
+        }
+        self.previous.clear();
+        self.previous.extend_from_slice(out);
+    }
 }
 
 impl Exploration {
@@ -269,22 +306,24 @@ impl Policy {
         }
     }
 
-    /// A training action under `exploration`, drawing from `rng`.
+    /// A training action under `exploration`, drawing from `rng`; `noise` carries the
+    /// episode's draws from step to step (call [`ExplorationNoise::start_episode`] at a reset).
     pub fn explore(
         &self,
         observation: &GoalObservation,
         exploration: &Exploration,
         scratch: &mut PolicyScratch,
-        rng: &mut ChaCha8Rng,
+        (rng, noise): (&mut ChaCha8Rng, &mut ExplorationNoise),
         action: &mut [f32],
     ) {
         match (exploration, self.head) {
-            (Exploration::SamplePolicy, ActorHead::SquashedGaussian) => {
+            (Exploration::SamplePolicy { noise_correlation }, ActorHead::SquashedGaussian) => {
+                noise.draw(*noise_correlation, rng, action);
                 self.write_input(observation, &mut scratch.raw, &mut scratch.input);
                 let output = self.actor.forward(&scratch.input, &mut scratch.workspace);
                 let (means, log_stds) = output.split_at(action.len());
                 for ((a, &mean), &log_std) in action.iter_mut().zip(means).zip(log_stds) {
-                    let noise: f32 = StandardNormal.sample(rng);
+                    let noise = *a;
                     let std = log_std.clamp(LOG_STD_MIN, LOG_STD_MAX).exp();
                     *a = self.max_action * (mean + std * noise).tanh();
                 }
@@ -448,5 +487,78 @@ impl Policy {
             max_action,
         };
         Ok((policy, env_id, file.integrity()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn draws(correlation: f32, steps: usize, seed: u64) -> Vec<[f32; 2]> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut noise = ExplorationNoise::default();
+        (0..steps)
+            .map(|_| {
+                let mut out = [0.0; 2];
+                noise.draw(correlation, &mut rng, &mut out);
+                out
+            })
+            .collect()
+    }
+
+    #[test]
+    fn uncorrelated_draws_are_the_independent_ones_in_the_same_order() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let independent: Vec<f32> = (0..20).map(|_| StandardNormal.sample(&mut rng)).collect();
+        let drawn: Vec<f32> = draws(0.0, 10, 5).into_iter().flatten().collect();
+        assert_eq!(drawn, independent);
+    }
+
+    #[test]
+    fn correlated_draws_keep_a_unit_normal_marginal_and_the_asked_correlation() {
+        let correlation = 0.9;
+        let sequence = draws(correlation, 200_000, 11);
+        for dimension in 0..2 {
+            let values: Vec<f64> = sequence.iter().map(|d| f64::from(d[dimension])).collect();
+            let n = values.len() as f64;
+            let mean = values.iter().sum::<f64>() / n;
+            let variance = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+            let lag_one = values
+                .windows(2)
+                .map(|pair| (pair[0] - mean) * (pair[1] - mean))
+                .sum::<f64>()
+                / (n - 1.0)
+                / variance;
+            // AR(1) with rho 0.9: the mean's std is ~sqrt(19 / n) = 0.01, the variance's ~0.02.
+            assert!(mean.abs() < 0.05, "mean {mean}");
+            assert!((variance - 1.0).abs() < 0.08, "variance {variance}");
+            assert!(
+                (lag_one - 0.9).abs() < 0.01,
+                "lag-one correlation {lag_one}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_new_episode_starts_from_a_fresh_draw() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut noise = ExplorationNoise::default();
+        let mut out = [0.0f32; 2];
+        noise.draw(0.99, &mut rng, &mut out);
+        noise.start_episode();
+        let mut after_reset = [0.0f32; 2];
+        noise.draw(0.99, &mut rng, &mut after_reset);
+        let mut reference = ChaCha8Rng::seed_from_u64(3);
+        let skipped: [f32; 2] = [
+            StandardNormal.sample(&mut reference),
+            StandardNormal.sample(&mut reference),
+        ];
+        assert_eq!(out, skipped);
+        let fresh: [f32; 2] = [
+            StandardNormal.sample(&mut reference),
+            StandardNormal.sample(&mut reference),
+        ];
+        assert_eq!(after_reset, fresh, "no memory of the previous episode");
     }
 }

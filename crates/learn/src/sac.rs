@@ -78,6 +78,10 @@ pub struct SacConfig {
     pub target_entropy: TargetEntropy,
     /// Largest action magnitude: actions are `max_action * tanh(.)`.
     pub max_action: f32,
+    /// Correlation in [0, 1) of consecutive training steps' Gaussian draws within an episode
+    /// (`ExplorationNoise`); 0, the default, is stable-baselines3's independent draws. Ours: an
+    /// exploration option for legged robots, not part of SAC as published.
+    pub noise_correlation: f32,
     /// Run each critic's passes (targets, loss and gradient, Adam step, the actor loss's
     /// forward and backward) on a thread of its own; the results are bit-identical to the
     /// sequential order.
@@ -94,6 +98,7 @@ impl Default for SacConfig {
             initial_temperature: 1.0,
             target_entropy: TargetEntropy::Auto,
             max_action: 1.0,
+            noise_correlation: 0.0,
             parallel_update: true,
         }
     }
@@ -147,6 +152,13 @@ impl SacConfig {
         }
         if !(0.0..=1.0).contains(&self.tau) {
             return invalid("sac.tau", self.tau.to_string(), "must lie in [0, 1]");
+        }
+        if !(0.0..1.0).contains(&self.noise_correlation) {
+            return invalid(
+                "sac.noise_correlation",
+                self.noise_correlation.to_string(),
+                "must lie in [0, 1) (0: independent draws)",
+            );
         }
         if self.critics == 0 {
             return invalid("sac.critics", "0".into(), "must be at least 1");
@@ -957,7 +969,9 @@ impl Agent for SoftActorCritic {
     }
 
     fn exploration(&self) -> Exploration {
-        Exploration::SamplePolicy
+        Exploration::SamplePolicy {
+            noise_correlation: self.config.noise_correlation,
+        }
     }
 
     fn update(

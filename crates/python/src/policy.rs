@@ -3,7 +3,7 @@
 
 use dynagoal_core::GoalObservation;
 use dynagoal_learn::evaluation::reset_seeds;
-use dynagoal_learn::policy::{Exploration, Policy as SavedPolicy};
+use dynagoal_learn::policy::{Exploration, ExplorationNoise, Policy as SavedPolicy};
 use dynagoal_learn::tensor_file::Integrity;
 use dynagoal_learn::train::POLICY_FILE;
 use numpy::ndarray::Array2;
@@ -124,11 +124,14 @@ impl Policy {
                 if deterministic {
                     self.policy.act(&observation, &mut scratch, action);
                 } else {
+                    // Each row is its own state, so its draws are independent.
                     self.policy.explore(
                         &observation,
-                        &Exploration::SamplePolicy,
+                        &Exploration::SamplePolicy {
+                            noise_correlation: 0.0,
+                        },
                         &mut scratch,
-                        &mut rng,
+                        (&mut rng, &mut ExplorationNoise::default()),
                         action,
                     );
                 }

@@ -458,6 +458,14 @@ fn configs_validate_and_deny_unknown_fields() {
             ..
         })
     ));
+    for correlation in [1.0, -0.1, f32::NAN] {
+        let bad = SacConfig {
+            noise_correlation: correlation,
+            ..SacConfig::default()
+        };
+        let message = bad.validate().unwrap_err().to_string();
+        assert!(message.contains("sac.noise_correlation"), "{message}");
+    }
     let too_many_dropped = TqcConfig {
         quantiles: 3,
         top_quantiles_to_drop_per_critic: 3,

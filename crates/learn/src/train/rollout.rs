@@ -3,7 +3,7 @@
 //! thread, gathered in episode order.
 
 use super::TrainError;
-use crate::policy::{Exploration, Policy, PolicyScratch};
+use crate::policy::{Exploration, ExplorationNoise, Policy, PolicyScratch};
 use crate::replay::Episode;
 use dynagoal_core::{EnvError, GoalEnv, GoalObservation, ResetOptions, SimWarning};
 use rand_chacha::ChaCha8Rng;
@@ -14,6 +14,7 @@ pub(super) struct Worker {
     pub(super) observation: GoalObservation,
     pub(super) scratch: PolicyScratch,
     pub(super) action: Vec<f32>,
+    pub(super) noise: ExplorationNoise,
 }
 
 impl Worker {
@@ -48,13 +49,14 @@ pub(super) fn run_episode(
     if let Some(episode) = episode.as_deref_mut() {
         episode.begin_from(&worker.observation)?;
     }
+    worker.noise.start_episode();
     loop {
         match exploration.as_mut() {
             Some((exploration, rng)) => policy.explore(
                 &worker.observation,
                 exploration,
                 &mut worker.scratch,
-                rng,
+                (rng, &mut worker.noise),
                 &mut worker.action,
             ),
             None => policy.act(&worker.observation, &mut worker.scratch, &mut worker.action),
@@ -162,6 +164,7 @@ pub(super) fn workers_for(envs: Vec<Box<dyn GoalEnv>>, policy: &Policy) -> Vec<W
             observation: GoalObservation::for_spec(env.spec()),
             action: vec![0.0; env.spec().action_dim],
             scratch: policy.scratch(),
+            noise: ExplorationNoise::default(),
             env,
         })
         .collect()
