@@ -222,31 +222,28 @@ impl<'a> GoalValues<'a> {
     }
 
     /// `q_out[i] = Q(s_i, g_i, a*(s_i, g_i))` for the rows of raw `observations`
-    /// (`batch x observation_dim`) and `goals` (`batch x goal_dim`).
+    /// (`batch x observation_dim`), their `achieved_goals` (`batch x goal_dim`, read where the
+    /// policy's input holds them) and `goals` (`batch x goal_dim`).
     ///
     /// # Panics
     /// If the widths do not match the policy's or the row counts differ.
     pub fn evaluate(
         &self,
         observations: &[f32],
+        achieved_goals: &[f32],
         goals: &[f32],
         scratch: &mut GoalValueScratch,
         q_out: &mut Vec<f32>,
     ) {
         let policy = self.policy;
-        let (observation_dim, goal_dim) = (policy.observation_dim(), policy.goal_dim());
-        let batch = observations.len() / observation_dim;
-        assert_eq!(goals.len(), batch * goal_dim, "one goal per observation");
-        let width = observation_dim + goal_dim;
-        scratch.inputs.resize(batch * width, 0.0);
-        policy
-            .observation_normalizer
-            .normalize_into_columns(observations, &mut scratch.inputs, width, 0)
-            .expect("observation width matches the policy");
-        policy
-            .goal_normalizer
-            .normalize_into_columns(goals, &mut scratch.inputs, width, observation_dim)
-            .expect("goal width matches the policy");
+        let batch = observations.len() / policy.observation_dim();
+        assert_eq!(
+            goals.len(),
+            batch * policy.goal_dim(),
+            "one goal per observation"
+        );
+        let width = policy.input_dim();
+        policy.write_input_rows(observations, achieved_goals, goals, &mut scratch.inputs);
         let actor_workspace = scratch
             .actor
             .get_or_insert_with(|| self.actor.inference_workspace());

@@ -8,6 +8,7 @@ use crate::curriculum::ddf::{DdfConfig, DistanceBins};
 use crate::curriculum::mega::MegaConfig;
 use crate::ddpg::DdpgConfig;
 use crate::nn::{Kernel, KernelChoice};
+use crate::policy::PolicyInput;
 use crate::replay::Relabel;
 use crate::sac::{SacConfig, TqcConfig};
 use dynagoal_core::{EnvKwargs, EnvSpec};
@@ -171,6 +172,10 @@ pub struct AgentConfig {
     pub updates_per_cycle: usize,
     /// Whether a cycle of shorter, terminated episodes runs fewer updates.
     pub update_count: UpdateCount,
+    /// What the networks see of a goal observation: `observation_desired_goal` (baselines') or
+    /// `observation_achieved_desired_goal` (every key, as stable-baselines3's
+    /// `MultiInputPolicy`; AntMaze needs it, its observation lacks the Ant's x and y).
+    pub policy_input: PolicyInput,
     pub discount: Discount,
     /// Clip TD targets to the returns the env's reward range allows (baselines' `clip_return`;
     /// stable-baselines3 has no such clip, and the `rl_zoo_*` presets turn it off).
@@ -189,6 +194,7 @@ impl Default for AgentConfig {
             batch_size: 256,
             updates_per_cycle: 40,
             update_count: UpdateCount::Fixed,
+            policy_input: PolicyInput::ObservationDesiredGoal,
             discount: Discount::FromHorizon,
             clip_target: true,
             gaussian_noise: 0.2,

@@ -10,7 +10,8 @@
 //!
 //! Saved as safetensors (`policy.safetensors`): tensors `actor` (the flat parameters, layout in
 //! [`crate::nn`]) and the normalisers' running sums; metadata holds the format version, the env
-//! id, the network shape and the head (`actor_head`; files without it are DDPG's). Writes go to a temp file, are fsynced, then renamed, so a crash
+//! id, the network shape, the head (`actor_head`; files without it are DDPG's) and the input
+//! layout (`policy_input`, [`PolicyInput`]; files without it see the observation and the goal). Writes go to a temp file, are fsynced, then renamed, so a crash
 //! mid-write leaves the previous file intact. Every tensor and the metadata carry a CRC-32
 //! checked on load (format version 2); version-1 files, from before checksums, load unverified.
 
@@ -21,6 +22,7 @@ use dynagoal_core::GoalObservation;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 pub const POLICY_FORMAT: &str = "dynagoal-policy";
@@ -196,10 +198,52 @@ impl Exploration {
     }
 }
 
+/// What the actor and the critics see of a goal observation (`agent.policy_input`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PolicyInput {
+    /// `[observation, desired goal]`, OpenAI baselines' HER: enough where the observation holds
+    /// the achieved goal (Fetch's gripper and object, PointMaze's ball).
+    #[default]
+    ObservationDesiredGoal,
+    /// `[observation, achieved goal, desired goal]`: every key of the goal observation, as
+    /// stable-baselines3's `MultiInputPolicy` concatenates them. Needed where the observation
+    /// leaves the achieved goal out: Gymnasium's AntMaze observation drops the torso's x and y,
+    /// so without it the networks cannot tell where the Ant is relative to its goal.
+    ObservationAchievedDesiredGoal,
+}
+
+impl PolicyInput {
+    pub const ALL: [PolicyInput; 2] = [
+        PolicyInput::ObservationDesiredGoal,
+        PolicyInput::ObservationAchievedDesiredGoal,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            PolicyInput::ObservationDesiredGoal => "observation_desired_goal",
+            PolicyInput::ObservationAchievedDesiredGoal => "observation_achieved_desired_goal",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|input| input.name() == name)
+    }
+
+    /// The networks' input width for these dimensions.
+    pub fn width(self, observation_dim: usize, goal_dim: usize) -> usize {
+        match self {
+            PolicyInput::ObservationDesiredGoal => observation_dim + goal_dim,
+            PolicyInput::ObservationAchievedDesiredGoal => observation_dim + 2 * goal_dim,
+        }
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct Policy {
     actor: Mlp,
     head: ActorHead,
+    input: PolicyInput,
     pub observation_normalizer: Normalizer,
     pub goal_normalizer: Normalizer,
     max_action: f32,
@@ -213,7 +257,8 @@ pub struct PolicyScratch {
 }
 
 impl Policy {
-    /// The policy of an agent's current actor with fresh normalisers.
+    /// The policy of an agent's current actor with fresh normalisers, on
+    /// [`PolicyInput::ObservationDesiredGoal`] ([`Policy::with_input`] for another).
     pub fn new(actor: ActorView<'_>, observation_dim: usize, goal_dim: usize) -> Self {
         let mut actor_network = actor.network.clone();
         // The policy acts on one row at a time, where the f32 kernel is the faster one; the
@@ -224,6 +269,7 @@ impl Policy {
         Self {
             actor: actor_network,
             head: actor.head,
+            input: PolicyInput::default(),
             observation_normalizer: Normalizer::new(observation_dim),
             goal_normalizer: Normalizer::new(goal_dim),
             max_action: actor.max_action,
@@ -237,8 +283,24 @@ impl Policy {
             .expect("same actor shape");
     }
 
+    /// The same policy on `input`, whose width the actor was built for (the registry builds
+    /// the agent from the same config).
+    pub fn with_input(mut self, input: PolicyInput) -> Self {
+        self.input = input;
+        self
+    }
+
     pub fn head(&self) -> ActorHead {
         self.head
+    }
+
+    pub fn input(&self) -> PolicyInput {
+        self.input
+    }
+
+    /// The width of the rows the actor and critics take.
+    pub fn input_dim(&self) -> usize {
+        self.input.width(self.observation_dim(), self.goal_dim())
     }
 
     pub fn observation_dim(&self) -> usize {
@@ -256,13 +318,15 @@ impl Policy {
 
     pub fn scratch(&self) -> PolicyScratch {
         PolicyScratch {
-            input: vec![0.0; self.observation_dim() + self.goal_dim()],
+            input: vec![0.0; self.input_dim()],
             raw: Vec::with_capacity(self.observation_dim()),
             workspace: self.actor.inference_workspace(),
         }
     }
 
-    /// Writes `[normalised observation, normalised goal]` for one goal observation into `input`.
+    /// Writes one goal observation's input row (normalised observation, then the normalised
+    /// achieved goal where [`PolicyInput`] asks for it, then the normalised desired goal) into
+    /// `input`.
     pub fn write_input(
         &self,
         observation: &GoalObservation,
@@ -275,11 +339,53 @@ impl Policy {
         self.observation_normalizer
             .normalize_into(raw, &mut input[..observation_dim])
             .expect("observation width matches the spec");
+        let mut column = observation_dim;
+        if self.input == PolicyInput::ObservationAchievedDesiredGoal {
+            raw.clear();
+            raw.extend(observation.achieved_goal.iter().map(|&v| v as f32));
+            self.goal_normalizer
+                .normalize_into(raw, &mut input[column..column + self.goal_dim()])
+                .expect("achieved goal width matches the spec");
+            column += self.goal_dim();
+        }
         raw.clear();
         raw.extend(observation.desired_goal.iter().map(|&v| v as f32));
         self.goal_normalizer
-            .normalize_into(raw, &mut input[observation_dim..])
+            .normalize_into(raw, &mut input[column..])
             .expect("goal width matches the spec");
+    }
+
+    /// Writes input rows for row-major `observations`, their `achieved_goals` (read only under
+    /// [`PolicyInput::ObservationAchievedDesiredGoal`]) and the `goals` pursued, into `out`
+    /// (resized to `rows x input_dim`). Achieved goals share the goal normaliser: they live in
+    /// the same space as the goals HER relabels with them.
+    ///
+    /// # Panics
+    /// If a width does not match the policy's.
+    pub fn write_input_rows(
+        &self,
+        observations: &[f32],
+        achieved_goals: &[f32],
+        goals: &[f32],
+        out: &mut Vec<f32>,
+    ) {
+        let (observation_dim, goal_dim) = (self.observation_dim(), self.goal_dim());
+        let width = self.input_dim();
+        let rows = observations.len() / observation_dim;
+        out.resize(rows * width, 0.0);
+        self.observation_normalizer
+            .normalize_into_columns(observations, out, width, 0)
+            .expect("observation width matches the policy");
+        let mut column = observation_dim;
+        if self.input == PolicyInput::ObservationAchievedDesiredGoal {
+            self.goal_normalizer
+                .normalize_into_columns(achieved_goals, out, width, column)
+                .expect("achieved goal width matches the policy");
+            column += goal_dim;
+        }
+        self.goal_normalizer
+            .normalize_into_columns(goals, out, width, column)
+            .expect("goal width matches the policy");
     }
 
     /// The deterministic action: `max_action * tanh(.)` of the actor's output (DDPG) or of its
@@ -355,6 +461,7 @@ impl Policy {
         );
         file.meta("max_action", self.max_action.to_string());
         file.meta("actor_head", self.head.name());
+        file.meta("policy_input", self.input.name());
         file.meta("observation_count", observation.count.to_string());
         file.meta("goal_count", goal.count.to_string());
         file.write(path).map_err(|source| PolicyError::Write {
@@ -469,7 +576,13 @@ impl Policy {
         };
         let observation_normalizer = normalizer("observation", "observation_count")?;
         let goal_normalizer = normalizer("goal", "goal_count")?;
-        if layers[0] != observation_normalizer.dim() + goal_normalizer.dim() {
+        // Files from before the option see the observation and the desired goal.
+        let input = match file.meta("policy_input") {
+            Ok(name) => PolicyInput::from_name(name)
+                .ok_or_else(|| corrupt(format!("unknown policy_input {name:?}")))?,
+            Err(_) => PolicyInput::ObservationDesiredGoal,
+        };
+        if layers[0] != input.width(observation_normalizer.dim(), goal_normalizer.dim()) {
             return Err(corrupt(
                 "actor input width does not match the normalisers".into(),
             ));
@@ -482,6 +595,7 @@ impl Policy {
         let policy = Self {
             actor,
             head,
+            input,
             observation_normalizer,
             goal_normalizer,
             max_action,
@@ -560,5 +674,121 @@ mod tests {
             StandardNormal.sample(&mut reference),
         ];
         assert_eq!(after_reset, fresh, "no memory of the previous episode");
+    }
+
+    /// A deterministic policy on `input` for 3-wide observations and 2-wide goals, with
+    /// normalisers fitted to a few rows.
+    fn small_policy(input: PolicyInput) -> Policy {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let actor = Mlp::new(
+            &[input.width(3, 2), 8, 2],
+            ActorHead::Deterministic.output_activation(),
+            &mut rng,
+        )
+        .unwrap();
+        let mut observation_normalizer = Normalizer::new(3);
+        observation_normalizer
+            .update(&[1.0, 2.0, 3.0, -1.0, 0.5, 4.0])
+            .unwrap();
+        observation_normalizer.recompute_stats();
+        let mut goal_normalizer = Normalizer::new(2);
+        goal_normalizer.update(&[2.0, -3.0, 0.0, 1.0]).unwrap();
+        goal_normalizer.recompute_stats();
+        Policy {
+            actor,
+            head: ActorHead::Deterministic,
+            input,
+            observation_normalizer,
+            goal_normalizer,
+            max_action: 1.0,
+        }
+    }
+
+    fn goal_observation(shift: f64) -> GoalObservation {
+        GoalObservation {
+            observation: vec![0.5 + shift, -2.0, 1.0],
+            achieved_goal: vec![3.0, shift],
+            desired_goal: vec![-1.0, 2.0 - shift],
+        }
+    }
+
+    fn normalized(normalizer: &Normalizer, raw: &[f64]) -> Vec<f32> {
+        let raw: Vec<f32> = raw.iter().map(|&v| v as f32).collect();
+        let mut out = vec![0.0; raw.len()];
+        normalizer.normalize_into(&raw, &mut out).unwrap();
+        out
+    }
+
+    #[test]
+    fn each_input_layout_writes_its_keys_in_order_for_one_row_and_for_a_batch() {
+        let rows = [goal_observation(0.0), goal_observation(1.5)];
+        for input in PolicyInput::ALL {
+            let policy = small_policy(input);
+            let mut expected_rows = Vec::new();
+            for row in &rows {
+                let mut expected = normalized(&policy.observation_normalizer, &row.observation);
+                if input == PolicyInput::ObservationAchievedDesiredGoal {
+                    expected.extend(normalized(&policy.goal_normalizer, &row.achieved_goal));
+                }
+                expected.extend(normalized(&policy.goal_normalizer, &row.desired_goal));
+                assert_eq!(expected.len(), policy.input_dim(), "{input:?}");
+
+                let mut scratch = policy.scratch();
+                policy.write_input(row, &mut scratch.raw, &mut scratch.input);
+                assert_eq!(scratch.input, expected, "{input:?}: one row");
+                expected_rows.extend(expected);
+            }
+            let column = |select: fn(&GoalObservation) -> &Vec<f64>| -> Vec<f32> {
+                rows.iter()
+                    .flat_map(|row| select(row).iter().map(|&v| v as f32))
+                    .collect()
+            };
+            let mut batch = Vec::new();
+            policy.write_input_rows(
+                &column(|row| &row.observation),
+                &column(|row| &row.achieved_goal),
+                &column(|row| &row.desired_goal),
+                &mut batch,
+            );
+            assert_eq!(batch, expected_rows, "{input:?}: a batch");
+        }
+        assert_eq!(PolicyInput::ObservationDesiredGoal.width(3, 2), 5);
+        assert_eq!(PolicyInput::ObservationAchievedDesiredGoal.width(3, 2), 7);
+    }
+
+    #[test]
+    fn the_achieved_goal_changes_the_action_only_where_the_input_holds_it() {
+        let act = |policy: &Policy, achieved_x: f64| {
+            let mut observation = goal_observation(0.0);
+            observation.achieved_goal[0] = achieved_x;
+            let mut scratch = policy.scratch();
+            let mut action = [0.0f32; 2];
+            policy.act(&observation, &mut scratch, &mut action);
+            action
+        };
+        let baselines = small_policy(PolicyInput::ObservationDesiredGoal);
+        assert_eq!(act(&baselines, 3.0), act(&baselines, -5.0));
+        let every_key = small_policy(PolicyInput::ObservationAchievedDesiredGoal);
+        assert_ne!(act(&every_key, 3.0), act(&every_key, -5.0));
+    }
+
+    #[test]
+    fn a_saved_policy_keeps_its_input_layout() {
+        let directory =
+            std::env::temp_dir().join(format!("dynagoal-policy-input-{}", std::process::id()));
+        std::fs::create_dir_all(&directory).unwrap();
+        for input in PolicyInput::ALL {
+            let policy = small_policy(input);
+            let path = directory.join(format!("{}.safetensors", input.name()));
+            policy.save(&path, "Test-v0").unwrap();
+            let (loaded, _) = Policy::load(&path, "Test-v0").unwrap();
+            assert_eq!(loaded.input(), input);
+            let observation = goal_observation(0.7);
+            let (mut a, mut b) = ([0.0f32; 2], [0.0f32; 2]);
+            policy.act(&observation, &mut policy.scratch(), &mut a);
+            loaded.act(&observation, &mut loaded.scratch(), &mut b);
+            assert_eq!(a, b, "{input:?}");
+        }
+        std::fs::remove_dir_all(&directory).unwrap();
     }
 }

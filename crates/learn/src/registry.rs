@@ -20,7 +20,11 @@ pub fn build_agent(
     spec: &EnvSpec,
     rng: &mut ChaCha8Rng,
 ) -> Result<Box<dyn Agent>, AgentError> {
-    let input_dim = spec.observation_dim + spec.goal_dim;
+    let input_dim = config
+        .config
+        .agent
+        .policy_input
+        .width(spec.observation_dim, spec.goal_dim);
     let derived = &config.derived;
     let discount = derived.discount as f32;
     let target_clip = (

@@ -3,7 +3,7 @@
 
 use dynagoal_core::GoalObservation;
 use dynagoal_learn::evaluation::reset_seeds;
-use dynagoal_learn::policy::{Exploration, ExplorationNoise, Policy as SavedPolicy};
+use dynagoal_learn::policy::{Exploration, ExplorationNoise, Policy as SavedPolicy, PolicyInput};
 use dynagoal_learn::tensor_file::Integrity;
 use dynagoal_learn::train::POLICY_FILE;
 use numpy::ndarray::Array2;
@@ -70,19 +70,29 @@ impl Policy {
         self.policy.goal_dim()
     }
 
+    /// What the actor sees (`agent.policy_input`): `"observation_desired_goal"`, or
+    /// `"observation_achieved_desired_goal"`, which reads the achieved goal too.
+    #[getter]
+    fn policy_input(&self) -> &'static str {
+        self.policy.input().name()
+    }
+
     #[getter]
     fn action_dim(&self) -> usize {
         self.policy.action_dim()
     }
 
-    /// Actions (`n` x `action_dim`, float32) for `n` rows of observations and desired goals:
-    /// the deterministic actor's, or with `deterministic=False` a sample of a SAC or TQC
-    /// actor's squashed Gaussian (a DDPG actor has nothing to sample and acts deterministically,
-    /// as in stable-baselines3).
+    /// Actions (`n` x `action_dim`, float32) for `n` rows of observations, achieved goals
+    /// (read only by a policy whose input holds them; `None` otherwise) and desired goals: the
+    /// deterministic actor's, or with `deterministic=False` a sample of a SAC or TQC actor's
+    /// squashed Gaussian (a DDPG actor has nothing to sample and acts deterministically, as in
+    /// stable-baselines3).
+    #[pyo3(signature = (observations, achieved_goals, desired_goals, deterministic))]
     fn act<'py>(
         &self,
         py: Python<'py>,
         observations: PyReadonlyArray2<'py, f64>,
+        achieved_goals: Option<PyReadonlyArray2<'py, f64>>,
         desired_goals: PyReadonlyArray2<'py, f64>,
         deterministic: bool,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
@@ -101,6 +111,30 @@ impl Policy {
                 desired_goals.shape()
             )));
         }
+        let reads_achieved = self.policy.input() == PolicyInput::ObservationAchievedDesiredGoal;
+        let achieved_goals = match (reads_achieved, achieved_goals) {
+            (false, _) => Vec::new(),
+            (true, None) => {
+                return Err(PyValueError::new_err(format!(
+                    "the {} policy reads the achieved goal (its policy_input is {}): pass \
+                     achieved goals of shape (n, {})",
+                    self.env_id,
+                    self.policy.input().name(),
+                    self.policy.goal_dim()
+                )));
+            }
+            (true, Some(achieved)) => {
+                if achieved.shape() != [rows, self.policy.goal_dim()] {
+                    return Err(PyValueError::new_err(format!(
+                        "{} policy takes achieved goals of shape ({rows}, {}), but got {:?}",
+                        self.env_id,
+                        self.policy.goal_dim(),
+                        achieved.shape()
+                    )));
+                }
+                achieved.as_slice()?.to_vec()
+            }
+        };
         let observations = observations.as_slice()?.to_vec();
         let desired_goals = desired_goals.as_slice()?.to_vec();
         let action_dim = self.policy.action_dim();
@@ -112,13 +146,20 @@ impl Policy {
                 .rng
                 .lock()
                 .unwrap_or_else(|poisoned| poisoned.into_inner());
-            for ((row, goal), action) in observations
+            for (index, ((row, goal), action)) in observations
                 .chunks_exact(observation_dim.max(1))
                 .zip(desired_goals.chunks_exact(goal_dim.max(1)))
                 .zip(actions.chunks_exact_mut(action_dim))
+                .enumerate()
             {
                 observation.observation.clear();
                 observation.observation.extend_from_slice(row);
+                observation.achieved_goal.clear();
+                if reads_achieved {
+                    observation
+                        .achieved_goal
+                        .extend_from_slice(&achieved_goals[index * goal_dim..][..goal_dim]);
+                }
                 observation.desired_goal.clear();
                 observation.desired_goal.extend_from_slice(goal);
                 if deterministic {

@@ -92,7 +92,12 @@ def test_ctrl_c_writes_a_checkpoint_and_raises_keyboard_interrupt(tmp_path):
     run_dir = tmp_path / "run"
     script = textwrap.dedent(
         f"""
+        import signal
         import dynagoal
+        # A shell that starts the tests in the background (`cmd &`) hands its children SIGINT
+        # ignored, and Python then installs no KeyboardInterrupt handler; a terminal's Ctrl-C
+        # reaches a process with the default one, which this restores.
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         try:
             dynagoal.train(env="PointReach-v0", epochs=100000, run_dir={str(run_dir)!r},
                            quiet=True, set={{"schedule.cycles_per_epoch": 2}})
@@ -151,6 +156,24 @@ def test_load_policy_reproduces_dynagoal_eval(tmp_path):
     assert batch.shape == (5, 2)
     single, _ = policy.predict({key: value[3] for key, value in rows.items()})
     np.testing.assert_array_equal(single, batch[3])
+
+
+def test_a_policy_trained_on_the_achieved_goal_reads_it_in_predict_and_eval(tmp_path):
+    run = dynagoal.train(env="PointReach-v0", epochs=1, run_dir=tmp_path / "run", quiet=True,
+                         set={**SHORT, "agent.policy_input": "observation_achieved_desired_goal"})
+    assert 'policy_input = "observation_achieved_desired_goal"' in run.config_toml
+    policy = dynagoal.load_policy(run.run_dir)
+    assert policy.reads_achieved_goal
+    report = json.loads(cli("eval", str(run.run_dir), "--episodes", "20", "--seed", "3",
+                            "--json").stdout)
+    assert python_success(policy, "PointReach-v0", 20, 3) == report["success_rate"]
+    here = {"observation": np.zeros(2), "achieved_goal": np.zeros(2), "desired_goal": np.ones(2)}
+    elsewhere = {**here, "achieved_goal": np.full(2, -0.8)}
+    assert not np.array_equal(policy.predict(here)[0], policy.predict(elsewhere)[0])
+    with pytest.raises(TypeError, match="reads 'achieved_goal'"):
+        policy.predict({"observation": np.zeros(2), "desired_goal": np.ones(2)})
+    with pytest.raises(ValueError, match="not the same batch"):
+        policy.predict({**here, "achieved_goal": np.zeros((3, 2))})
 
 
 def test_predict_rejects_observations_of_the_wrong_shape_or_dtype(tmp_path):

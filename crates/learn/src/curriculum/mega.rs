@@ -352,6 +352,8 @@ pub struct MegaGoals {
     stats: EpochStats,
     candidates: StateSample,
     observations: Vec<f32>,
+    /// The initial achieved goal, once per row (an input where the policy takes it).
+    initial_achieved: Vec<f32>,
     goals: Vec<f32>,
     q_values: Vec<f32>,
     log_densities: Vec<f64>,
@@ -380,6 +382,7 @@ impl MegaGoals {
             stats: EpochStats::default(),
             candidates: StateSample::default(),
             observations: Vec::new(),
+            initial_achieved: Vec::new(),
             goals: Vec::new(),
             q_values: Vec::new(),
             log_densities: Vec::new(),
@@ -420,6 +423,11 @@ impl MegaGoals {
             self.observations
                 .extend(initial.observation.iter().map(|&v| v as f32));
         }
+        self.initial_achieved.clear();
+        for _ in 0..rows {
+            self.initial_achieved
+                .extend(initial.achieved_goal.iter().map(|&v| v as f32));
+        }
         self.goals.clear();
         self.goals
             .extend_from_slice(&self.candidates.achieved_goals);
@@ -429,6 +437,7 @@ impl MegaGoals {
         }
         context.goal_values.evaluate(
             &self.observations,
+            &self.initial_achieved,
             &self.goals,
             &mut self.value_scratch,
             &mut self.q_values,

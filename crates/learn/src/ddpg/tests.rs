@@ -446,12 +446,13 @@ fn goal_values_are_the_critic_of_the_policy_action_on_normalised_inputs() {
     let mut q = Vec::new();
     agent
         .goal_values(&policy)
-        .evaluate(&observations, &goals, &mut scratch, &mut q);
+        .evaluate(&observations, &goals, &goals, &mut scratch, &mut q);
     let expected: Vec<f64> = expected.iter().map(|&v| f64::from(v)).collect();
     assert!(max_relative_error(&q, &expected, 1e-3) < 1e-5);
     // The scratch is reused for another batch size.
     agent.goal_values(&policy).evaluate(
         &observations[..observation_dim],
+        &goals[..goal_dim],
         &goals[..goal_dim],
         &mut scratch,
         &mut q,

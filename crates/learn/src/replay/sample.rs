@@ -89,6 +89,7 @@ pub trait EpisodeSource {
             copy_row(&mut out.next_observations, i, episode.observation(t + 1));
             copy_row(&mut out.actions, i, episode.action(t));
             copy_row(&mut out.goals, i, goal);
+            copy_row(&mut out.achieved_goals, i, episode.achieved_goal(t));
             copy_row(&mut out.next_achieved_goals, i, next_achieved_goal);
             let ends_for_real = episode.terminated() && t + 1 == episode.len();
             out.bootstrap_mask[i] = if ends_for_real { 0.0 } else { 1.0 };
@@ -206,6 +207,9 @@ pub struct TransitionSample {
     /// `batch_size`: 0 where the transition ended the episode for real, else 1; multiplies the
     /// discounted next value in the TD target.
     pub bootstrap_mask: Vec<f32>,
+    /// `batch_size x goal_dim`: the achieved goal of `observations` (an input of the networks
+    /// under `agent.policy_input = "observation_achieved_desired_goal"`).
+    pub achieved_goals: Vec<f32>,
     /// `batch_size x goal_dim`: the achieved goal after the step.
     pub next_achieved_goals: Vec<f32>,
     /// `batch_size`: the episode of each transition, an index into the sampled source.
@@ -246,6 +250,7 @@ impl TransitionSample {
         self.actions.resize(batch_size * dims.action_dim, 0.0);
         self.rewards.resize(batch_size, 0.0);
         self.bootstrap_mask.resize(batch_size, 0.0);
+        self.achieved_goals.resize(batch_size * dims.goal_dim, 0.0);
         self.next_achieved_goals
             .resize(batch_size * dims.goal_dim, 0.0);
         self.episode_indices.resize(batch_size, 0);

@@ -540,7 +540,7 @@ fn goal_values_are_the_mean_critic_of_the_deterministic_action() {
         let mut q = Vec::new();
         agent
             .goal_values(&policy)
-            .evaluate(&observations, &goals, &mut scratch, &mut q);
+            .evaluate(&observations, &goals, &goals, &mut scratch, &mut q);
         assert!(
             max_relative_error(&q, &expected, 1e-3) < 1e-5,
             "{algorithm:?}: {q:?} vs {expected:?}"

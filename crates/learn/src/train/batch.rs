@@ -6,7 +6,7 @@ use crate::agent::TransitionBatch;
 use crate::config::ResolvedConfig;
 use crate::policy::Policy;
 use crate::replay::{EpisodeSource, TransitionSample};
-use dynagoal_core::{BatchReward, EnvSpec};
+use dynagoal_core::BatchReward;
 use rand_chacha::ChaCha8Rng;
 
 /// Training inputs assembled from a HER sample, reused across updates.
@@ -25,12 +25,11 @@ impl TrainingBatch {
         }
     }
 
-    /// Samples from `source` and normalises `[observation, goal]` rows with the policy's stats.
+    /// Samples from `source` and writes the policy's normalised input rows (`agent.policy_input`).
     pub(super) fn sample(
         &mut self,
         source: &impl EpisodeSource,
         config: &ResolvedConfig,
-        spec: &EnvSpec,
         reward: &dyn BatchReward,
         policy: &Policy,
         rng: &mut ChaCha8Rng,
@@ -43,39 +42,17 @@ impl TrainingBatch {
             rng,
             &mut self.sample,
         )?;
-        let (observation_dim, goal_dim) = (spec.observation_dim, spec.goal_dim);
-        let width = observation_dim + goal_dim;
-        self.inputs.resize(batch_size * width, 0.0);
-        self.next_inputs.resize(batch_size * width, 0.0);
-        let normalize =
-            |normalizer: &crate::normalizer::Normalizer, raw: &[f32], out: &mut [f32], column| {
-                normalizer
-                    .normalize_into_columns(raw, out, width, column)
-                    .expect("widths match the spec");
-            };
-        normalize(
-            &policy.observation_normalizer,
+        policy.write_input_rows(
             &self.sample.observations,
-            &mut self.inputs,
-            0,
-        );
-        normalize(
-            &policy.goal_normalizer,
+            &self.sample.achieved_goals,
             &self.sample.goals,
             &mut self.inputs,
-            observation_dim,
         );
-        normalize(
-            &policy.observation_normalizer,
+        policy.write_input_rows(
             &self.sample.next_observations,
-            &mut self.next_inputs,
-            0,
-        );
-        normalize(
-            &policy.goal_normalizer,
+            &self.sample.next_achieved_goals,
             &self.sample.goals,
             &mut self.next_inputs,
-            observation_dim,
         );
         Ok(TransitionBatch {
             inputs: &self.inputs,

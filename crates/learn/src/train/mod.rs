@@ -257,7 +257,6 @@ fn update_here(
         let training_batch = batch.sample(
             &state.buffer,
             config,
-            spec,
             reward,
             &state.policy,
             &mut state.replay_rng,
@@ -306,7 +305,8 @@ impl LoopState {
     /// A fresh run: initial networks, empty buffer, RNGs derived from the seed.
     fn new(config: &ResolvedConfig, spec: &EnvSpec, seeds: &SeedTree) -> Result<Self, TrainError> {
         let agent = build_agent(config, spec, &mut seeds.rng("init")).map_err(TrainError::Setup)?;
-        let policy = Policy::new(agent.actor(), spec.observation_dim, spec.goal_dim);
+        let policy = Policy::new(agent.actor(), spec.observation_dim, spec.goal_dim)
+            .with_input(config.config.agent.policy_input);
         let statistics = StatisticMeans::new(agent.statistic_names());
         Ok(Self {
             agent,

@@ -59,7 +59,12 @@ class Policy:
     observation_dim: int
     goal_dim: int
     action_dim: int
+    policy_input: str
     def __init__(self, path: str, seed: int = 0) -> None: ...
     def act(
-        self, observations: F64, desired_goals: F64, deterministic: bool
+        self,
+        observations: F64,
+        achieved_goals: F64 | None,
+        desired_goals: F64,
+        deterministic: bool,
     ) -> npt.NDArray[np.float32]: ...

@@ -33,6 +33,13 @@ class Policy:
     def path(self) -> str:
         return str(self._policy.path)
 
+    @property
+    def reads_achieved_goal(self) -> bool:
+        """Whether the actor sees the achieved goal too (``agent.policy_input =
+        "observation_achieved_desired_goal"``, the AntMaze recipes': Gymnasium's AntMaze
+        observation lacks the Ant's x and y)."""
+        return str(self._policy.policy_input) == "observation_achieved_desired_goal"
+
     def __repr__(self) -> str:
         return f"Policy({self.env_id!r}, {self.path!r})"
 
@@ -45,8 +52,8 @@ class Policy:
     ) -> tuple[np.ndarray, None]:
         """``(actions, None)`` as stable-baselines3's ``predict`` returns them: float32 actions
         of shape ``(action_dim,)`` for one observation, ``(n, action_dim)`` for a batch.
-        ``observation`` is a goal dict (``observation``, ``desired_goal``; ``achieved_goal`` is
-        not read). Deterministic by default, as ``dynagoal eval`` evaluates; with
+        ``observation`` is a goal dict (``observation``, ``desired_goal``, and ``achieved_goal``
+        where :attr:`reads_achieved_goal`; otherwise it is not read). Deterministic by default, as ``dynagoal eval`` evaluates; with
         ``deterministic=False`` a SAC or TQC actor samples its squashed Gaussian (a DDPG actor
         acts deterministically, as stable-baselines3's does). ``state`` and ``episode_start``
         are stable-baselines3's recurrent-policy arguments, unused."""
@@ -61,6 +68,14 @@ class Policy:
             "observation": self._policy.observation_dim,
             "desired_goal": self._policy.goal_dim,
         }
+        if self.reads_achieved_goal:
+            if "achieved_goal" not in observation:
+                raise TypeError(
+                    f"the {self.env_id} policy reads 'achieved_goal' too (it was trained with "
+                    "agent.policy_input = 'observation_achieved_desired_goal'); pass the env's "
+                    "whole goal dict"
+                )
+            dims["achieved_goal"] = self._policy.goal_dim
         arrays = {}
         for key, dim in dims.items():
             array = np.asarray(observation[key])
@@ -73,15 +88,18 @@ class Policy:
                 )
             arrays[key] = array
         single = arrays["observation"].ndim == 1
-        if (arrays["desired_goal"].ndim == 1) != single or (
-            not single and len(arrays["observation"]) != len(arrays["desired_goal"])
-        ):
-            raise ValueError(
-                f"observation shapes {arrays['observation'].shape} and "
-                f"{arrays['desired_goal'].shape} are not the same batch"
-            )
+        for key in arrays:
+            if (arrays[key].ndim == 1) != single or (
+                not single and len(arrays["observation"]) != len(arrays[key])
+            ):
+                raise ValueError(
+                    f"observation shapes {arrays['observation'].shape} and "
+                    f"{arrays[key].shape} ({key!r}) are not the same batch"
+                )
         rows = {key: np.ascontiguousarray(np.atleast_2d(a), dtype=np.float64) for key, a in arrays.items()}
-        actions = self._policy.act(rows["observation"], rows["desired_goal"], bool(deterministic))
+        actions = self._policy.act(
+            rows["observation"], rows.get("achieved_goal"), rows["desired_goal"], bool(deterministic)
+        )
         return (actions[0] if single else actions), None
 
 
