@@ -130,6 +130,10 @@ const OVERLAYS: &[(&str, &str)] = &[
         "pointmaze_her_ddpg",
         include_str!("../../../configs/presets/pointmaze_her_ddpg.toml"),
     ),
+    (
+        "antmaze_sac",
+        include_str!("../../../configs/presets/antmaze_sac.toml"),
+    ),
 ];
 
 /// The overlay `--algo NAME` applies first (rl-zoo's recipe for that backbone), or, for DDPG
@@ -500,6 +504,38 @@ mod tests {
         let error = crate::error_message(&parse_env_kwargs(r#"{"max_steps": 3}"#).unwrap_err());
         assert!(
             error.contains("max_steps") && error.contains("max_episode_steps"),
+            "{error}"
+        );
+    }
+
+    #[test]
+    fn the_antmaze_recipe_overlays_a_fixed_start_map_and_is_refused_on_v4() {
+        let config = load_with_presets(
+            "AntMaze_UMaze-v5",
+            None,
+            &["antmaze_umaze_fixed".into(), "antmaze_sac".into()],
+            &[],
+            None,
+        )
+        .unwrap();
+        assert!(config.env.maze_map.is_some(), "the fixed start's map stays");
+        assert_eq!(config.env.frame_skip, Some(10));
+        assert_eq!(
+            config.agent.updates_per_cycle, 140,
+            "the recipe's ratio wins"
+        );
+        let task = dynagoal_envs::maze_task("AntMaze_UMaze-v5", &config.env).unwrap();
+        assert_eq!(task.frame_skip, 10);
+        assert!(task.terminate_when_flipped);
+        // AntMaze-v4's Ant takes none of Ant-v5's options: the error names the first one given.
+        let config =
+            load_with_presets("AntMaze_UMaze-v4", None, &["antmaze_sac".into()], &[], None)
+                .unwrap();
+        let error = crate::error_message(
+            &dynagoal_envs::maze_task("AntMaze_UMaze-v4", &config.env).unwrap_err(),
+        );
+        assert!(
+            error.contains("include_cfrc_ext_in_observation does not apply to this env"),
             "{error}"
         );
     }
