@@ -46,6 +46,18 @@ const PRESETS: &[(&str, &str)] = &[
         include_str!("../../../configs/antmaze_large.toml"),
     ),
     (
+        "antmaze_umaze_v4",
+        include_str!("../../../configs/antmaze_umaze_v4.toml"),
+    ),
+    (
+        "antmaze_medium_v4",
+        include_str!("../../../configs/antmaze_medium_v4.toml"),
+    ),
+    (
+        "antmaze_large_v4",
+        include_str!("../../../configs/antmaze_large_v4.toml"),
+    ),
+    (
         "pointmaze_umaze",
         include_str!("../../../configs/pointmaze_umaze.toml"),
     ),
@@ -61,6 +73,10 @@ const PRESETS: &[(&str, &str)] = &[
     (
         "antmaze_umaze_fixed",
         include_str!("../../../configs/antmaze_umaze_fixed.toml"),
+    ),
+    (
+        "antmaze_umaze_corner",
+        include_str!("../../../configs/antmaze_umaze_corner.toml"),
     ),
     (
         "pointmaze_umaze_fixed",
@@ -131,8 +147,8 @@ const OVERLAYS: &[(&str, &str)] = &[
         include_str!("../../../configs/presets/pointmaze_her_ddpg.toml"),
     ),
     (
-        "antmaze_sac",
-        include_str!("../../../configs/presets/antmaze_sac.toml"),
+        "antmaze_her_ddpg",
+        include_str!("../../../configs/presets/antmaze_her_ddpg.toml"),
     ),
 ];
 
@@ -147,16 +163,21 @@ pub fn algo_layers(algo: Algorithm) -> (Vec<String>, Vec<String>) {
 
 /// `FetchPickAndPlaceDense-v4` -> `fetch_pick_and_place`.
 pub fn preset_name(env_id: &str) -> String {
-    let stem = env_id.split('-').next().unwrap_or(env_id);
+    let (stem, version) = env_id.split_once('-').unwrap_or((env_id, ""));
     let stem = stem.strip_suffix("Dense").unwrap_or(stem);
     // One preset per robot and maze size, whatever the goal and reset cells:
     // `AntMaze_Medium_Diverse_GR` -> `antmaze_medium`, `PointMaze_Large` -> `pointmaze_large`.
-    // Open has UMaze's episode length and shares its preset.
+    // Open has UMaze's episode length and shares its preset. AntMaze-v4's Ant takes none of the
+    // Ant-v5 options the v5 recipe sets, so the v4 ids have presets of their own.
     for (prefix, robot) in [("AntMaze_", "antmaze"), ("PointMaze_", "pointmaze")] {
         if let Some(map) = stem.strip_prefix(prefix) {
             let map = map.split('_').next().unwrap_or(map).to_lowercase();
-            return match map.as_str() {
-                "open" => format!("{robot}_umaze"),
+            let map = match map.as_str() {
+                "open" => "umaze",
+                map => map,
+            };
+            return match (robot, version) {
+                ("antmaze", "v4") => format!("{robot}_{map}_v4"),
                 _ => format!("{robot}_{map}"),
             };
         }
@@ -463,6 +484,7 @@ mod tests {
         use dynagoal_core::env_kwargs::MazeCell;
         for (env_id, preset, start) in [
             ("AntMaze_UMaze-v5", "antmaze_umaze_fixed", (1, 1)),
+            ("AntMaze_UMaze-v5", "antmaze_umaze_corner", (1, 1)),
             ("PointMaze_UMaze-v3", "pointmaze_umaze_fixed", (1, 1)),
             ("PointMaze_Medium-v3", "pointmaze_medium_fixed", (1, 1)),
             ("PointMaze_UMaze-v3", "pointmaze_umaze_corner", (1, 1)),
@@ -509,35 +531,68 @@ mod tests {
     }
 
     #[test]
-    fn the_antmaze_recipe_overlays_a_fixed_start_map_and_is_refused_on_v4() {
-        let config = load_with_presets(
+    fn antmaze_v5_trains_with_the_sac_recipe_and_antmaze_her_ddpg_restores_the_v4_one() {
+        let sac = load("AntMaze_UMaze-v5", None, &[]).unwrap();
+        assert_eq!(sac.agent.algo, Algorithm::Sac);
+        assert_eq!(sac.env.frame_skip, Some(10));
+        let task = dynagoal_envs::maze_task("AntMaze_UMaze-v5", &sac.env).unwrap();
+        assert!(task.terminate_when_flipped);
+        // The fixed-start presets train with the same recipe.
+        for preset in ["antmaze_umaze_fixed", "antmaze_umaze_corner"] {
+            let fixed =
+                load_with_presets("AntMaze_UMaze-v5", None, &[preset.into()], &[], None).unwrap();
+            assert_eq!(
+                (&fixed.agent, &fixed.sac, fixed.env.frame_skip),
+                (&sac.agent, &sac.sac, sac.env.frame_skip),
+                "{preset}"
+            );
+            assert!(fixed.coverage.enabled, "{preset} measures coverage");
+        }
+        // The overlay gives back the DDPG recipe the v4 ids keep, on the registered Ant-v5.
+        let ddpg = load_with_presets(
             "AntMaze_UMaze-v5",
             None,
-            &["antmaze_umaze_fixed".into(), "antmaze_sac".into()],
+            &["antmaze_her_ddpg".into()],
             &[],
             None,
         )
         .unwrap();
-        assert!(config.env.maze_map.is_some(), "the fixed start's map stays");
-        assert_eq!(config.env.frame_skip, Some(10));
+        let v4 = load("AntMaze_UMaze-v4", None, &[]).unwrap();
+        assert_eq!(v4.agent.algo, Algorithm::Ddpg);
         assert_eq!(
-            config.agent.updates_per_cycle, 140,
-            "the recipe's ratio wins"
+            (
+                &ddpg.agent,
+                &ddpg.ddpg,
+                &ddpg.sac,
+                &ddpg.schedule,
+                &ddpg.ddf
+            ),
+            (&v4.agent, &v4.ddpg, &v4.sac, &v4.schedule, &v4.ddf)
         );
-        let task = dynagoal_envs::maze_task("AntMaze_UMaze-v5", &config.env).unwrap();
-        assert_eq!(task.frame_skip, 10);
-        assert!(task.terminate_when_flipped);
+        let registered = dynagoal_envs::maze_task("AntMaze_UMaze-v5", &EnvKwargs::default());
+        assert_eq!(
+            dynagoal_envs::maze_task("AntMaze_UMaze-v5", &ddpg.env).unwrap(),
+            registered.unwrap()
+        );
         // AntMaze-v4's Ant takes none of Ant-v5's options: the error names the first one given.
-        let config =
-            load_with_presets("AntMaze_UMaze-v4", None, &["antmaze_sac".into()], &[], None)
-                .unwrap();
         let error = crate::error_message(
-            &dynagoal_envs::maze_task("AntMaze_UMaze-v4", &config.env).unwrap_err(),
+            &dynagoal_envs::maze_task("AntMaze_UMaze-v4", &sac.env).unwrap_err(),
         );
         assert!(
             error.contains("include_cfrc_ext_in_observation does not apply to this env"),
             "{error}"
         );
+    }
+
+    #[test]
+    fn every_maze_id_builds_its_env_from_its_preset() {
+        for id in dynagoal_envs::valid_ids() {
+            if id.starts_with("AntMaze_") || id.starts_with("PointMaze_") {
+                let config = load(&id, None, &[]).unwrap();
+                dynagoal_envs::maze_task(&id, &config.env)
+                    .unwrap_or_else(|e| panic!("{id} with configs/{}.toml: {e}", preset_name(&id)));
+            }
+        }
     }
 
     fn configs_dir() -> std::path::PathBuf {
@@ -553,7 +608,8 @@ mod tests {
         assert_eq!(preset_name("FetchReach-v4"), "fetch_reach");
         assert_eq!(preset_name("PointReach-v0"), "point_reach");
         assert_eq!(preset_name("AntMaze_UMazeDense-v5"), "antmaze_umaze");
-        assert_eq!(preset_name("AntMaze_Open_Diverse_G-v4"), "antmaze_umaze");
+        assert_eq!(preset_name("AntMaze_Open_Diverse_G-v4"), "antmaze_umaze_v4");
+        assert_eq!(preset_name("AntMaze_Medium-v4"), "antmaze_medium_v4");
         assert_eq!(
             preset_name("AntMaze_Medium_Diverse_GRDense-v5"),
             "antmaze_medium"

@@ -44,7 +44,7 @@ pub struct TrainArgs {
     config: Option<PathBuf>,
     /// Overlay a bundled preset from configs/presets/ (her_1_worker, her_8_workers, her_19_workers,
     /// paper_ddf, ddf_balanced, ddf_competence, ddf_frontier, rl_zoo_sac, rl_zoo_tqc, sac_8_workers,
-    /// tqc_8_workers, pointmaze_her_ddpg, antmaze_sac) or a task config of configs/ by name;
+    /// tqc_8_workers, pointmaze_her_ddpg, antmaze_her_ddpg) or a task config of configs/ by name;
     /// repeatable, applied before --set.
     #[arg(long = "preset", value_name = "NAME")]
     presets: Vec<String>,
