@@ -25,6 +25,30 @@ from stable_baselines3.common.noise import NormalActionNoise
 # Registers the envs, with the mujoco enum workaround (see reference_env.py).
 import reference_env  # noqa: F401
 
+
+class ScaledActions(gym.ActionWrapper):
+    """dynagoal's `max_action` below the env's range: the policy acts in [-1, 1] and the env
+    gets `scale` times that, as dynagoal's actor outputs `max_action * tanh(.)`."""
+
+    def __init__(self, env: gym.Env, scale: float) -> None:
+        super().__init__(env)
+        self.scale = scale
+
+    def action(self, action: np.ndarray) -> np.ndarray:
+        return self.scale * action
+
+
+class EndWhenFlipped(gym.Wrapper):
+    """dynagoal's `terminate_when_flipped` for AntMaze (not a Gymnasium option): the episode
+    terminates once the torso's z axis points down, 1 - 2 (qx^2 + qy^2) < 0 for its quaternion
+    (w, x, y, z) = qpos[3:7], as crates/envs/src/ant_maze.rs defines it."""
+
+    def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        qpos = self.env.unwrapped.ant_env.data.qpos
+        flipped = 1.0 - 2.0 * (qpos[4] ** 2 + qpos[5] ** 2) < 0.0
+        return observation, reward, terminated or flipped, truncated, info
+
 def model_for(args, env):
     """The recipe `dynagoal bench train --sb3` passes: its own loop (episodes per cycle, updates
     per cycle), networks, batch, discount, Polyak rate, learning rate, noise and HER k."""
@@ -35,7 +59,10 @@ def model_for(args, env):
         batch_size=args.batch_size,
         tau=args.tau,
         gamma=args.gamma,
-        train_freq=(args.episodes_per_cycle, "episode"),
+        # dynagoal's update_count: a fixed count per cycle of episodes, or per env step.
+        train_freq=(args.cycle_steps, "step")
+        if args.cycle_steps > 0
+        else (args.episodes_per_cycle, "episode"),
         gradient_steps=args.updates_per_cycle,
         replay_buffer_class=HerReplayBuffer,
         replay_buffer_kwargs=dict(n_sampled_goal=args.her_k, goal_selection_strategy="future"),
@@ -80,10 +107,29 @@ def main() -> None:
     parser.add_argument("--her-k", type=int, default=4)
     parser.add_argument("--episodes-per-cycle", type=int, default=2)
     parser.add_argument("--updates-per-cycle", type=int, default=40)
+    parser.add_argument(
+        "--cycle-steps",
+        type=int,
+        default=0,
+        help="if > 0, update after every this many env steps instead of every "
+        "--episodes-per-cycle episodes (dynagoal's update_count = per_env_step)",
+    )
+    parser.add_argument(
+        "--action-scale", type=float, default=1.0, help="dynagoal's max_action"
+    )
+    parser.add_argument(
+        "--terminate-when-flipped",
+        action="store_true",
+        help="dynagoal's AntMaze extension, as a wrapper",
+    )
     args = parser.parse_args()
 
     torch.set_num_threads(args.threads)
     env = gym.make(args.env, **args.env_kwargs)
+    if args.terminate_when_flipped:
+        env = EndWhenFlipped(env)
+    if args.action_scale != 1.0:
+        env = ScaledActions(env, args.action_scale)
     model = model_for(args, env)
     model.set_random_seed(args.seed)
     model.learn(total_timesteps=args.warmup)
@@ -102,6 +148,7 @@ def main() -> None:
                     for key in [
                         "hidden", "critics", "batch_size", "gamma", "tau", "learning_rate",
                         "noise", "her_k", "episodes_per_cycle", "updates_per_cycle",
+                        "cycle_steps", "action_scale", "terminate_when_flipped",
                     ]
                 },
                 "timed_env_steps": args.steps,

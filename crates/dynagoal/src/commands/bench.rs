@@ -5,7 +5,7 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 use dynagoal_core::{EnvKwargs, GoalObservation, ResetOptions, SeedTree};
 use dynagoal_envs::AssetDir;
-use dynagoal_learn::config::Algorithm;
+use dynagoal_learn::config::{Algorithm, UpdateCount};
 use rand::Rng;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -307,7 +307,7 @@ fn sb3_recipe(resolved: &dynagoal_learn::config::ResolvedConfig) -> anyhow::Resu
             .collect::<Vec<_>>()
             .join(",")
     };
-    let (hidden, learning_rate, tau, critics) = match config.agent.algo {
+    let (hidden, learning_rate, tau, critics, max_action) = match config.agent.algo {
         Algorithm::Ddpg => {
             anyhow::ensure!(
                 config.ddpg.actor_lr == config.ddpg.critic_lr,
@@ -321,6 +321,7 @@ fn sb3_recipe(resolved: &dynagoal_learn::config::ResolvedConfig) -> anyhow::Resu
                 config.ddpg.actor_lr,
                 1.0 - config.ddpg.polyak,
                 2,
+                config.ddpg.max_action,
             )
         }
         Algorithm::Sac | Algorithm::Tqc => (
@@ -328,12 +329,16 @@ fn sb3_recipe(resolved: &dynagoal_learn::config::ResolvedConfig) -> anyhow::Resu
             config.sac.learning_rate,
             config.sac.tau,
             config.sac.critics,
+            config.sac.max_action,
         ),
     };
+    // Gymnasium's AntMaze rejects dynagoal's flip termination: the script adds it as a wrapper.
+    let mut env_kwargs = config.env.clone();
+    let terminate_when_flipped = env_kwargs.terminate_when_flipped.take().unwrap_or(false);
     let mut recipe = vec![
         format!("--algo={}", config.agent.algo.name()),
         format!("--env={}", resolved.env_id),
-        format!("--env-kwargs={}", serde_json::to_string(&config.env)?),
+        format!("--env-kwargs={}", serde_json::to_string(&env_kwargs)?),
         format!("--hidden={hidden}"),
         format!("--critics={critics}"),
         format!("--batch-size={}", config.agent.batch_size),
@@ -347,7 +352,20 @@ fn sb3_recipe(resolved: &dynagoal_learn::config::ResolvedConfig) -> anyhow::Resu
             config.schedule.episodes_per_cycle
         ),
         format!("--updates-per-cycle={}", config.agent.updates_per_cycle),
+        // The actor's range as a share of the env's, which sb3 gets from a wrapper.
+        format!("--action-scale={max_action}"),
     ];
+    if terminate_when_flipped {
+        recipe.push("--terminate-when-flipped".to_string());
+    }
+    if matches!(config.agent.update_count, UpdateCount::PerEnvStep) {
+        // The same updates per env step, counted over full-length cycles' worth of steps
+        // (sb3's train_freq in steps), so early-ending episodes do not get a cycle's updates.
+        recipe.push(format!(
+            "--cycle-steps={}",
+            config.schedule.episodes_per_cycle * resolved.derived.max_episode_steps
+        ));
+    }
     recipe.push(format!(
         "--warmup={}",
         2 * config.schedule.episodes_per_cycle * resolved.derived.max_episode_steps
@@ -556,6 +574,35 @@ mod tests {
                 "--warmup=80",
             ],
         );
+        // AntMaze-v5's recipe: the actions x 0.4, the flip termination and the updates per env
+        // step reach sb3; the key Gymnasium's AntMaze would reject does not.
+        let antmaze = TrainBenchArgs {
+            env: "AntMaze_UMaze-v5".to_string(),
+            ..args(&[])
+        };
+        let recipe = sb3_recipe(
+            &bench_config(
+                &antmaze,
+                dynagoal_learn::config::RolloutSchedule::Sequential,
+            )
+            .unwrap(),
+        )
+        .unwrap();
+        for argument in [
+            "--algo=sac",
+            "--env-kwargs={\"include_cfrc_ext_in_observation\":false,\"frame_skip\":10}",
+            "--hidden=256,256",
+            "--gamma=0.99",
+            "--updates-per-cycle=140",
+            "--action-scale=0.4",
+            "--terminate-when-flipped",
+            "--cycle-steps=1400",
+        ] {
+            assert!(
+                recipe.contains(&argument.to_string()),
+                "{argument} not in {recipe:?}"
+            );
+        }
         contains_all(
             &["rl_zoo_tqc"],
             &[
