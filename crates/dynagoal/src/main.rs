@@ -27,7 +27,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Train DDPG + HER; writes a run directory (config.toml, metrics.csv, policy.safetensors).
+    /// Train DDPG, SAC or TQC + HER with a goal source; writes a run directory (config.toml, metrics.csv, policy.safetensors).
     Train(commands::train::TrainArgs),
     /// Success rate (with its 95% interval), return and goal distance of a run directory's
     /// saved policy on the env's own goals; optionally a video of the episodes.

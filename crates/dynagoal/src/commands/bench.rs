@@ -373,6 +373,14 @@ fn sb3_recipe(resolved: &dynagoal_learn::config::ResolvedConfig) -> anyhow::Resu
     Ok(recipe)
 }
 
+/// Whether the agent's update runs on two threads (each backbone has its own setting).
+fn parallel_update(config: &dynagoal_learn::config::TrainConfig) -> bool {
+    match config.agent.algo {
+        Algorithm::Ddpg => config.ddpg.parallel_update,
+        Algorithm::Sac | Algorithm::Tqc => config.sac.parallel_update,
+    }
+}
+
 fn sb3_steps_per_second(
     python: &str,
     resolved: &dynagoal_learn::config::ResolvedConfig,
@@ -380,11 +388,11 @@ fn sb3_steps_per_second(
 ) -> anyhow::Result<f64> {
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scripts/bench_sb3.py");
     let schedule = &resolved.config.schedule;
-    let parallel_update = match resolved.config.agent.algo {
-        Algorithm::Ddpg => resolved.config.ddpg.parallel_update,
-        Algorithm::Sac | Algorithm::Tqc => resolved.config.sac.parallel_update,
+    let update_threads = if parallel_update(&resolved.config) {
+        2
+    } else {
+        1
     };
-    let update_threads = if parallel_update { 2 } else { 1 };
     let dynagoal_threads = schedule
         .rollout_threads
         .min(schedule.episodes_per_cycle)
@@ -455,7 +463,7 @@ fn bench_train_schedule(
         resolved.config.agent.batch_size,
         schedule.eval_episodes,
         threads,
-        resolved.config.ddpg.parallel_update,
+        parallel_update(&resolved.config),
     );
     let mut rates = Rates::default();
     let stop = std::sync::atomic::AtomicBool::new(false);
