@@ -241,8 +241,22 @@ fn sac_and_tqc_runs_on_curricula_resume_exactly_and_evaluate() {
             None,
         );
         assert!(output.status.success(), "{algo}: {}", stderr(&output));
-        let stdout = String::from_utf8(output.stdout).unwrap();
-        assert!(stdout.contains("\"episodes\":4"), "{algo}: {stdout}");
+        let deterministic = String::from_utf8(output.stdout).unwrap();
+        assert!(
+            deterministic.contains("\"episodes\":4")
+                && deterministic.contains("\"actions\":\"deterministic\""),
+            "{algo}: {deterministic}"
+        );
+        let sampled = |seed: &str| {
+            let run = longer.to_str().unwrap();
+            let args = ["eval", run, "--episodes", "4", "--json", "--stochastic"];
+            let output = dynagoal(&[&args[..], &["--seed", seed]].concat(), None);
+            assert!(output.status.success(), "{algo}: {}", stderr(&output));
+            String::from_utf8(output.stdout).unwrap()
+        };
+        let first = sampled("3");
+        assert!(first.contains("\"actions\":\"sampled\""), "{algo}: {first}");
+        assert_eq!(first, sampled("3"), "{algo}: the draws come from --seed");
         for dir in [longer, extended] {
             std::fs::remove_dir_all(dir).unwrap();
         }

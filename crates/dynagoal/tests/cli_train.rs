@@ -83,6 +83,14 @@ fn train_writes_a_run_directory_that_eval_reads() {
     let output = dynagoal(&["eval", run, "--episodes", "5"], None);
     assert!(output.status.success(), "{}", stderr(&output));
     assert!(String::from_utf8_lossy(&output.stdout).contains("success rate"));
+    let output = dynagoal(&["eval", run, "--stochastic"], None);
+    assert!(
+        !output.status.success()
+            && stderr(&output).contains("deterministic (DDPG) actor")
+            && stderr(&output).contains("drop --stochastic"),
+        "{}",
+        stderr(&output)
+    );
     let output = dynagoal(&["eval", run, "--episodes", "0"], None);
     assert!(
         !output.status.success() && stderr(&output).contains("--episodes must be at least 1"),

@@ -4,7 +4,7 @@
 //! builds it from the maze's map); this module only runs it, so the learner stays free of maze
 //! geometry and of MuJoCo.
 
-use crate::evaluation::evaluate_spread;
+use crate::evaluation::{EvaluationActions, evaluate_spread};
 use crate::metrics::EpochRowsFile;
 use crate::policy::Policy;
 use dynagoal_core::{CoveragePlan, CoverageResult, EnvError, GoalEnv, ResetOptions, SeedTree};
@@ -61,7 +61,7 @@ fn coverage_reset(plan: &CoveragePlan, seeds: &SeedTree, index: usize) -> ResetO
     }
 }
 
-/// Runs every episode of `plan` with the deterministic `policy`, spread over `workers` (point
+/// Runs every episode of `plan` with `policy` acting by `actions`, spread over `workers` (point
 /// `i` on env `i % workers.len()`, all in parallel); the results depend on neither the number of
 /// envs nor their order. `seed` derives the episodes' reset seeds.
 pub fn evaluate_coverage<W: AsMut<dyn GoalEnv> + Send>(
@@ -69,10 +69,11 @@ pub fn evaluate_coverage<W: AsMut<dyn GoalEnv> + Send>(
     workers: &mut [W],
     plan: &CoveragePlan,
     seed: u64,
+    actions: EvaluationActions,
 ) -> Result<CoverageResult, EnvError> {
     let seeds = SeedTree::new(seed);
     let reset = |index| coverage_reset(plan, &seeds, index);
-    let results = evaluate_spread(workers, policy, plan.points.len(), reset)?;
+    let results = evaluate_spread(workers, policy, plan.points.len(), reset, actions)?;
     let successes = results.iter().map(|result| result.success).collect();
     Ok(CoverageResult::new(plan, successes))
 }
@@ -182,14 +183,28 @@ mod tests {
         let policy = go_to_goal_policy();
         let mut envs: Vec<Box<dyn GoalEnv>> =
             vec![Box::new(PointReach::new()), Box::new(PointReach::new())];
-        let result = evaluate_coverage(&policy, &mut envs, &plan, 7).unwrap();
+        let result = evaluate_coverage(
+            &policy,
+            &mut envs,
+            &plan,
+            7,
+            EvaluationActions::Deterministic,
+        )
+        .unwrap();
         assert_eq!(result.successes, vec![true, true, false, false, true]);
         assert_eq!(result.coverage, 0.6);
         assert!((result.far_coverage - 1.0 / 3.0).abs() < 1e-12);
         // The same on one env: the spread over envs changes nothing.
         let mut one: Vec<Box<dyn GoalEnv>> = vec![Box::new(PointReach::new())];
         assert_eq!(
-            evaluate_coverage(&policy, &mut one, &plan, 7).unwrap(),
+            evaluate_coverage(
+                &policy,
+                &mut one,
+                &plan,
+                7,
+                EvaluationActions::Deterministic
+            )
+            .unwrap(),
             result
         );
     }

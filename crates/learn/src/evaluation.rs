@@ -6,15 +6,39 @@
 //!
 //! Episode `i` is reset from `reset_seed(i)`, so an evaluation is reproducible, the first N
 //! episodes of a longer one are the same N episodes, and the episodes may be spread over envs
-//! in any way without changing a result. The policy acts deterministically; success is
-//! `is_success` at the episode's last step (as baselines' `test/success_rate`). An episode whose
-//! simulation goes unstable ends there, failed.
+//! in any way without changing a result. The policy acts deterministically unless asked to
+//! sample ([`EvaluationActions`]); success is `is_success` at the episode's last step (as
+//! baselines' `test/success_rate`). An episode whose simulation goes unstable ends there, failed.
 
-use crate::policy::Policy;
+use crate::policy::{Exploration, ExplorationNoise, Policy};
 use dynagoal_core::{
     EnvError, GoalEnv, GoalObservation, GoalReward, ResetOptions, SeedTree, SimWarning,
 };
 use serde::Serialize;
+
+/// How the evaluated policy acts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum EvaluationActions {
+    /// The actor's action (a SAC or TQC actor's mean): baselines' test episodes,
+    /// stable-baselines3's `deterministic=True`. The training loop's evaluation and coverage.
+    #[default]
+    Deterministic,
+    /// A fresh sample of a SAC or TQC actor's squashed Gaussian at every step, independent draws
+    /// (stable-baselines3's `deterministic=False`): the training episodes' action distribution.
+    /// Episode `i` draws from `SeedTree::new(seed).rng("evaluate/actions/{i}")`, so the results
+    /// still do not depend on how episodes are spread over envs. A DDPG actor has nothing to
+    /// sample and acts deterministically.
+    Sampled { seed: u64 },
+}
+
+impl EvaluationActions {
+    pub fn name(self) -> &'static str {
+        match self {
+            EvaluationActions::Deterministic => "deterministic",
+            EvaluationActions::Sampled { .. } => "sampled",
+        }
+    }
+}
 
 /// The standard normal quantile of 0.975: a two-sided 95% interval.
 pub const Z_95: f64 = 1.959_963_984_540_054;
@@ -80,10 +104,11 @@ pub fn evaluate_episodes<E: GoalEnv + ?Sized>(
     env: &mut E,
     episodes: impl IntoIterator<Item = usize>,
     reset_seed: impl Fn(usize) -> u64,
+    actions: EvaluationActions,
     observe: impl FnMut(&mut E, EvaluationMoment),
 ) -> Result<Vec<EpisodeResult>, EnvError> {
     let reset = |episode| ResetOptions::seeded(reset_seed(episode));
-    evaluate_episodes_reset_by(policy, env, episodes, reset, observe)
+    evaluate_episodes_reset_by(policy, env, episodes, reset, actions, observe)
 }
 
 /// [`evaluate_episodes`] with each episode's whole reset given (`reset(i)`): a coverage
@@ -93,15 +118,26 @@ pub fn evaluate_episodes_reset_by<E: GoalEnv + ?Sized>(
     env: &mut E,
     episodes: impl IntoIterator<Item = usize>,
     reset: impl Fn(usize) -> ResetOptions,
+    actions: EvaluationActions,
     mut observe: impl FnMut(&mut E, EvaluationMoment),
 ) -> Result<Vec<EpisodeResult>, EnvError> {
     let mut observation = GoalObservation::for_spec(env.spec());
     let mut scratch = policy.scratch();
     let mut action = vec![0.0; env.spec().action_dim];
+    let sampling = Exploration::SamplePolicy {
+        noise_correlation: 0.0,
+    };
+    let mut noise = ExplorationNoise::default();
     let episodes = episodes.into_iter();
     let mut results = Vec::with_capacity(episodes.size_hint().0);
     for episode in episodes {
         env.reset(&reset(episode), &mut observation)?;
+        let mut action_rng = match actions {
+            EvaluationActions::Deterministic => None,
+            EvaluationActions::Sampled { seed } => {
+                Some(SeedTree::new(seed).rng(&format!("evaluate/actions/{episode}")))
+            }
+        };
         let initial_goal_distance =
             GoalReward::distance(&observation.achieved_goal, &observation.desired_goal);
         observe(
@@ -116,7 +152,16 @@ pub fn evaluate_episodes_reset_by<E: GoalEnv + ?Sized>(
         let mut sim_warnings = 0;
         let mut step = 0;
         loop {
-            policy.act(&observation, &mut scratch, &mut action);
+            match &mut action_rng {
+                None => policy.act(&observation, &mut scratch, &mut action),
+                Some(rng) => policy.explore(
+                    &observation,
+                    &sampling,
+                    &mut scratch,
+                    (rng, &mut noise),
+                    &mut action,
+                ),
+            }
             let outcome = env.step(&action, &mut observation)?;
             step += 1;
             episode_return += outcome.reward;
@@ -202,7 +247,7 @@ pub struct Evaluation {
     pub episodes: Vec<EpisodeResult>,
 }
 
-/// Episodes `0..episodes` of the deterministic `policy`, episode `i` reset with `reset(i)` and
+/// Episodes `0..episodes` of `policy` acting by `actions`, episode `i` reset with `reset(i)` and
 /// run by env `i % envs` (all in parallel), results in episode order. Each episode's reset says
 /// everything it depends on and the runner keeps no state between episodes, so the results do
 /// not depend on the number of envs. The loop's evaluation and coverage both run through it.
@@ -211,11 +256,12 @@ pub fn evaluate_spread<W: AsMut<dyn GoalEnv> + Send>(
     policy: &Policy,
     episodes: usize,
     reset: impl Fn(usize) -> ResetOptions + Sync,
+    actions: EvaluationActions,
 ) -> Result<Vec<EpisodeResult>, EnvError> {
     let lanes = workers.len().min(episodes);
     let run = |lane: usize, worker: &mut W| {
         let indices = (lane..episodes).step_by(lanes);
-        evaluate_episodes_reset_by(policy, worker.as_mut(), indices, &reset, |_, _| {})
+        evaluate_episodes_reset_by(policy, worker.as_mut(), indices, &reset, actions, |_, _| {})
     };
     let per_lane: Vec<Vec<EpisodeResult>> = match lanes {
         0 => Vec::new(),
@@ -240,7 +286,7 @@ pub fn evaluate_spread<W: AsMut<dyn GoalEnv> + Send>(
         .collect())
 }
 
-/// The one evaluation: `episodes` episodes of the deterministic `policy` on the env's own goals,
+/// The one evaluation: `episodes` episodes of `policy` acting by `actions` on the env's own goals,
 /// episode `i` reset with `reset_seed(i)` and run by env `i % envs` (all in parallel).
 /// Episodes are reset by seed and the runner keeps no state between them, so the results do not
 /// depend on the number of workers.
@@ -249,9 +295,10 @@ pub fn evaluate_on<W: AsMut<dyn GoalEnv> + Send>(
     policy: &Policy,
     episodes: usize,
     reset_seed: impl Fn(usize) -> u64 + Sync,
+    actions: EvaluationActions,
 ) -> Result<Evaluation, EnvError> {
     let reset = |episode| ResetOptions::seeded(reset_seed(episode));
-    let results = evaluate_spread(workers, policy, episodes, reset)?;
+    let results = evaluate_spread(workers, policy, episodes, reset, actions)?;
     let successes = results.iter().filter(|result| result.success).count();
     Ok(Evaluation {
         // NaN for no episodes, as the loop's other undefined means.
@@ -272,11 +319,18 @@ pub fn evaluate(
     mut envs: Vec<Box<dyn GoalEnv>>,
     episodes: usize,
     seed: u64,
+    actions: EvaluationActions,
 ) -> Result<Evaluation, EvaluationError> {
     if envs.is_empty() {
         return Err(EvaluationError::NoEnvironments);
     }
-    Ok(evaluate_on(&mut envs, policy, episodes, reset_seeds(seed))?)
+    Ok(evaluate_on(
+        &mut envs,
+        policy,
+        episodes,
+        reset_seeds(seed),
+        actions,
+    )?)
 }
 
 #[derive(Debug, thiserror::Error)]

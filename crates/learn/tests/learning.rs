@@ -8,8 +8,9 @@ use dynagoal_learn::checkpoint::{CHECKPOINT_FILE, TrainState};
 use dynagoal_learn::config::Algorithm;
 use dynagoal_learn::config::{GoalSource, RolloutSchedule, TrainConfig};
 use dynagoal_learn::curriculum::EnvGoals;
-use dynagoal_learn::evaluation::evaluate;
-use dynagoal_learn::evaluation::{evaluate_episodes, reset_seeds};
+use dynagoal_learn::evaluation::{
+    Evaluation, EvaluationActions, evaluate, evaluate_episodes, reset_seeds,
+};
 use dynagoal_learn::metrics::{EpochMetrics, MetricSink};
 use dynagoal_learn::policy::Policy;
 use dynagoal_learn::replay::Relabel;
@@ -112,13 +113,14 @@ fn same_seed_gives_identical_metrics_whatever_the_thread_count() {
     assert_eq!(one, metrics(2), "one vs two rollout threads");
 }
 
-#[test]
-fn a_saved_policy_evaluates_the_same_on_one_env_or_several_and_with_the_observer_runner() {
+/// A one-epoch policy of `algo`, trained and saved by the loop, loaded back.
+fn saved_policy(algo: Algorithm, label: &str) -> Policy {
     let mut config = preset();
+    config.agent.algo = algo;
     config.schedule.epochs = 1;
     let env = PointReach::new();
     let resolved = config.resolve(env.spec(), GoalSource::Env, 4).unwrap();
-    let run_dir = std::env::temp_dir().join(format!("dynagoal-evaluation-{}", std::process::id()));
+    let run_dir = std::env::temp_dir().join(format!("dynagoal-{label}-{}", std::process::id()));
     std::fs::create_dir_all(&run_dir).unwrap();
     let stop = AtomicBool::new(false);
     let control = RunControl {
@@ -144,13 +146,34 @@ fn a_saved_policy_evaluates_the_same_on_one_env_or_several_and_with_the_observer
     )
     .unwrap();
     std::fs::remove_dir_all(&run_dir).unwrap();
+    policy
+}
 
+fn evaluate_on_envs(
+    policy: &Policy,
+    count: usize,
+    episodes: usize,
+    seed: u64,
+    actions: EvaluationActions,
+) -> Evaluation {
+    let envs = (0..count)
+        .map(|_| Box::new(PointReach::new()) as Box<dyn GoalEnv>)
+        .collect();
+    evaluate(policy, envs, episodes, seed, actions).unwrap()
+}
+
+#[test]
+fn a_saved_policy_evaluates_the_same_on_one_env_or_several_and_with_the_observer_runner() {
+    let policy = saved_policy(Algorithm::Ddpg, "evaluation");
     let (episodes, seed) = (11, 77);
-    let on_envs = |count: usize| {
-        let envs = (0..count)
-            .map(|_| Box::new(PointReach::new()) as Box<dyn GoalEnv>)
-            .collect();
-        evaluate(&policy, envs, episodes, seed).unwrap()
+    let on_envs = |count| {
+        evaluate_on_envs(
+            &policy,
+            count,
+            episodes,
+            seed,
+            EvaluationActions::Deterministic,
+        )
     };
     let one = on_envs(1);
     assert_eq!(one.episodes.len(), episodes);
@@ -162,6 +185,7 @@ fn a_saved_policy_evaluates_the_same_on_one_env_or_several_and_with_the_observer
         &mut PointReach::new(),
         0..episodes,
         reset_seeds(seed),
+        EvaluationActions::Deterministic,
         |_, moment| observed_steps += usize::from(moment.outcome.is_some()),
     )
     .unwrap();
@@ -173,6 +197,61 @@ fn a_saved_policy_evaluates_the_same_on_one_env_or_several_and_with_the_observer
     assert_eq!(observed_steps, steps);
     let successes = direct.iter().filter(|result| result.success).count();
     assert_eq!(one.success, successes as f64 / episodes as f64);
+    // A deterministic actor has nothing to sample: `Sampled` runs the same episodes.
+    assert_eq!(
+        one,
+        on_envs_sampled(&policy, 1, episodes, seed, 5),
+        "DDPG acts deterministically when asked to sample"
+    );
+}
+
+fn on_envs_sampled(
+    policy: &Policy,
+    count: usize,
+    episodes: usize,
+    seed: u64,
+    action_seed: u64,
+) -> Evaluation {
+    let actions = EvaluationActions::Sampled { seed: action_seed };
+    evaluate_on_envs(policy, count, episodes, seed, actions)
+}
+
+/// `dynagoal eval --stochastic`: a SAC actor's samples are the seed's alone (not the spread
+/// over envs), and they are not its mean's episodes.
+#[test]
+fn a_sampled_evaluation_depends_on_its_seed_alone_and_is_not_the_deterministic_one() {
+    let policy = saved_policy(Algorithm::Sac, "sampled-evaluation");
+    let (episodes, seed) = (9, 78);
+    let sampled = on_envs_sampled(&policy, 1, episodes, seed, 5);
+    assert_eq!(sampled, on_envs_sampled(&policy, 3, episodes, seed, 5));
+    assert_eq!(sampled, on_envs_sampled(&policy, 1, episodes, seed, 5));
+    let distances = |evaluation: &Evaluation| -> Vec<f64> {
+        evaluation
+            .episodes
+            .iter()
+            .map(|episode| episode.final_goal_distance)
+            .collect()
+    };
+    let deterministic =
+        evaluate_on_envs(&policy, 1, episodes, seed, EvaluationActions::Deterministic);
+    let initial = |evaluation: &Evaluation| -> Vec<f64> {
+        evaluation
+            .episodes
+            .iter()
+            .map(|episode| episode.initial_goal_distance)
+            .collect()
+    };
+    assert_eq!(
+        initial(&sampled),
+        initial(&deterministic),
+        "the same resets"
+    );
+    assert_ne!(distances(&sampled), distances(&deterministic));
+    assert_ne!(
+        distances(&sampled),
+        distances(&on_envs_sampled(&policy, 1, episodes, seed, 6)),
+        "another action seed, other draws"
+    );
 }
 
 /// SAC and TQC + HER solve PointReach too, on the DDPG preset's schedule, batch and network

@@ -11,8 +11,10 @@ use dynagoal_envs::AssetDir;
 use dynagoal_learn::config::ResolvedConfig;
 use dynagoal_learn::coverage::evaluate_coverage;
 use dynagoal_learn::evaluation::evaluate;
-use dynagoal_learn::evaluation::{EvaluationSummary, evaluate_episodes, reset_seeds};
-use dynagoal_learn::policy::Policy;
+use dynagoal_learn::evaluation::{
+    EvaluationActions, EvaluationSummary, evaluate_episodes, reset_seeds,
+};
+use dynagoal_learn::policy::{ActorHead, Policy};
 use dynagoal_learn::tensor_file::Integrity;
 use dynagoal_learn::train::POLICY_FILE;
 use dynagoal_run::{config_file, read_resolved};
@@ -35,6 +37,11 @@ pub struct EvalArgs {
     /// Print one JSON object instead of a sentence.
     #[arg(long)]
     json: bool,
+    /// Sample a SAC or TQC actor's squashed Gaussian at every step (stable-baselines3's
+    /// `deterministic=False`: the training episodes' actions) instead of acting by its mean;
+    /// the draws come from --seed, so the result is reproducible.
+    #[arg(long)]
+    stochastic: bool,
     /// Render the episodes into FILE.gif (or FILE.mp4 with ffmpeg), headless, captioned with the
     /// episode and whether its goal is reached.
     #[arg(long, value_name = "FILE")]
@@ -71,6 +78,7 @@ struct CoverageReport<'a> {
     coverage: f64,
     coverage_far: f64,
     far_points: usize,
+    actions: &'static str,
     plan: &'a CoveragePlan,
     successes: &'a [bool],
 }
@@ -82,6 +90,7 @@ fn run_coverage(
     policy: &Policy,
     kwargs: &dynagoal_core::EnvKwargs,
     assets: &AssetDir,
+    actions: EvaluationActions,
 ) -> anyhow::Result<()> {
     let env_id = resolved.env_id.as_str();
     let side = args
@@ -98,7 +107,7 @@ fn run_coverage(
     let mut envs = (0..2)
         .map(|_| dynagoal_envs::make_with(env_id, kwargs, assets))
         .collect::<Result<Vec<_>, _>>()?;
-    let result = evaluate_coverage(policy, &mut envs, &plan, args.seed)?;
+    let result = evaluate_coverage(policy, &mut envs, &plan, args.seed, actions)?;
     let far_points = plan.points.iter().filter(|point| point.far).count();
     if args.json {
         let report = CoverageReport {
@@ -108,6 +117,7 @@ fn run_coverage(
             coverage: result.coverage,
             coverage_far: result.far_coverage,
             far_points,
+            actions: actions.name(),
             plan: &plan,
             successes: &result.successes,
         };
@@ -116,7 +126,7 @@ fn run_coverage(
         let reached = result.successes.iter().filter(|&&success| success).count();
         println!(
             "{env_id}: coverage {:.3} ({reached} of {} goals, {side} x {side} per free cell, \
-             from {:?}); far region {:.3} of {far_points} goals (deterministic policy)",
+             from {:?}); far region {:.3} of {far_points} goals ({} actions)",
             result.coverage,
             plan.points.len(),
             plan.points
@@ -124,6 +134,7 @@ fn run_coverage(
                 .map(|point| point.start)
                 .unwrap_or_default(),
             result.far_coverage,
+            actions.name(),
         );
     }
     Ok(())
@@ -133,6 +144,7 @@ fn run_coverage(
 struct JsonReport<'a> {
     env_id: &'a str,
     seed: u64,
+    actions: &'static str,
     #[serde(flatten)]
     summary: &'a EvaluationSummary,
 }
@@ -151,6 +163,21 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
+    let actions = if args.stochastic {
+        if policy.head() == ActorHead::Deterministic {
+            bail!(
+                "--stochastic samples a SAC or TQC actor's Gaussian, but {} holds a deterministic \
+                 (DDPG) actor, which has nothing to sample; drop --stochastic",
+                policy_path.display()
+            );
+        }
+        // Its own stream: the draws must not follow the reset seeds.
+        EvaluationActions::Sampled {
+            seed: dynagoal_core::SeedTree::new(args.seed).derive_seed("evaluate/actions"),
+        }
+    } else {
+        EvaluationActions::Deterministic
+    };
     let mut kwargs = resolved.config.env.clone();
     if let Some(json) = &args.env_kwargs {
         kwargs = kwargs.overlaid_with(&config_file::parse_env_kwargs(json)?);
@@ -173,13 +200,13 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         Ok(())
     };
     if args.coverage {
-        return run_coverage(&args, &resolved, &policy, &kwargs, &assets);
+        return run_coverage(&args, &resolved, &policy, &kwargs, &assets, actions);
     }
     let results = match &args.video {
         None => {
             let env = dynagoal_envs::make_with(env_id, &kwargs, &assets)?;
             check_sizes(env.spec())?;
-            evaluate(&policy, vec![env], args.episodes, args.seed)?.episodes
+            evaluate(&policy, vec![env], args.episodes, args.seed, actions)?.episodes
         }
         Some(path) => {
             let mut env = dynagoal_envs::make_renderable_with(env_id, &kwargs, &assets)?;
@@ -192,6 +219,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                 env.as_mut(),
                 0..args.episodes,
                 reset_seeds(args.seed),
+                actions,
                 |env, at| {
                     let last = at.outcome.is_some_and(|o| o.terminated || o.truncated);
                     if failure.is_some() || !args.frame.keeps(at.step, last) {
@@ -218,6 +246,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         let report = JsonReport {
             env_id,
             seed: args.seed,
+            actions: actions.name(),
             summary: &summary,
         };
         println!("{}", serde_json::to_string(&report)?);
@@ -226,12 +255,13 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         println!(
             "{env_id}: success rate {:.3} (95% CI {low:.3}-{high:.3}, Wilson) over {} episodes; \
              mean return {:.2}, mean goal distance {:.4} at the start and {:.4} at the end (env \
-             goals, deterministic policy)",
+             goals, {} actions)",
             summary.success_rate,
             summary.episodes,
             summary.mean_return,
             summary.mean_initial_goal_distance,
-            summary.mean_final_goal_distance
+            summary.mean_final_goal_distance,
+            actions.name(),
         );
         if summary.terminated_without_success > 0 {
             println!(

@@ -25,7 +25,7 @@ use crate::coverage::{COVERAGE_FILE, CoverageLog, evaluate_coverage};
 use crate::curriculum::{
     CurriculumContext, EpisodeReport, GOALS_FILE, GoalProposer, GoalSnapshots,
 };
-use crate::evaluation::evaluate_on;
+use crate::evaluation::{EvaluationActions, evaluate_on};
 use crate::metrics::{EpochMetrics, MetricSink, PhaseTimes};
 use crate::policy::{Policy, PolicyError};
 use crate::progress::{Mean, Progress, StatisticMeans};
@@ -561,6 +561,7 @@ pub fn train(
             &state.policy,
             schedule.eval_episodes,
             |index| seeds.derive_seed(&format!("eval/reset/{epoch}/{index}")),
+            EvaluationActions::Deterministic,
         )?;
         // 5b. Coverage (mazes): the same policy from a fixed start to every goal of the plan.
         let mut coverage_metrics = Vec::new();
@@ -568,7 +569,13 @@ pub fn train(
             let (mut coverage, mut far_coverage) = (f64::NAN, f64::NAN);
             if config.config.coverage.due(epoch, schedule.epochs) {
                 let seed = seeds.derive_seed(&format!("coverage/{epoch}"));
-                let result = evaluate_coverage(&state.policy, &mut workers, plan, seed)?;
+                let result = evaluate_coverage(
+                    &state.policy,
+                    &mut workers,
+                    plan,
+                    seed,
+                    EvaluationActions::Deterministic,
+                )?;
                 coverage_log
                     .append((epoch, state.progress.env_steps), plan, &result)
                     .map_err(TrainError::Coverage)?;
