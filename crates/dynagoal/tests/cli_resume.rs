@@ -4,7 +4,9 @@
 
 mod common;
 
-use common::{dynagoal, metrics_without_wall_clock, stderr, temp_dir, train_point_reach};
+use common::{
+    assert_fails_with, dynagoal, metrics_without_wall_clock, stderr, temp_dir, train_point_reach,
+};
 use std::process::Command;
 
 const RESUME_ARGS: [&str; 10] = [
@@ -300,18 +302,11 @@ fn a_finished_run_extended_with_more_epochs_equals_a_longer_run() {
         )
     };
     let output = resume("1", "schedule.rollout_threads=1");
-    assert!(
-        !output.status.success() && stderr(&output).contains("must be at least 2"),
-        "{}",
-        stderr(&output)
-    );
+    assert_fails_with(&output, &["must be at least 2"]);
     let output = resume("3", "agent.batch_size=64");
-    assert!(
-        !output.status.success()
-            && stderr(&output).contains("would change the results")
-            && stderr(&output).contains("schedule.rollout_threads"),
-        "{}",
-        stderr(&output)
+    assert_fails_with(
+        &output,
+        &["would change the results", "schedule.rollout_threads"],
     );
     assert!(
         extended.join("summary.json").exists(),
@@ -363,14 +358,12 @@ fn corrupt_or_mismatched_checkpoints_are_refused_with_a_clear_error() {
         std::fs::write(path, damaged).unwrap();
     }
     let output = dynagoal(&["train", "--resume", run, "--quiet"], None);
-    let message = stderr(&output);
-    assert!(
-        !output.status.success()
-            && message.contains("no usable checkpoint")
-            && message.contains("checkpoint.previous.safetensors")
-            && message.contains("new --run-dir"),
-        "{message}"
-    );
+    let fragments = [
+        "no usable checkpoint",
+        "checkpoint.previous.safetensors",
+        "new --run-dir",
+    ];
+    assert_fails_with(&output, &fragments);
 
     std::fs::write(&checkpoint, &bytes).unwrap();
     let config = std::fs::read_to_string(run_dir.join("config.toml")).unwrap();
@@ -380,20 +373,12 @@ fn corrupt_or_mismatched_checkpoints_are_refused_with_a_clear_error() {
     )
     .unwrap();
     let output = dynagoal(&["train", "--resume", run, "--quiet"], None);
-    assert!(
-        !output.status.success() && stderr(&output).contains("another config"),
-        "{}",
-        stderr(&output)
-    );
+    assert_fails_with(&output, &["another config"]);
 
     std::fs::remove_file(&checkpoint).unwrap();
     std::fs::remove_file(&previous).unwrap();
     let output = dynagoal(&["train", "--resume", run, "--quiet"], None);
-    assert!(
-        !output.status.success() && stderr(&output).contains("has no checkpoint"),
-        "{}",
-        stderr(&output)
-    );
+    assert_fails_with(&output, &["has no checkpoint"]);
     std::fs::remove_dir_all(&run_dir).unwrap();
 }
 

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{dynagoal, stderr, temp_dir, train_point_reach};
+use common::{assert_fails_with, dynagoal, stderr, temp_dir, train_point_reach};
 use std::process::{Command, Output};
 
 #[test]
@@ -84,30 +84,17 @@ fn train_writes_a_run_directory_that_eval_reads() {
     assert!(output.status.success(), "{}", stderr(&output));
     assert!(String::from_utf8_lossy(&output.stdout).contains("success rate"));
     let output = dynagoal(&["eval", run, "--stochastic"], None);
-    assert!(
-        !output.status.success()
-            && stderr(&output).contains("deterministic (DDPG) actor")
-            && stderr(&output).contains("drop --stochastic"),
-        "{}",
-        stderr(&output)
+    assert_fails_with(
+        &output,
+        &["deterministic (DDPG) actor", "drop --stochastic"],
     );
     let output = dynagoal(&["eval", run, "--episodes", "0"], None);
-    assert!(
-        !output.status.success() && stderr(&output).contains("--episodes must be at least 1"),
-        "{}",
-        stderr(&output)
-    );
+    assert_fails_with(&output, &["--episodes must be at least 1"]);
 
     // A second run into the same directory must not overwrite the first.
     let output = train_point_reach(run, &["--epochs", "1"]);
-    let message = stderr(&output);
-    assert!(
-        !output.status.success()
-            && message.contains("already holds a run")
-            && message.contains(&format!("train --resume {run}"))
-            && message.contains("--epochs N"),
-        "{message}"
-    );
+    let resume = format!("train --resume {run}");
+    assert_fails_with(&output, &["already holds a run", &resume, "--epochs N"]);
     std::fs::remove_dir_all(&run_dir).unwrap();
 }
 
@@ -408,12 +395,7 @@ fn divergence_and_unwritable_run_dirs_stop_with_a_clear_message() {
     std::fs::remove_dir_all(&run_dir).unwrap();
 
     let output = train_point_reach("/dev/null/run", &[]);
-    assert!(!output.status.success());
-    assert!(
-        stderr(&output).contains("cannot create run directory /dev/null/run"),
-        "{}",
-        stderr(&output)
-    );
+    assert_fails_with(&output, &["cannot create run directory /dev/null/run"]);
 }
 
 #[test]

@@ -9,7 +9,7 @@ use dynagoal_learn::config::Algorithm;
 use dynagoal_learn::config::{GoalSource, RolloutSchedule, TrainConfig};
 use dynagoal_learn::curriculum::EnvGoals;
 use dynagoal_learn::evaluation::{
-    Evaluation, EvaluationActions, evaluate, evaluate_episodes, reset_seeds,
+    EpisodeResult, Evaluation, EvaluationActions, evaluate, evaluate_episodes, reset_seeds,
 };
 use dynagoal_learn::metrics::{EpochMetrics, MetricSink};
 use dynagoal_learn::policy::Policy;
@@ -225,22 +225,13 @@ fn a_sampled_evaluation_depends_on_its_seed_alone_and_is_not_the_deterministic_o
     let sampled = on_envs_sampled(&policy, 1, episodes, seed, 5);
     assert_eq!(sampled, on_envs_sampled(&policy, 3, episodes, seed, 5));
     assert_eq!(sampled, on_envs_sampled(&policy, 1, episodes, seed, 5));
-    let distances = |evaluation: &Evaluation| -> Vec<f64> {
-        evaluation
-            .episodes
-            .iter()
-            .map(|episode| episode.final_goal_distance)
-            .collect()
+    let per_episode = |evaluation: &Evaluation, value: fn(&EpisodeResult) -> f64| -> Vec<f64> {
+        evaluation.episodes.iter().map(value).collect()
     };
+    let distances = |evaluation: &Evaluation| per_episode(evaluation, |e| e.final_goal_distance);
+    let initial = |evaluation: &Evaluation| per_episode(evaluation, |e| e.initial_goal_distance);
     let deterministic =
         evaluate_on_envs(&policy, 1, episodes, seed, EvaluationActions::Deterministic);
-    let initial = |evaluation: &Evaluation| -> Vec<f64> {
-        evaluation
-            .episodes
-            .iter()
-            .map(|episode| episode.initial_goal_distance)
-            .collect()
-    };
     assert_eq!(
         initial(&sampled),
         initial(&deterministic),

@@ -27,6 +27,16 @@ pub fn stderr(output: &Output) -> String {
     String::from_utf8_lossy(&output.stderr).into_owned()
 }
 
+/// The command failed, and its stderr names every one of `fragments` (the problem and the fix
+/// a user is told); the panic names the first fragment missing.
+pub fn assert_fails_with(output: &Output, fragments: &[&str]) {
+    let message = stderr(output);
+    assert!(!output.status.success(), "succeeded; stderr: {message}");
+    for fragment in fragments {
+        assert!(message.contains(fragment), "no {fragment:?} in: {message}");
+    }
+}
+
 /// `env rollout`'s stdout: one JSON object per line.
 pub fn json_lines(output: &Output) -> Vec<serde_json::Value> {
     String::from_utf8_lossy(&output.stdout)
