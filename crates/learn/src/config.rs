@@ -236,6 +236,9 @@ pub struct ScheduleConfig {
     pub rollouts: RolloutSchedule,
     /// Write a checkpoint every this many epochs (and at the end); none when absent.
     pub checkpoint_every: Option<std::num::NonZeroUsize>,
+    /// Training episodes acted by the policy's mean action instead of exploring, recorded and
+    /// learned from like the others (dynagoal's extension; off by default).
+    pub mean_action_episodes: MeanActionEpisodes,
 }
 
 impl Default for ScheduleConfig {
@@ -248,6 +251,32 @@ impl Default for ScheduleConfig {
             rollout_threads: 2,
             rollouts: RolloutSchedule::Sequential,
             checkpoint_every: std::num::NonZeroUsize::new(1),
+            mean_action_episodes: MeanActionEpisodes::Never,
+        }
+    }
+}
+
+/// Which training episodes act by the policy's mean action (`schedule.mean_action_episodes`).
+/// A policy trained only on exploring rollouts may, acting by its mean, reach states those
+/// rollouts never visit and hold still there (the AntMaze stall in docs/results.md): recording
+/// some mean-action episodes puts those states and their outcome into the replay.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MeanActionEpisodes {
+    /// Every training episode explores (OpenAI baselines, stable-baselines3).
+    #[default]
+    Never,
+    /// Training episodes `every - 1`, `2 every - 1`, ... (counted from the run's first episode)
+    /// act by the mean action: `{ every = 4 }` makes one in four.
+    Every(std::num::NonZeroU64),
+}
+
+impl MeanActionEpisodes {
+    /// Whether training episode `episode_index` (0-based over the whole run) acts by the mean.
+    pub fn acts_by_mean(self, episode_index: u64) -> bool {
+        match self {
+            MeanActionEpisodes::Never => false,
+            MeanActionEpisodes::Every(every) => (episode_index + 1).is_multiple_of(every.get()),
         }
     }
 }
@@ -716,6 +745,33 @@ mod tests {
         config
             .resolve(PointReach::new().spec(), GoalSource::Env, 3)
             .unwrap()
+    }
+
+    #[test]
+    fn mean_action_episodes_are_every_kth_from_the_first_and_parse_from_a_table() {
+        let every = |k: u64| MeanActionEpisodes::Every(std::num::NonZeroU64::new(k).unwrap());
+        let chosen = |episodes: MeanActionEpisodes| -> Vec<u64> {
+            (0..12)
+                .filter(|&index| episodes.acts_by_mean(index))
+                .collect()
+        };
+        assert_eq!(chosen(MeanActionEpisodes::Never), Vec::<u64>::new());
+        assert_eq!(chosen(every(1)), (0..12).collect::<Vec<_>>());
+        assert_eq!(chosen(every(4)), vec![3, 7, 11]);
+
+        let parsed = |text: &str| toml::from_str::<TrainConfig>(text);
+        let schedule = parsed("[schedule]\nmean_action_episodes = { every = 4 }\n").unwrap();
+        assert_eq!(schedule.schedule.mean_action_episodes, every(4));
+        let never = parsed("[schedule]\nmean_action_episodes = \"never\"\n").unwrap();
+        assert_eq!(never.schedule, ScheduleConfig::default());
+        let zero = parsed("[schedule]\nmean_action_episodes = { every = 0 }\n")
+            .unwrap_err()
+            .to_string();
+        assert!(zero.contains("mean_action_episodes"), "{zero}");
+        // A resumed run may not switch it: the episodes it changes are the run's data.
+        let mut switched = TrainConfig::default();
+        switched.schedule.mean_action_episodes = every(2);
+        assert!(!resolved(TrainConfig::default()).same_run_as(&resolved(switched)));
     }
 
     #[test]

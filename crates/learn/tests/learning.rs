@@ -6,7 +6,7 @@ use dynagoal_core::GoalEnv;
 use dynagoal_core::point::{self, PointReach};
 use dynagoal_learn::checkpoint::{CHECKPOINT_FILE, TrainState};
 use dynagoal_learn::config::Algorithm;
-use dynagoal_learn::config::{GoalSource, RolloutSchedule, TrainConfig};
+use dynagoal_learn::config::{GoalSource, MeanActionEpisodes, RolloutSchedule, TrainConfig};
 use dynagoal_learn::curriculum::EnvGoals;
 use dynagoal_learn::evaluation::{
     EpisodeResult, Evaluation, EvaluationActions, evaluate, evaluate_episodes, reset_seeds,
@@ -306,6 +306,47 @@ fn timeless(rows: &[EpochMetrics]) -> Vec<String> {
             )
         })
         .collect()
+}
+
+/// Mean-action training episodes (`schedule.mean_action_episodes`) act without the exploration
+/// noise: a run whose every episode acts by the mean must not depend on the noise settings, an
+/// exploring run must, and one in two by the mean is neither of them.
+#[test]
+fn mean_action_episodes_ignore_the_exploration_noise_and_exploring_ones_do_not() {
+    let metrics = |mean_action: MeanActionEpisodes, noise: f32| {
+        let mut config = preset();
+        config.schedule.epochs = 2;
+        config.schedule.mean_action_episodes = mean_action;
+        config.agent.gaussian_noise = noise;
+        config.agent.random_action_probability = f64::from(noise);
+        timeless(&run(config, 2, 5, "mean-action"))
+    };
+    let every = |k| MeanActionEpisodes::Every(std::num::NonZeroU64::new(k).unwrap());
+    let all_mean = metrics(every(1), 0.2);
+    assert_eq!(
+        all_mean,
+        metrics(every(1), 0.9),
+        "the noise leaked into mean-action episodes"
+    );
+    let exploring = metrics(MeanActionEpisodes::Never, 0.2);
+    assert_ne!(exploring, metrics(MeanActionEpisodes::Never, 0.9));
+    let half = metrics(every(2), 0.2);
+    assert_ne!(half, all_mean);
+    assert_ne!(half, exploring);
+}
+
+/// Half the episodes acting by the mean still leaves HER enough exploration to solve PointReach.
+#[test]
+fn her_solves_point_reach_with_half_its_episodes_by_the_mean_action() {
+    let mut config = preset();
+    config.schedule.mean_action_episodes =
+        MeanActionEpisodes::Every(std::num::NonZeroU64::new(2).unwrap());
+    config.schedule.eval_episodes = 100;
+    let success = run(config, 2, 0, "mean-action-learning")
+        .last()
+        .unwrap()
+        .test_success;
+    assert!(success >= 0.9, "test success {success}");
 }
 
 fn overlapped_preset() -> TrainConfig {

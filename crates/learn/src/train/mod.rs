@@ -20,7 +20,7 @@
 
 use crate::agent::{Agent, AgentError};
 use crate::checkpoint::{CHECKPOINT_FILE, CheckpointError, TrainState};
-use crate::config::{ResolvedConfig, RolloutSchedule};
+use crate::config::{MeanActionEpisodes, ResolvedConfig, RolloutSchedule};
 use crate::coverage::{COVERAGE_FILE, CoverageLog, evaluate_coverage};
 use crate::curriculum::{
     CurriculumContext, EpisodeReport, GOALS_FILE, GoalProposer, GoalSnapshots,
@@ -118,6 +118,7 @@ fn update_normalizers(
 /// whichever thread later runs the episodes; the episodes reset again from the same seed.
 fn plan_episodes(
     count: usize,
+    mean_action_episodes: MeanActionEpisodes,
     worker: &mut Worker,
     seeds: &SeedTree,
     state: &mut LoopState,
@@ -152,6 +153,7 @@ fn plan_episodes(
         plans.push(EpisodePlan {
             reset_seed,
             goal,
+            explore: !mean_action_episodes.acts_by_mean(episode_index),
             exploration: seeds.rng(&format!("train/exploration/{episode_index}")),
             record,
         });
@@ -463,7 +465,14 @@ pub fn train(
     };
     let overlapped = schedule.rollouts == RolloutSchedule::Overlapped;
     let plan = |worker: &mut Worker, state: &mut LoopState, proposer: &mut dyn GoalProposer| {
-        plan_episodes(schedule.episodes_per_cycle, worker, &seeds, state, proposer)
+        plan_episodes(
+            schedule.episodes_per_cycle,
+            schedule.mean_action_episodes,
+            worker,
+            &seeds,
+            state,
+            proposer,
+        )
     };
     let store_new =
         |state: &mut LoopState, episodes: &mut Vec<Episode>, sample: &mut TransitionSample| {

@@ -37,8 +37,8 @@ pub(super) struct EpisodeOutcome {
     pub(super) unstable: bool,
 }
 
-/// Runs `worker`'s current episode (already reset) to its end. With `exploration` the actions are
-/// perturbed and the episode is recorded into `episode`.
+/// Runs `worker`'s current episode (already reset) to its end, recording it into `episode` if
+/// given. With `exploration` the actions are perturbed; without, they are the policy's mean.
 pub(super) fn run_episode(
     worker: &mut Worker,
     policy: &Policy,
@@ -108,10 +108,12 @@ pub(super) fn run_wave<J: Send>(
 }
 
 /// One training episode, planned in episode order before it runs: where it starts, the goal the
-/// proposer gave it, its exploration stream, and the goal distances the diagnostics record.
+/// proposer gave it, whether it explores (or acts by the mean action, `schedule.
+/// mean_action_episodes`), its exploration stream, and the goal distances the diagnostics record.
 pub(super) struct EpisodePlan {
     pub(super) reset_seed: u64,
     pub(super) goal: Option<Vec<f64>>,
+    pub(super) explore: bool,
     pub(super) exploration: ChaCha8Rng,
     pub(super) record: GoalRecord,
 }
@@ -146,12 +148,8 @@ pub(super) fn collect(
             if let Some(goal) = &plan.goal {
                 worker.env.set_goal(goal, &mut worker.observation)?;
             }
-            run_episode(
-                worker,
-                policy,
-                Some((exploration, &mut plan.exploration)),
-                Some(episode),
-            )
+            let exploration = plan.explore.then_some((exploration, &mut plan.exploration));
+            run_episode(worker, policy, exploration, Some(episode))
         })?;
         outcomes.extend(wave_outcomes.into_iter().zip(records));
     }
