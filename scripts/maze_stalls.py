@@ -8,7 +8,8 @@ which the agent stood still for the second half.
 env and its kwargs from RUN_DIR/config.toml, as `dynagoal eval` does. Per mode it prints the
 success rate, the median path length of the agent's x, y (the maze envs' achieved goal) over
 each episode's second half, and how many failures that ran to the time limit moved less than
-`--still` metres in it (a flipped Ant's episode ends early and is counted apart). A
+`--still` metres in it (a flipped Ant's episode ends early and is counted apart), and per step
+how much the mean action changes and how far the action taken is from it. A
 SAC policy whose mean action has a fixed point shows it here: its failures stand still while
 the same policy's sampled actions keep moving (docs/results.md, "AntMaze_UMaze-v5 as
 registered").
@@ -32,13 +33,22 @@ class Episode:
     success: bool
     terminated_without_success: bool
     second_half_path_m: float
+    # RMS over action dimensions, mean over steps: how far the mean action moves from one step
+    # to the next, and how far the action taken is from the mean (0 when acting by the mean).
+    mean_action_change: float
+    action_from_mean: float
 
 
 def run_episode(env: gym.Env, policy: dynagoal.Policy, seed: int, deterministic: bool) -> Episode:
     observation, _ = env.reset(seed=seed)
     positions = [observation["achieved_goal"].copy()]
+    means, actions = [], []
     while True:
-        action, _ = policy.predict(observation, deterministic=deterministic)
+        # The mean action draws nothing, so the sampled actions are those of a plain rollout.
+        mean, _ = policy.predict(observation, deterministic=True)
+        action = mean if deterministic else policy.predict(observation, deterministic=False)[0]
+        means.append(mean)
+        actions.append(action)
         observation, _, terminated, truncated, info = env.step(action)
         positions.append(observation["achieved_goal"].copy())
         if terminated or truncated:
@@ -47,7 +57,15 @@ def run_episode(env: gym.Env, policy: dynagoal.Policy, seed: int, deterministic:
     success = bool(info["success"])
     second_half = np.array(positions[len(positions) // 2 :])
     path = float(np.linalg.norm(np.diff(second_half, axis=0), axis=1).sum())
-    return Episode(success, bool(terminated) and not success, path)
+    means_array, actions_array = np.array(means), np.array(actions)
+    rms = lambda rows: float(np.sqrt((rows**2).mean(axis=1)).mean()) if len(rows) else 0.0  # noqa: E731
+    return Episode(
+        success,
+        bool(terminated) and not success,
+        path,
+        rms(np.diff(means_array, axis=0)),
+        rms(actions_array - means_array),
+    )
 
 
 def main() -> None:
@@ -85,7 +103,9 @@ def main() -> None:
             f"in the second half {np.median([e.second_half_path_m for e in episodes]):.2f} m; "
             f"failures at the time limit that moved < {args.still} m in their second half: "
             f"{still} of {len(timed_out)}; failures that ended early (flipped): "
-            f"{len(failures) - len(timed_out)}",
+            f"{len(failures) - len(timed_out)}; per step, the mean action moved "
+            f"{np.median([e.mean_action_change for e in episodes]):.3f} and the action taken was "
+            f"{np.median([e.action_from_mean for e in episodes]):.3f} from it (RMS, medians)",
             flush=True,
         )
 
