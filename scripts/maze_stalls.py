@@ -58,14 +58,18 @@ def run_episode(env: gym.Env, policy: dynagoal.Policy, seed: int, deterministic:
     second_half = np.array(positions[len(positions) // 2 :])
     path = float(np.linalg.norm(np.diff(second_half, axis=0), axis=1).sum())
     means_array, actions_array = np.array(means), np.array(actions)
-    rms = lambda rows: float(np.sqrt((rows**2).mean(axis=1)).mean()) if len(rows) else 0.0  # noqa: E731
     return Episode(
         success,
         bool(terminated) and not success,
         path,
-        rms(np.diff(means_array, axis=0)),
-        rms(actions_array - means_array),
+        mean_rms(np.diff(means_array, axis=0)),
+        mean_rms(actions_array - means_array),
     )
+
+
+def mean_rms(rows: np.ndarray) -> float:
+    """The mean over rows of each row's root mean square (0 for no rows)."""
+    return float(np.sqrt((rows**2).mean(axis=1)).mean()) if len(rows) else 0.0
 
 
 def main() -> None:
