@@ -108,11 +108,12 @@ pub(super) fn run_wave<J: Send>(
 }
 
 /// One training episode, planned in episode order before it runs: where it starts, the goal the
-/// proposer gave it, whether it explores (or acts by the mean action, `schedule.
-/// mean_action_episodes`), its exploration stream, and the goal distances the diagnostics record.
+/// proposer gave it, whether it explores, its exploration stream, and the goal distances the
+/// diagnostics record.
 pub(super) struct EpisodePlan {
     pub(super) reset_seed: u64,
     pub(super) goal: Option<Vec<f64>>,
+    /// False for the episodes that act by the mean action (`schedule.mean_action_episodes`).
     pub(super) explore: bool,
     pub(super) exploration: ChaCha8Rng,
     pub(super) record: GoalRecord,
