@@ -73,11 +73,13 @@ fn run(config: TrainConfig, threads: usize, seed: u64, label: &str) -> Vec<Epoch
 fn final_test_success(relabel: Relabel, seed: u64) -> f64 {
     let mut config = preset();
     config.replay.relabel = relabel;
+    final_success_over_100_episodes(config, seed, "learning")
+}
+
+/// The last epoch's test success, over 100 evaluation episodes, of `config` on PointReach.
+fn final_success_over_100_episodes(mut config: TrainConfig, seed: u64, label: &str) -> f64 {
     config.schedule.eval_episodes = 100;
-    run(config, 2, seed, "learning")
-        .last()
-        .unwrap()
-        .test_success
+    run(config, 2, seed, label).last().unwrap().test_success
 }
 
 #[test]
@@ -321,7 +323,6 @@ fn mean_action_episodes_ignore_the_exploration_noise_and_exploring_ones_do_not()
         config.agent.random_action_probability = f64::from(noise);
         timeless(&run(config, 2, 5, "mean-action"))
     };
-    let every = |k| MeanActionEpisodes::Every(std::num::NonZeroU64::new(k).unwrap());
     let all_mean = metrics(every(1), 0.2);
     assert_eq!(
         all_mean,
@@ -339,14 +340,14 @@ fn mean_action_episodes_ignore_the_exploration_noise_and_exploring_ones_do_not()
 #[test]
 fn her_solves_point_reach_with_half_its_episodes_by_the_mean_action() {
     let mut config = preset();
-    config.schedule.mean_action_episodes =
-        MeanActionEpisodes::Every(std::num::NonZeroU64::new(2).unwrap());
-    config.schedule.eval_episodes = 100;
-    let success = run(config, 2, 0, "mean-action-learning")
-        .last()
-        .unwrap()
-        .test_success;
+    config.schedule.mean_action_episodes = every(2);
+    let success = final_success_over_100_episodes(config, 0, "mean-action-learning");
     assert!(success >= 0.9, "test success {success}");
+}
+
+/// `schedule.mean_action_episodes = { every = k }`.
+fn every(k: u64) -> MeanActionEpisodes {
+    MeanActionEpisodes::Every(std::num::NonZeroU64::new(k).expect("k > 0"))
 }
 
 fn overlapped_preset() -> TrainConfig {
@@ -468,11 +469,6 @@ fn an_overlapped_run_stopped_mid_epoch_resumes_exactly() {
 /// The overlapped schedule learns: PointReach solved like the sequential schedule solves it.
 #[test]
 fn her_solves_point_reach_with_overlapped_rollouts() {
-    let mut config = overlapped_preset();
-    config.schedule.eval_episodes = 100;
-    let success = run(config, 2, 0, "overlapped-learning")
-        .last()
-        .unwrap()
-        .test_success;
+    let success = final_success_over_100_episodes(overlapped_preset(), 0, "overlapped-learning");
     assert!(success >= 0.9, "overlapped HER reached only {success}");
 }
